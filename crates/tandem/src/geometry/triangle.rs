@@ -1,0 +1,142 @@
+//! Triangles and the watertight ray/triangle test of Woop, Benthin and Wald (JCGT 2013).
+
+use glam::Vec3;
+
+use super::Ray;
+
+/// A triangle by its three vertices, world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle {
+    /// The vertices in winding order; the geometric normal is `(p1 - p0) × (p2 - p0)`.
+    pub p: [Vec3; 3],
+}
+
+/// Where a ray met a triangle: parameter `t` and barycentric weights of vertices 1 and 2.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleHit {
+    /// Ray parameter.
+    pub t: f32,
+    /// Weight of vertex 1.
+    pub u: f32,
+    /// Weight of vertex 2.
+    pub v: f32,
+}
+
+impl Triangle {
+    /// A triangle from its vertices.
+    pub fn new(p0: Vec3, p1: Vec3, p2: Vec3) -> Self {
+        Triangle { p: [p0, p1, p2] }
+    }
+
+    /// Unnormalised geometric normal, length twice the area.
+    #[inline]
+    pub fn normal_unnormalised(&self) -> Vec3 {
+        (self.p[1] - self.p[0]).cross(self.p[2] - self.p[0])
+    }
+
+    /// Surface area.
+    #[inline]
+    pub fn area(&self) -> f32 {
+        0.5 * self.normal_unnormalised().length()
+    }
+
+    /// Whether the triangle has finite vertices and a non-zero, finite area.
+    pub fn is_valid(&self) -> bool {
+        let a = self.area();
+        self.p.iter().all(|p| p.is_finite()) && a > 0.0 && a.is_finite()
+    }
+
+    /// Watertight intersection (Woop, Benthin, Wald 2013): rays through shared edges and vertices
+    /// of a closed mesh hit at least one of the triangles that share them.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<TriangleHit> {
+        let pre = WatertightRay::new(ray);
+        pre.intersect(ray, &self.p)
+    }
+}
+
+/// Per-ray constants of the watertight test: the axis permutation and shear that map the ray to
+/// the +z axis.
+#[derive(Clone, Copy, Debug)]
+pub struct WatertightRay {
+    /// Permuted axes: `kz` is the largest direction component.
+    pub k: [usize; 3],
+    /// Shear constants `(Sx, Sy, Sz)`.
+    pub s: Vec3,
+}
+
+impl WatertightRay {
+    /// Precomputes the shear for `ray`.
+    #[inline]
+    pub fn new(ray: &Ray) -> Self {
+        let d = ray.d();
+        let ad = d.abs();
+        let kz = if ad.x > ad.y {
+            if ad.x > ad.z {
+                0
+            } else {
+                2
+            }
+        } else if ad.y > ad.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let sz = 1.0 / d[kz];
+        WatertightRay {
+            k: [kx, ky, kz],
+            s: Vec3::new(d[kx] * sz, d[ky] * sz, sz),
+        }
+    }
+
+    /// Tests the triangle `p` against the ray this was made for, within `[tmin, tmax]`.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, p: &[Vec3; 3]) -> Option<TriangleHit> {
+        let [kx, ky, kz] = self.k;
+        let o = ray.o();
+        let a = p[0] - o;
+        let b = p[1] - o;
+        let c = p[2] - o;
+        let ax = a[kx] - self.s.x * a[kz];
+        let ay = a[ky] - self.s.y * a[kz];
+        let bx = b[kx] - self.s.x * b[kz];
+        let by = b[ky] - self.s.y * b[kz];
+        let cx = c[kx] - self.s.x * c[kz];
+        let cy = c[ky] - self.s.y * c[kz];
+        let mut e0 = cx * by - cy * bx;
+        let mut e1 = ax * cy - ay * cx;
+        let mut e2 = bx * ay - by * ax;
+        if e0 == 0.0 || e1 == 0.0 || e2 == 0.0 {
+            // Fall back to double precision on edges, as the paper prescribes.
+            e0 = (cx as f64 * by as f64 - cy as f64 * bx as f64) as f32;
+            e1 = (ax as f64 * cy as f64 - ay as f64 * cx as f64) as f32;
+            e2 = (bx as f64 * ay as f64 - by as f64 * ax as f64) as f32;
+        }
+        if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
+            return None;
+        }
+        let det = e0 + e1 + e2;
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        let az = self.s.z * a[kz];
+        let bz = self.s.z * b[kz];
+        let cz = self.s.z * c[kz];
+        let t_scaled = e0 * az + e1 * bz + e2 * cz;
+        let inv_det = 1.0 / det;
+        let t = t_scaled * inv_det;
+        if !(t > ray.tmin && t < ray.tmax) {
+            return None;
+        }
+        Some(TriangleHit {
+            t,
+            u: e1 * inv_det,
+            v: e2 * inv_det,
+        })
+    }
+}

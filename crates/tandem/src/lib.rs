@@ -1,0 +1,12 @@
+//! # Tandem
+//!
+//! A physically based renderer in which CPU threads shade and sample while a tracer (the CPU BVH
+//! here, a GPU in `tandem-gpu`) answers batches of ray queries.
+//!
+//! Data flows one way: [`scene`] → [`plan`] → [`accel`] → [`integrator`] ↔ [`tracer`] →
+//! [`film`]. See `docs/design.md` for the shape of the system.
+
+pub mod accel;
+pub mod geometry;
+pub mod scene;
+pub mod tracer;

@@ -1,0 +1,64 @@
+//! Cameras: where primary rays come from.
+
+use glam::Vec3;
+
+use crate::geometry::Ray;
+
+/// The camera model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Projection {
+    /// An ideal pinhole with the given vertical field of view in degrees.
+    Pinhole {
+        /// Vertical field of view, degrees.
+        fov_y_degrees: f32,
+    },
+}
+
+/// A camera placed in the scene, with an orthonormal frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Eye position.
+    pub position: Vec3,
+    /// Unit viewing direction.
+    pub forward: Vec3,
+    /// Unit up vector, orthogonal to `forward`.
+    pub up: Vec3,
+    /// Unit right vector (`forward × up`), orthogonal to both.
+    pub right: Vec3,
+    /// The projection.
+    pub projection: Projection,
+}
+
+impl Camera {
+    /// A pinhole camera at `position` looking at `target` with `up` as the rough up direction.
+    ///
+    /// Returns `None` when the view direction is zero, not finite, or parallel to `up`.
+    pub fn look_at(position: Vec3, target: Vec3, up: Vec3, fov_y_degrees: f32) -> Option<Camera> {
+        let forward = (target - position).try_normalize()?;
+        let right = forward.cross(up).try_normalize()?;
+        let up = right.cross(forward);
+        if !(fov_y_degrees > 0.0 && fov_y_degrees < 180.0) || !position.is_finite() {
+            return None;
+        }
+        Some(Camera {
+            position,
+            forward,
+            up,
+            right,
+            projection: Projection::Pinhole { fov_y_degrees },
+        })
+    }
+
+    /// The primary ray through film position `(x, y)` in pixels (origin at the top-left corner)
+    /// of an image `width × height`.
+    #[inline]
+    pub fn generate_ray(&self, x: f32, y: f32, width: u32, height: u32) -> Ray {
+        let Projection::Pinhole { fov_y_degrees } = self.projection;
+        let tan_half = (0.5 * fov_y_degrees.to_radians()).tan();
+        let aspect = width as f32 / height as f32;
+        let sx = (2.0 * x / width as f32 - 1.0) * tan_half * aspect;
+        let sy = (1.0 - 2.0 * y / height as f32) * tan_half;
+        let dir = (self.forward + sx * self.right + sy * self.up).normalize();
+        Ray::new(self.position, dir, 0.0, f32::INFINITY)
+    }
+}
