@@ -10,3 +10,4 @@ pub mod accel;
 pub mod geometry;
 pub mod scene;
 pub mod tracer;
+pub mod testdata;

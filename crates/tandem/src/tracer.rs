@@ -51,8 +51,54 @@ pub trait Tracer: Send + Sync {
     /// A short name for summaries ("cpu", "gpu: NVIDIA H100", …).
     fn name(&self) -> String;
 
-    /// Answers every query of `batch`, filling `hits` and `occluded`.
+    /// Answers every query of `batch`, filling `hits` and `occluded`, before returning.
     fn trace(&self, batch: &mut RayBatch);
+
+    /// Opens a queue through which one worker submits batches and receives them traced.
+    ///
+    /// The default answers each batch at submission in the calling thread; asynchronous tracers
+    /// (a GPU driver thread) return a queue whose batches are traced while the worker shades.
+    fn queue(&self) -> Box<dyn TraceQueue + '_> {
+        Box::new(SyncQueue {
+            tracer: self,
+            done: std::collections::VecDeque::new(),
+        })
+    }
+}
+
+/// One worker's connection to a tracer: batches go in tagged, and come back traced in the
+/// order they were submitted.
+pub trait TraceQueue {
+    /// Hands `batch` over for tracing; it comes back from [`TraceQueue::receive`] with `tag`.
+    fn submit(&mut self, tag: usize, batch: RayBatch);
+
+    /// Blocks until the oldest outstanding batch is traced and returns it, or `None` when
+    /// nothing is outstanding.
+    fn receive(&mut self) -> Option<(usize, RayBatch)>;
+
+    /// Number of batches submitted and not yet received.
+    fn in_flight(&self) -> usize;
+}
+
+/// The synchronous queue: traces at submission, in the submitting thread.
+struct SyncQueue<'a, T: Tracer + ?Sized> {
+    tracer: &'a T,
+    done: std::collections::VecDeque<(usize, RayBatch)>,
+}
+
+impl<T: Tracer + ?Sized> TraceQueue for SyncQueue<'_, T> {
+    fn submit(&mut self, tag: usize, mut batch: RayBatch) {
+        self.tracer.trace(&mut batch);
+        self.done.push_back((tag, batch));
+    }
+
+    fn receive(&mut self) -> Option<(usize, RayBatch)> {
+        self.done.pop_front()
+    }
+
+    fn in_flight(&self) -> usize {
+        self.done.len()
+    }
 }
 
 /// The CPU tracer: BVH traversal in the calling thread.

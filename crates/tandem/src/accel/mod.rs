@@ -64,6 +64,22 @@ impl Bvh {
         self.build_time
     }
 
+    /// The obvhs CWBVH8 nodes, `repr(C)` and `Pod`, for upload to a GPU as they are.
+    pub fn cwbvh_nodes(&self) -> &[obvhs::cwbvh::node::CwBvhNode] {
+        &self.cwbvh.nodes
+    }
+
+    /// Triangles in BVH order: leaf primitive indices of the nodes index this array directly.
+    pub fn triangles_bvh_order(&self) -> &[[Vec3; 3]] {
+        &self.tris
+    }
+
+    /// For each BVH-order triangle, the index of the triangle the caller passed to
+    /// [`Bvh::build`].
+    pub fn original_indices(&self) -> &[u32] {
+        &self.original
+    }
+
     /// Number of triangles referenced by leaves.
     pub fn triangle_count(&self) -> usize {
         self.tris.len()
