@@ -7,7 +7,10 @@
 //! [`film`]. See `docs/design.md` for the shape of the system.
 
 pub mod accel;
+pub mod bsdf;
 pub mod geometry;
+pub mod rng;
+pub mod sampling;
 pub mod scene;
-pub mod tracer;
 pub mod testdata;
+pub mod tracer;

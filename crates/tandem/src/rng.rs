@@ -1,0 +1,96 @@
+//! Counter-based random numbers keyed by (seed, pixel, sample index, dimension).
+//!
+//! Every random number of a render is a pure function of its key, so a render is the same at
+//! any thread count, from run to run, and in CPU-only and hybrid mode: no generator state is
+//! shared or carried between samples. The mixing function is SplitMix64's finaliser applied to
+//! a Weyl sequence over the dimension, which passes BigCrush as a counter-based generator.
+
+/// The key of one sample: seed, pixel and sample index folded into 64 bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SampleKey(pub u64);
+
+const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+
+#[inline]
+fn splitmix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl SampleKey {
+    /// The key of sample `sample` of pixel `pixel` under `seed`.
+    ///
+    /// ```
+    /// use tandem::rng::SampleKey;
+    /// let k = SampleKey::new(7, 1234, 5);
+    /// assert_eq!(k.uniform(3), SampleKey::new(7, 1234, 5).uniform(3));
+    /// assert_ne!(k.uniform(3), k.uniform(4));
+    /// ```
+    #[inline]
+    pub fn new(seed: u64, pixel: u32, sample: u32) -> Self {
+        let a = splitmix64(seed.wrapping_mul(GOLDEN) ^ 0x5851_F42D_4C95_7F2D);
+        let b = splitmix64(a ^ (((pixel as u64) << 32) | sample as u64));
+        SampleKey(b)
+    }
+
+    /// 32 random bits for dimension `dim`.
+    #[inline]
+    pub fn bits(self, dim: u32) -> u32 {
+        (splitmix64(self.0.wrapping_add((dim as u64 + 1).wrapping_mul(GOLDEN))) >> 32) as u32
+    }
+
+    /// A uniform number in `[0, 1)` for dimension `dim` (24 bits of resolution, never 1).
+    #[inline]
+    pub fn uniform(self, dim: u32) -> f32 {
+        (self.bits(dim) >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+    }
+
+    /// Two uniform numbers for dimensions `dim` and `dim + 1`.
+    #[inline]
+    pub fn uniform2(self, dim: u32) -> glam::Vec2 {
+        glam::Vec2::new(self.uniform(dim), self.uniform(dim + 1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_moments_and_range() {
+        let n = 200_000u32;
+        let mut sum = 0.0f64;
+        let mut sum2 = 0.0f64;
+        for i in 0..n {
+            let u = SampleKey::new(1, i, i / 7).uniform(i % 13) as f64;
+            assert!((0.0..1.0).contains(&u));
+            sum += u;
+            sum2 += u * u;
+        }
+        let mean = sum / n as f64;
+        let var = sum2 / n as f64 - mean * mean;
+        // Standard error of the mean is sqrt(1/12 / n) ≈ 6.5e-4; allow 5 sigma.
+        assert!(
+            (mean - 0.5).abs() < 5.0 * (1.0 / 12.0 / n as f64).sqrt(),
+            "mean {mean}"
+        );
+        assert!((var - 1.0 / 12.0).abs() < 2e-3, "variance {var}");
+    }
+
+    #[test]
+    fn neighbouring_keys_are_uncorrelated() {
+        // Correlation between dimension 0 of adjacent pixels.
+        let n = 100_000u32;
+        let (mut sxy, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..n {
+            let x = SampleKey::new(0, i, 0).uniform(0) as f64 - 0.5;
+            let y = SampleKey::new(0, i + 1, 0).uniform(0) as f64 - 0.5;
+            sxy += x * y;
+            sx += x * x;
+            sy += y * y;
+        }
+        let r = sxy / (sx * sy).sqrt();
+        assert!(r.abs() < 5.0 / (n as f64).sqrt(), "correlation {r}");
+    }
+}

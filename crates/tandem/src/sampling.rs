@@ -1,0 +1,231 @@
+//! Warps from the unit square to the domains the renderer samples, and discrete distributions.
+//!
+//! Each warp names the measure of its density: `*_pdf` returns density per unit solid angle for
+//! directions and per unit area for points.
+
+use glam::{Vec2, Vec3};
+use std::f32::consts::{FRAC_1_PI, PI};
+
+/// Cosine-weighted direction on the +z hemisphere (Malley's method on a concentric disk).
+#[inline]
+pub fn cosine_hemisphere(u: Vec2) -> Vec3 {
+    let d = concentric_disk(u);
+    let z = (1.0 - d.x * d.x - d.y * d.y).max(0.0).sqrt();
+    Vec3::new(d.x, d.y, z)
+}
+
+/// Density of [`cosine_hemisphere`] per unit solid angle: `cos θ / π` on the +z side.
+#[inline]
+pub fn cosine_hemisphere_pdf(cos_theta: f32) -> f32 {
+    cos_theta.max(0.0) * FRAC_1_PI
+}
+
+/// Shirley–Chiu concentric map from the square to the unit disk.
+#[inline]
+pub fn concentric_disk(u: Vec2) -> Vec2 {
+    let o = 2.0 * u - Vec2::ONE;
+    if o.x == 0.0 && o.y == 0.0 {
+        return Vec2::ZERO;
+    }
+    let (r, theta) = if o.x.abs() > o.y.abs() {
+        (o.x, 0.25 * PI * (o.y / o.x))
+    } else {
+        (o.y, 0.5 * PI - 0.25 * PI * (o.x / o.y))
+    };
+    r * Vec2::new(theta.cos(), theta.sin())
+}
+
+/// Uniform direction on the unit sphere.
+#[inline]
+pub fn uniform_sphere(u: Vec2) -> Vec3 {
+    let z = 1.0 - 2.0 * u.x;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let phi = 2.0 * PI * u.y;
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+/// Density of [`uniform_sphere`] per unit solid angle.
+pub const UNIFORM_SPHERE_PDF: f32 = 1.0 / (4.0 * PI);
+
+/// Uniform barycentrics `(b1, b2)` on a triangle (weights of vertices 1 and 2); the density is
+/// `1 / area` per unit area.
+#[inline]
+pub fn uniform_triangle(u: Vec2) -> (f32, f32) {
+    let su = u.x.sqrt();
+    let b1 = su * (1.0 - u.y);
+    let b2 = su * u.y;
+    (b1, b2)
+}
+
+/// Veach's power heuristic with β = 2 for a sample of density `pdf_a` competing with `pdf_b`.
+#[inline]
+pub fn power_heuristic(pdf_a: f32, pdf_b: f32) -> f32 {
+    let a = pdf_a * pdf_a;
+    let b = pdf_b * pdf_b;
+    if a == 0.0 {
+        return 0.0;
+    }
+    if !b.is_finite() {
+        return 0.0;
+    }
+    if !a.is_finite() {
+        return 1.0;
+    }
+    a / (a + b)
+}
+
+/// A discrete distribution over `n` items by weight, sampled in O(1) with Walker's alias method.
+#[derive(Clone, Debug, Default)]
+pub struct AliasTable {
+    /// Per bucket: probability of keeping the bucket, and its alias.
+    buckets: Vec<(f32, u32)>,
+    /// Normalised probability of each item.
+    pmf: Vec<f32>,
+}
+
+impl AliasTable {
+    /// Builds a table from non-negative weights. Returns `None` when no weight is positive
+    /// or any weight is negative or not finite.
+    pub fn new(weights: &[f32]) -> Option<AliasTable> {
+        let total: f64 = weights.iter().map(|&w| w as f64).sum();
+        if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0)) || !(total > 0.0) {
+            return None;
+        }
+        let n = weights.len();
+        let pmf: Vec<f32> = weights.iter().map(|&w| (w as f64 / total) as f32).collect();
+        let mut scaled: Vec<f64> = weights
+            .iter()
+            .map(|&w| w as f64 / total * n as f64)
+            .collect();
+        let mut buckets = vec![(1.0f32, 0u32); n];
+        let (mut small, mut large): (Vec<usize>, Vec<usize>) =
+            (0..n).partition(|&i| scaled[i] < 1.0);
+        while let (Some(s), Some(&l)) = (small.pop(), large.last()) {
+            buckets[s] = (scaled[s] as f32, l as u32);
+            scaled[l] -= 1.0 - scaled[s];
+            if scaled[l] < 1.0 {
+                large.pop();
+                small.push(l);
+            }
+        }
+        for i in large.into_iter().chain(small) {
+            buckets[i] = (1.0, i as u32);
+        }
+        Some(AliasTable { buckets, pmf })
+    }
+
+    /// Samples an item from `u ∈ [0, 1)`; returns it with its probability.
+    #[inline]
+    pub fn sample(&self, u: f32) -> (usize, f32) {
+        let n = self.buckets.len();
+        let x = u * n as f32;
+        let i = (x as usize).min(n - 1);
+        let frac = x - i as f32;
+        let (keep, alias) = self.buckets[i];
+        let item = if frac < keep { i } else { alias as usize };
+        (item, self.pmf[item])
+    }
+
+    /// Probability of item `i`.
+    #[inline]
+    pub fn pmf(&self, i: usize) -> f32 {
+        self.pmf[i]
+    }
+
+    /// Number of items.
+    pub fn len(&self) -> usize {
+        self.pmf.len()
+    }
+
+    /// Whether the table is empty (never, once built).
+    pub fn is_empty(&self) -> bool {
+        self.pmf.is_empty()
+    }
+}
+
+/// An orthonormal basis with `n` as its z axis (Duff et al. 2017, branchless).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    /// Tangent (x axis).
+    pub s: Vec3,
+    /// Bitangent (y axis).
+    pub t: Vec3,
+    /// Normal (z axis).
+    pub n: Vec3,
+}
+
+impl Frame {
+    /// A frame around the unit vector `n`.
+    #[inline]
+    pub fn from_normal(n: Vec3) -> Frame {
+        let sign = 1.0f32.copysign(n.z);
+        let a = -1.0 / (sign + n.z);
+        let b = n.x * n.y * a;
+        let s = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+        let t = Vec3::new(b, sign + n.y * n.y * a, -n.y);
+        Frame { s, t, n }
+    }
+
+    /// World → local.
+    #[inline]
+    pub fn to_local(&self, v: Vec3) -> Vec3 {
+        Vec3::new(v.dot(self.s), v.dot(self.t), v.dot(self.n))
+    }
+
+    /// Local → world.
+    #[inline]
+    pub fn to_world(&self, v: Vec3) -> Vec3 {
+        v.x * self.s + v.y * self.t + v.z * self.n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn alias_table_matches_weights() {
+        let w = [1.0, 0.0, 3.0, 6.0];
+        let t = AliasTable::new(&w).unwrap();
+        let mut counts = [0u32; 4];
+        let n = 100_000;
+        for i in 0..n {
+            let (k, p) = t.sample((i as f32 + 0.5) / n as f32);
+            assert!((p - w[k] / 10.0).abs() < 1e-6);
+            counts[k] += 1;
+        }
+        assert_eq!(counts[1], 0);
+        for k in [0, 2, 3] {
+            let f = counts[k] as f32 / n as f32;
+            assert!((f - w[k] / 10.0).abs() < 2e-3, "item {k}: {f}");
+        }
+        assert!(AliasTable::new(&[0.0, 0.0]).is_none());
+        assert!(AliasTable::new(&[1.0, f32::NAN]).is_none());
+    }
+
+    #[test]
+    fn frame_is_orthonormal() {
+        for i in 0..1000 {
+            let n = uniform_sphere(Vec2::new(
+                (i as f32 + 0.5) / 1000.0,
+                (i * 7 % 1000) as f32 / 1000.0,
+            ));
+            let f = Frame::from_normal(n);
+            assert!((f.s.length() - 1.0).abs() < 1e-5);
+            assert!(
+                f.s.dot(f.t).abs() < 1e-5 && f.s.dot(n).abs() < 1e-5 && f.t.dot(n).abs() < 1e-5
+            );
+            assert!((f.s.cross(f.t) - n).length() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn cosine_hemisphere_is_on_hemisphere() {
+        for i in 0..64 {
+            for j in 0..64 {
+                let d = cosine_hemisphere(Vec2::new(i as f32 / 64.0, j as f32 / 64.0));
+                assert!((d.length() - 1.0).abs() < 1e-5 && d.z >= 0.0);
+            }
+        }
+    }
+}
