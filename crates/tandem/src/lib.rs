@@ -8,7 +8,12 @@
 
 pub mod accel;
 pub mod bsdf;
+pub mod film;
 pub mod geometry;
+pub mod integrator;
+pub mod interaction;
+pub mod light;
+pub mod plan;
 pub mod rng;
 pub mod sampling;
 pub mod scene;

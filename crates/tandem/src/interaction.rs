@@ -1,0 +1,110 @@
+//! From a hit record to a shading point: position with its error bound, normals, material.
+
+use glam::Vec3;
+
+use crate::bsdf::{Bsdf, Lambertian, SurfaceScatter};
+use crate::geometry::spawn::barycentric_point;
+use crate::geometry::{Hit, Ray};
+use crate::light::LightSet;
+use crate::plan::RenderPlan;
+use crate::sampling::Frame;
+use crate::scene::{Scene, SurfaceModel};
+
+/// A scene prepared for shading: per-material BSDFs and emission, the lights and the plan.
+pub struct ShadingScene<'a> {
+    /// The loaded scene.
+    pub scene: &'a Scene,
+    /// BSDF per material.
+    pub bsdfs: Vec<Bsdf>,
+    /// Emitted radiance per material.
+    pub emission: Vec<Vec3>,
+    /// Every light.
+    pub lights: LightSet,
+    /// Which effects run.
+    pub plan: RenderPlan,
+}
+
+impl<'a> ShadingScene<'a> {
+    /// Prepares `scene` for shading.
+    pub fn new(scene: &'a Scene) -> Self {
+        let bsdfs = scene
+            .materials
+            .iter()
+            .map(|m| match &m.surface {
+                SurfaceModel::Lambertian { albedo } => Bsdf::Lambertian(Lambertian {
+                    albedo: albedo.clamp(Vec3::ZERO, Vec3::ONE),
+                }),
+            })
+            .collect();
+        let emission = scene.materials.iter().map(|m| m.emission).collect();
+        ShadingScene {
+            scene,
+            bsdfs,
+            emission,
+            lights: LightSet::new(scene),
+            plan: RenderPlan::new(scene),
+        }
+    }
+
+    /// The shading point of `hit` found along `ray`.
+    #[inline]
+    pub fn surface(&self, ray: &Ray, hit: &Hit) -> SurfacePoint {
+        let mesh = &self.scene.mesh;
+        let tri = hit.prim as usize;
+        let p = &mesh.positions[tri];
+        let (point, error) = barycentric_point(p, hit.u, hit.v);
+        let ng = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z);
+        let ns = if self.plan.shading_normals {
+            let n = &mesh.normals[tri];
+            let w = 1.0 - hit.u - hit.v;
+            let ns = (w * n[0] + hit.u * n[1] + hit.v * n[2]).normalize_or(ng);
+            if ns.is_finite() {
+                ns
+            } else {
+                ng
+            }
+        } else {
+            ng
+        };
+        let material = mesh.material[tri];
+        let _ = ray;
+        SurfacePoint {
+            p: point,
+            p_error: error,
+            ng,
+            scatter: SurfaceScatter {
+                bsdf: self.bsdfs[material as usize],
+                frame: Frame::from_normal(ns),
+                ng,
+            },
+            emission: self.emission[material as usize],
+        }
+    }
+}
+
+/// A point on a surface, ready for shading.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfacePoint {
+    /// Position.
+    pub p: Vec3,
+    /// Rounding-error bound of `p`, per axis.
+    pub p_error: Vec3,
+    /// Unit geometric normal (winding order).
+    pub ng: Vec3,
+    /// BSDF with its frames.
+    pub scatter: SurfaceScatter,
+    /// Emitted radiance towards the side `ng` points to.
+    pub emission: Vec3,
+}
+
+impl SurfacePoint {
+    /// Radiance emitted towards direction `wo` (one-sided: only where `wo · ng > 0`).
+    #[inline]
+    pub fn emitted(&self, wo: Vec3) -> Vec3 {
+        if wo.dot(self.ng) > 0.0 {
+            self.emission
+        } else {
+            Vec3::ZERO
+        }
+    }
+}

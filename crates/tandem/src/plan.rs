@@ -1,0 +1,118 @@
+//! The render plan: which effects a scene calls for, derived once at load.
+//!
+//! Only the machinery the plan names runs: without an environment, escaped rays end with no
+//! lookup; without emitters, no light is sampled; without vertex normals, shading uses the
+//! geometric normal directly. `tandem info` prints the plan.
+
+use std::fmt;
+
+use crate::scene::{Environment, Scene, SurfaceModel};
+
+/// The kind of light from infinity a scene has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnvironmentKind {
+    /// A uniform dome.
+    Uniform,
+}
+
+/// The effects a scene needs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RenderPlan {
+    /// Number of emissive triangles.
+    pub area_lights: usize,
+    /// The environment, if any.
+    pub environment: Option<EnvironmentKind>,
+    /// Whether any surface is diffuse.
+    pub diffuse: bool,
+    /// Whether any triangle carries interpolated shading normals.
+    pub shading_normals: bool,
+    /// Whether any triangle carries texture coordinates.
+    pub texture_coordinates: bool,
+    /// Whether the camera has a lens (depth of field).
+    pub thin_lens: bool,
+}
+
+impl RenderPlan {
+    /// Derives the plan of `scene`.
+    pub fn new(scene: &Scene) -> RenderPlan {
+        let used: Vec<bool> = {
+            let mut u = vec![false; scene.materials.len()];
+            for &m in &scene.mesh.material {
+                u[m as usize] = true;
+            }
+            u
+        };
+        let used_materials = || {
+            scene
+                .materials
+                .iter()
+                .zip(&used)
+                .filter(|(_, &u)| u)
+                .map(|(m, _)| m)
+        };
+        let area_lights = scene
+            .mesh
+            .material
+            .iter()
+            .filter(|&&m| scene.materials[m as usize].is_emissive())
+            .count();
+        RenderPlan {
+            area_lights,
+            environment: scene.environment.as_ref().map(|e| match e {
+                Environment::Uniform { .. } => EnvironmentKind::Uniform,
+            }),
+            diffuse: used_materials().any(|m| matches!(m.surface, SurfaceModel::Lambertian { .. })),
+            shading_normals: !scene.mesh.normals.is_empty(),
+            texture_coordinates: !scene.mesh.uvs.is_empty(),
+            thin_lens: false,
+        }
+    }
+
+    /// Whether there is any light source at all.
+    pub fn has_lights(&self) -> bool {
+        self.area_lights > 0 || self.environment.is_some()
+    }
+}
+
+impl fmt::Display for RenderPlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "render plan:")?;
+        writeln!(
+            f,
+            "  area lights        {} emissive triangles",
+            self.area_lights
+        )?;
+        match self.environment {
+            Some(EnvironmentKind::Uniform) => writeln!(f, "  environment        uniform dome")?,
+            None => writeln!(
+                f,
+                "  environment        none (escaped rays end without lookup)"
+            )?,
+        }
+        let mut kinds = Vec::new();
+        if self.diffuse {
+            kinds.push("diffuse");
+        }
+        writeln!(f, "  BSDF kinds         {}", kinds.join(", "))?;
+        writeln!(f, "  specular paths     none (no delta surfaces)")?;
+        writeln!(
+            f,
+            "  shading normals    {}",
+            if self.shading_normals {
+                "interpolated vertex normals"
+            } else {
+                "geometric only"
+            }
+        )?;
+        writeln!(
+            f,
+            "  texture coords     {}",
+            if self.texture_coordinates {
+                "present (no textures used yet)"
+            } else {
+                "none"
+            }
+        )?;
+        write!(f, "  camera             pinhole")
+    }
+}
