@@ -1,1 +1,34 @@
-fn main() {}
+//! `tandem`: render scenes, inspect them, and trace ray files.
+
+mod info;
+mod render;
+
+use clap::{Parser, Subcommand};
+
+/// Tandem: a physically based renderer where CPU threads shade and a tracer intersects.
+#[derive(Parser, Debug)]
+#[command(name = "tandem", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Render a scene file (.toml) or a bare model (.obj) to EXR and a PNG preview.
+    Render(render::RenderArgs),
+    /// Print what a scene loads as, and its render plan.
+    Info(info::InfoArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(a) => render::run(a),
+        Command::Info(a) => info::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,244 @@
+//! `tandem render`.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use tandem::accel::{Bvh, BvhKind};
+use tandem::film::Film;
+use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
+use tandem::interaction::ShadingScene;
+use tandem::tracer::{CpuTracer, Tracer};
+
+/// Arguments of `tandem render`.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Scene file (.toml) or model (.obj).
+    pub scene: PathBuf,
+    /// Samples per pixel (overrides the scene file).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Stop after this many seconds and write what was rendered (with --spp: whichever comes
+    /// first; without: render until the time is up).
+    #[arg(long)]
+    pub time: Option<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Seed of the random numbers (overrides the scene file).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output EXR path; a PNG preview is written beside it (default: out/SCENE.exr).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Image width in pixels (overrides the scene file).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels (overrides the scene file).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Maximum path length in segments (overrides the scene file).
+    #[arg(long)]
+    pub max_depth: Option<u32>,
+    /// Russian roulette start depth, or 0 to disable it (overrides the scene file).
+    #[arg(long)]
+    pub rr_depth: Option<u32>,
+    /// Paths per wave.
+    #[arg(long, default_value_t = 4096)]
+    pub wave_size: usize,
+    /// Waves per worker thread.
+    #[arg(long, default_value_t = 2)]
+    pub waves: usize,
+    /// Exposure of the PNG preview in stops.
+    #[arg(long, default_value_t = 0.0)]
+    pub exposure: f32,
+    /// Print no progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn default_out(scene: &Path) -> PathBuf {
+    let stem = scene.file_stem().map_or("render".into(), |s| s.to_string_lossy().into_owned());
+    PathBuf::from("out").join(format!("{stem}.exr"))
+}
+
+/// Runs `tandem render`.
+pub fn run(args: RenderArgs) -> Result<()> {
+    let t_load = Instant::now();
+    let mut scene = tandem::scene::load(&args.scene)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let s = &mut scene.settings;
+    if let Some(v) = args.spp {
+        s.spp = v;
+    }
+    if let Some(v) = args.seed {
+        s.seed = v;
+    }
+    if let Some(v) = args.width {
+        s.width = v;
+    }
+    if let Some(v) = args.height {
+        s.height = v;
+    }
+    if let Some(v) = args.max_depth {
+        s.max_depth = v;
+    }
+    if let Some(v) = args.rr_depth {
+        s.rr_depth = (v > 0).then_some(v);
+    }
+    if args.time.is_some() && args.spp.is_none() {
+        s.spp = u32::MAX / 2;
+    }
+    validate_settings(s)?;
+    if let Some(t) = args.time {
+        if !(t > 0.0 && t.is_finite()) {
+            bail!("--time must be a positive number of seconds, got {t}");
+        }
+    }
+    let load_time = t_load.elapsed();
+
+    let out = args.out.clone().unwrap_or_else(|| default_out(&args.scene));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create output folder {}", dir.display()))?;
+    }
+
+    let t_bvh = Instant::now();
+    let bvh = Bvh::build(&scene.mesh.positions, BvhKind::default());
+    let bvh_time = t_bvh.elapsed();
+    let tracer = CpuTracer::new(bvh);
+    let shading = ShadingScene::new(&scene);
+    let settings = scene.settings.clone();
+    let film = Film::new(settings.width, settings.height);
+    let options = RenderOptions {
+        threads: args.threads.unwrap_or(RenderOptions::default().threads).max(1),
+        time_limit: args.time.map(Duration::from_secs_f64),
+        wave_size: args.wave_size.max(1),
+        waves_per_worker: args.waves.max(1),
+        ..RenderOptions::default()
+    };
+
+    let control = Arc::new(RenderControl::default());
+    {
+        let c = Arc::clone(&control);
+        let mut presses = 0;
+        ctrlc::set_handler(move || {
+            presses += 1;
+            if presses > 1 {
+                eprintln!("\ninterrupted twice: exiting without writing the image");
+                std::process::exit(130);
+            }
+            eprintln!("\ninterrupted: finishing the samples in flight, then writing the image (Ctrl-C again to abort)");
+            c.cancel.store(true, Ordering::Relaxed);
+        })
+        .context("cannot install the Ctrl-C handler")?;
+    }
+
+    let total = settings.width as u64 * settings.height as u64 * settings.spp as u64;
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else if args.time.is_some() && args.spp.is_none() {
+        ProgressBar::new_spinner().with_message("rendering until the time is up")
+    } else {
+        ProgressBar::new(total)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% {per_sec} samples {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let stats = std::thread::scope(|sc| {
+        let done = std::sync::atomic::AtomicBool::new(false);
+        let watcher = sc.spawn(|| {
+            while !done.load(Ordering::Relaxed) {
+                bar.set_position(control.samples_done.load(Ordering::Relaxed));
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        });
+        let stats = render(&shading, &settings, &tracer as &dyn Tracer, &film, &options, &control);
+        done.store(true, Ordering::Relaxed);
+        let _ = watcher.join();
+        stats
+    });
+    bar.finish_and_clear();
+
+    let t_out = Instant::now();
+    film.write_exr(&out)?;
+    let png = out.with_extension("png");
+    film.write_png(&png, args.exposure)?;
+    let out_time = t_out.elapsed();
+
+    print_summary(&scene, &stats, load_time, bvh_time, out_time, &out, &png);
+    Ok(())
+}
+
+fn validate_settings(s: &tandem::scene::RenderSettings) -> Result<()> {
+    if s.width == 0 || s.height == 0 || s.width > 16384 || s.height > 16384 {
+        bail!("image size {}×{} is out of range (each side 1 to 16384 pixels)", s.width, s.height);
+    }
+    if s.spp == 0 {
+        bail!("samples per pixel must be at least 1");
+    }
+    if s.max_depth == 0 {
+        bail!("max_depth must be at least 1 (1 = emitters seen directly)");
+    }
+    Ok(())
+}
+
+fn print_summary(
+    scene: &tandem::scene::Scene,
+    stats: &RenderStats,
+    load: Duration,
+    bvh: Duration,
+    output: Duration,
+    exr: &Path,
+    png: &Path,
+) {
+    let t = &stats.totals;
+    let wall = stats.wall.as_secs_f64();
+    let worker_time = wall * stats.threads as f64;
+    let pct = |d: Duration| 100.0 * d.as_secs_f64() / worker_time.max(1e-12);
+    let shade = pct(t.shade_time);
+    let trace = pct(t.submit_time);
+    let wait = pct(t.wait_time);
+    println!("rendered {} ({} triangles) with {} on {} threads", scene.source.display(), scene.mesh.len(), stats.tracer, stats.threads);
+    if stats.stopped_early {
+        println!("  stopped early: the image holds the {} samples finished", t.samples);
+    }
+    println!("  {:.3} s render, {} samples, {:.3} M samples/s", wall, t.samples, stats.samples_per_second() / 1e6);
+    println!(
+        "  {:.3} M rays/s ({} closest-hit, {} shadow), {} batches of {:.0} rays on average",
+        stats.rays_per_second() / 1e6,
+        t.closest_rays,
+        t.shadow_rays,
+        t.batches,
+        stats.mean_batch_size()
+    );
+    println!(
+        "  worker time: {shade:.1} % shading, {trace:.1} % tracing (in the worker), {wait:.1} % waiting for hits, {:.1} % other",
+        (100.0 - shade - trace - wait).max(0.0)
+    );
+    println!(
+        "  wall time: {:.3} s loading, {:.3} s BVH build, {:.3} s rendering, {:.3} s writing images",
+        load.as_secs_f64(),
+        bvh.as_secs_f64(),
+        wall,
+        output.as_secs_f64()
+    );
+    if t.nonfinite > 0 {
+        let (p, s) = t.first_nonfinite.unwrap_or((0, 0));
+        println!(
+            "  {} samples were NaN or infinite and were kept out of the image; the first: pixel ({}, {}) sample {}",
+            t.nonfinite,
+            p % scene.settings.width,
+            p / scene.settings.width,
+            s
+        );
+    }
+    println!("  wrote {} and {}", exr.display(), png.display());
+}
