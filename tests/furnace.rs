@@ -176,3 +176,16 @@ fn diffuse_sphere_under_uniform_environment_has_its_albedo() {
         );
     }
 }
+
+#[test]
+fn a_sample_replayed_alone_equals_its_contribution_to_the_render() {
+    let scene = furnace_scene(1, Some(3), 64);
+    let img = render_scene(&scene, 2);
+    let shading = ShadingScene::new(&scene);
+    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    for pixel in [0u32, 17, 200, 383] {
+        let v = tandem::integrator::replay_sample(&shading, &scene.settings, &tracer, pixel, 0);
+        let diff = (v - img[pixel as usize]).abs().max_element();
+        assert!(diff < 1e-6, "pixel {pixel}: replay {v} vs render {}", img[pixel as usize]);
+    }
+}

@@ -199,6 +199,8 @@ struct Item {
 /// A worker's supply of (pixel, sample) pairs.
 pub struct SampleSource<'a> {
     queue: &'a WorkQueue,
+    /// A single sample to replay instead of the queue's items.
+    single: Option<Option<(u32, u32)>>,
     control: &'a RenderControl,
     item: Option<Item>,
     done_unreported: u64,
@@ -208,6 +210,9 @@ impl SampleSource<'_> {
     /// The next sample to start, or `None` when the render has no more to start.
     #[inline]
     pub fn next_sample(&mut self) -> Option<(u32, u32)> {
+        if let Some(one) = &mut self.single {
+            return one.take();
+        }
         loop {
             if let Some(it) = &mut self.item {
                 if it.s < it.s1 {
@@ -317,6 +322,7 @@ fn worker(
     let mut stats = WorkerStats::default();
     let mut source = SampleSource {
         queue,
+        single: None,
         control,
         item: None,
         done_unreported: 0,
@@ -353,4 +359,52 @@ fn worker(
     }
     source.flush();
     stats
+}
+
+/// Renders one sample alone and returns its radiance (NaN and all), for replaying a sample that
+/// a render reported as non-finite. The result equals that sample's contribution in the render.
+pub fn replay_sample(
+    scene: &ShadingScene,
+    settings: &RenderSettings,
+    tracer: &dyn Tracer,
+    pixel: u32,
+    sample: u32,
+) -> glam::Vec3 {
+    let film = Film::new(settings.width, settings.height);
+    let queue = WorkQueue {
+        next: AtomicU64::new(0),
+        tiles_x: 1,
+        tiles: 1,
+        items: 0,
+        tile: 1,
+        spp: 0,
+        per_pass: 1,
+        width: settings.width,
+        height: settings.height,
+        deadline: None,
+    };
+    let control = RenderControl::default();
+    let mut source = SampleSource {
+        queue: &queue,
+        single: Some(Some((pixel, sample))),
+        control: &control,
+        item: None,
+        done_unreported: 0,
+    };
+    let ctx = PathContext {
+        scene,
+        settings,
+        film: &film,
+    };
+    let mut stats = WorkerStats::default();
+    let mut wave = PathWave::new(1);
+    let mut batch = wave.start(&ctx, &mut source);
+    while !batch.is_empty() || !wave.is_empty() {
+        tracer.trace(&mut batch);
+        batch = wave.advance(&ctx, batch, &mut source, &mut stats);
+    }
+    if stats.nonfinite > 0 {
+        return glam::Vec3::NAN;
+    }
+    film.image()[pixel as usize]
 }
