@@ -37,7 +37,7 @@ impl Camera {
         let forward = (target - position).try_normalize()?;
         let right = forward.cross(up).try_normalize()?;
         let up = right.cross(forward);
-        if !(fov_y_degrees > 0.0 && fov_y_degrees < 180.0) || !position.is_finite() {
+        if !(fov_y_degrees > 0.0 && fov_y_degrees < 180.0 && position.is_finite()) {
             return None;
         }
         Some(Camera {
@@ -47,6 +47,37 @@ impl Camera {
             right,
             projection: Projection::Pinhole { fov_y_degrees },
         })
+    }
+
+    /// The vertical field of view of the automatic camera, degrees.
+    pub const AUTO_FOV_Y_DEGREES: f32 = 40.0;
+
+    /// The camera that frames the box `min..max` for an image of aspect `width / height`: it
+    /// looks along −z at the box centre, with +y up, from outside the box, at the distance where
+    /// the box's bounding sphere just fits the narrower of the vertical and horizontal fields of
+    /// view ([`Camera::AUTO_FOV_Y_DEGREES`] vertically).
+    ///
+    /// ```
+    /// use glam::Vec3;
+    /// use tandem::scene::Camera;
+    /// let cam = Camera::framing(Vec3::splat(-1.0), Vec3::splat(1.0), 1.0).unwrap();
+    /// assert_eq!(cam.forward, Vec3::NEG_Z);
+    /// assert!(cam.position.z > 1.0);
+    /// ```
+    ///
+    /// Returns `None` when the box is not finite or is empty.
+    pub fn framing(min: Vec3, max: Vec3, aspect: f32) -> Option<Camera> {
+        if !(min.is_finite() && max.is_finite() && min.cmple(max).all()) {
+            return None;
+        }
+        let centre = 0.5 * (min + max);
+        let radius = (0.5 * (max - min).length()).max(f32::MIN_POSITIVE);
+        let half_y = (0.5 * Self::AUTO_FOV_Y_DEGREES).to_radians();
+        let half_x = (half_y.tan() * aspect.max(1e-3)).atan();
+        let half = half_y.min(half_x);
+        let distance = radius / half.sin();
+        let position = centre + Vec3::new(0.0, 0.0, distance);
+        Camera::look_at(position, centre, Vec3::Y, Self::AUTO_FOV_Y_DEGREES)
     }
 
     /// The primary ray through film position `(x, y)` in pixels (origin at the top-left corner)

@@ -1,6 +1,16 @@
 //! Materials as the scene describes them: a surface model plus emission.
+//!
+//! Materials come from MTL files (see `docs/scene-format.md` for the mapping) or from material
+//! overrides in a scene file. The raw MTL statements are kept in [`MtlParams`] so that later
+//! surface models (mirror, glass, glossy) can be derived from them without re-reading the file.
+
+use std::collections::BTreeMap;
 
 use glam::Vec3;
+
+/// The albedo of the grey Lambertian given to faces without a material, and to MTL materials
+/// without `Kd`.
+pub const DEFAULT_ALBEDO: f32 = 0.8;
 
 /// How a surface scatters light.
 #[derive(Clone, Debug, PartialEq)]
@@ -10,6 +20,35 @@ pub enum SurfaceModel {
         /// Diffuse reflectance.
         albedo: Vec3,
     },
+}
+
+/// The statements of one MTL material as written in the file, before any mapping to a
+/// [`SurfaceModel`]. `None` means the statement was absent.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MtlParams {
+    /// `Ka`: ambient colour (ignored by a physically based renderer).
+    pub ambient: Option<[f32; 3]>,
+    /// `Kd`: diffuse colour.
+    pub diffuse: Option<[f32; 3]>,
+    /// `Ks`: specular colour.
+    pub specular: Option<[f32; 3]>,
+    /// `Ke`: emitted radiance.
+    pub emissive: Option<[f32; 3]>,
+    /// `Ns`: Phong specular exponent.
+    pub shininess: Option<f32>,
+    /// `Ni`: index of refraction.
+    pub optical_density: Option<f32>,
+    /// `d`: dissolve (opacity), 1 = opaque.
+    pub dissolve: Option<f32>,
+    /// `Tf`: transmission filter colour.
+    pub transmission_filter: Option<[f32; 3]>,
+    /// `illum`: the illumination model number.
+    pub illum: Option<u8>,
+    /// Texture statements (`map_Kd`, `map_Ks`, `map_Bump`, ...) by statement name, file names as
+    /// written (relative to the MTL file).
+    pub textures: BTreeMap<String, String>,
+    /// Every other statement, by keyword, with the rest of its line.
+    pub other: BTreeMap<String, String>,
 }
 
 /// A named material.
@@ -22,11 +61,44 @@ pub struct Material {
     /// Emitted radiance (W·m⁻²·sr⁻¹ per RGB channel), leaving the side the geometric normal
     /// `(p1 − p0) × (p2 − p0)` points to (counter-clockwise winding seen from the lit side).
     pub emission: Vec3,
+    /// The raw MTL statements this material was made from, when it came from an MTL file.
+    pub mtl: Option<Box<MtlParams>>,
 }
 
 impl Material {
+    /// A Lambertian material that does not emit.
+    ///
+    /// ```
+    /// use glam::Vec3;
+    /// use tandem::scene::Material;
+    /// let m = Material::lambertian("white", Vec3::splat(0.5));
+    /// assert!(!m.is_emissive());
+    /// ```
+    pub fn lambertian(name: impl Into<String>, albedo: Vec3) -> Material {
+        Material {
+            name: name.into(),
+            surface: SurfaceModel::Lambertian { albedo },
+            emission: Vec3::ZERO,
+            mtl: None,
+        }
+    }
+
+    /// This material with emitted radiance `emission` (W·m⁻²·sr⁻¹ per RGB channel).
+    pub fn with_emission(mut self, emission: Vec3) -> Material {
+        self.emission = emission;
+        self
+    }
+
     /// Whether the material emits light.
     pub fn is_emissive(&self) -> bool {
         self.emission.max_element() > 0.0
+    }
+}
+
+impl Default for Material {
+    /// The grey Lambertian ([`DEFAULT_ALBEDO`]) named `default`, given to faces without a
+    /// material.
+    fn default() -> Self {
+        Material::lambertian("default", Vec3::splat(DEFAULT_ALBEDO))
     }
 }

@@ -1,14 +1,73 @@
 //! Scenes: what is loaded from OBJ/MTL and scene files, before any acceleration structure.
+//!
+//! [`load`] reads either a scene file (`.toml`, see `docs/scene-format.md`) or a bare OBJ model
+//! (`.obj`), which gets an automatic camera ([`Camera::framing`]) and, when it has no emitters, a
+//! uniform white environment.
 
 pub mod camera;
+pub mod error;
+pub mod file;
 pub mod material;
+pub mod obj;
+pub mod transform;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
 
 pub use camera::{Camera, Projection};
-pub use material::{Material, SurfaceModel};
+pub use error::SceneError;
+pub use material::{Material, MtlParams, SurfaceModel};
+
+/// Loads a scene: a `.toml` path is a scene file, a `.obj` path a bare model (the extension is
+/// matched without regard to case).
+///
+/// A bare model gets the camera of [`Camera::framing`] for the default image size, and when no
+/// material emits, the environment `Uniform { radiance: 1 }` (with a note in
+/// [`Scene::warnings`]).
+///
+/// ```no_run
+/// let scene = tandem::scene::load("scenes/cornell-box.toml".as_ref()).unwrap();
+/// for w in &scene.warnings {
+///     eprintln!("warning: {w}");
+/// }
+/// ```
+pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("toml") => file::load_scene_file(path),
+        Some("obj") => load_obj(path),
+        _ => Err(SceneError::UnsupportedFileType {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Loads an OBJ model (and its MTL files) as a whole scene, with the automatic camera and
+/// default light described at [`load`].
+pub fn load_obj(path: &Path) -> Result<Scene, SceneError> {
+    let model = obj::read_obj(path, glam::Mat4::IDENTITY)?;
+    let settings = RenderSettings::default();
+    let mut scene = Scene {
+        source: path.to_path_buf(),
+        mesh: model.mesh,
+        materials: model.materials,
+        camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, Camera::AUTO_FOV_Y_DEGREES)
+            .expect("a fixed valid camera"),
+        environment: None,
+        settings,
+        warnings: model.warnings,
+    };
+    scene.camera = scene.auto_camera().ok_or_else(|| SceneError::Invalid {
+        path: path.to_path_buf(),
+        message: "cannot place a camera: the model's bounds are not finite".into(),
+    })?;
+    scene.add_default_light_if_dark();
+    Ok(scene)
+}
 
 /// Flat per-triangle geometry: every array is indexed by triangle.
 #[derive(Clone, Debug, Default)]
@@ -33,6 +92,55 @@ impl Mesh {
     /// Whether the mesh has no triangles.
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
+    }
+
+    /// The axis-aligned bounds `(min, max)` of all vertices, or `None` for an empty mesh.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut it = self.positions.iter().flatten();
+        let first = *it.next()?;
+        Some(it.fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p))))
+    }
+
+    /// The geometric normal `(p1 − p0) × (p2 − p0)` of triangle `i`, normalised: emitters emit
+    /// on this side.
+    pub fn geometric_normal(&self, i: usize) -> Vec3 {
+        let [p0, p1, p2] = self.positions[i];
+        (p1 - p0).cross(p2 - p0).normalize_or_zero()
+    }
+
+    /// Appends `other`, whose material indices are shifted by `material_offset`.
+    pub fn append(&mut self, other: Mesh, material_offset: u32) {
+        let (n_self, n_other) = (self.len(), other.len());
+        let pad_normals = !self.normals.is_empty() || !other.normals.is_empty();
+        let pad_uvs = !self.uvs.is_empty() || !other.uvs.is_empty();
+        let flat = |m: &Mesh, i: usize| {
+            let n = m.geometric_normal(i);
+            [n; 3]
+        };
+        if pad_normals && self.normals.is_empty() {
+            self.normals = (0..n_self).map(|i| flat(self, i)).collect();
+        }
+        if pad_uvs && self.uvs.is_empty() {
+            self.uvs = vec![obj::DEFAULT_UVS; n_self];
+        }
+        if pad_normals {
+            if other.normals.is_empty() {
+                self.normals.extend((0..n_other).map(|i| flat(&other, i)));
+            } else {
+                self.normals.extend_from_slice(&other.normals);
+            }
+        }
+        if pad_uvs {
+            if other.uvs.is_empty() {
+                self.uvs
+                    .extend(std::iter::repeat_n(obj::DEFAULT_UVS, n_other));
+            } else {
+                self.uvs.extend_from_slice(&other.uvs);
+            }
+        }
+        self.positions.extend_from_slice(&other.positions);
+        self.material
+            .extend(other.material.iter().map(|m| m + material_offset));
     }
 }
 
@@ -73,6 +181,78 @@ pub struct RenderSettings {
     pub seed: u64,
 }
 
+/// A render setting out of its valid range.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{key} = {value} is invalid: {expected}")]
+pub struct InvalidSetting {
+    /// The setting, as named in the scene file (`image.width`, `render.spp`, ...).
+    pub key: &'static str,
+    /// The value given.
+    pub value: String,
+    /// What is allowed.
+    pub expected: String,
+}
+
+impl RenderSettings {
+    /// The largest image width or height, pixels.
+    pub const MAX_DIMENSION: u32 = 16384;
+    /// The largest number of pixels (8192²): the film alone needs tens of bytes per pixel.
+    pub const MAX_PIXELS: u64 = 1 << 26;
+    /// The largest number of samples per pixel.
+    pub const MAX_SPP: u32 = 1 << 24;
+    /// The largest `max_depth` (and Russian-roulette start depth).
+    pub const MAX_DEPTH: u32 = 1024;
+
+    /// Checks every setting against its range (the same rules as the scene file, so that the
+    /// command line can check its overrides with it).
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let bad = |key, value: &dyn std::fmt::Display, expected: String| InvalidSetting {
+            key,
+            value: value.to_string(),
+            expected,
+        };
+        let dim = format!("must be in 1..={}", Self::MAX_DIMENSION);
+        if !(1..=Self::MAX_DIMENSION).contains(&self.width) {
+            return Err(bad("image.width", &self.width, dim));
+        }
+        if !(1..=Self::MAX_DIMENSION).contains(&self.height) {
+            return Err(bad("image.height", &self.height, dim));
+        }
+        let pixels = u64::from(self.width) * u64::from(self.height);
+        if pixels > Self::MAX_PIXELS {
+            return Err(bad(
+                "image.width × image.height",
+                &format!("{} × {} = {pixels}", self.width, self.height),
+                format!("must be at most {} pixels (8192 × 8192)", Self::MAX_PIXELS),
+            ));
+        }
+        if !(1..=Self::MAX_SPP).contains(&self.spp) {
+            return Err(bad(
+                "render.spp",
+                &self.spp,
+                format!("must be in 1..={}", Self::MAX_SPP),
+            ));
+        }
+        if !(1..=Self::MAX_DEPTH).contains(&self.max_depth) {
+            return Err(bad(
+                "render.max_depth",
+                &self.max_depth,
+                format!("must be in 1..={}", Self::MAX_DEPTH),
+            ));
+        }
+        if let Some(rr) = self.rr_depth {
+            if !(1..=Self::MAX_DEPTH).contains(&rr) {
+                return Err(bad(
+                    "render.rr_depth",
+                    &rr,
+                    format!("must be in 1..={} or \"off\"", Self::MAX_DEPTH),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for RenderSettings {
     fn default() -> Self {
         RenderSettings {
@@ -104,4 +284,41 @@ pub struct Scene {
     pub settings: RenderSettings,
     /// Things the loader approximated, skipped or defaulted, for the user to read.
     pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// The axis-aligned bounds `(min, max)` of the geometry, or `None` when it is empty.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        self.mesh.bounds()
+    }
+
+    /// Whether any triangle has an emitting material.
+    pub fn has_emitters(&self) -> bool {
+        self.mesh
+            .material
+            .iter()
+            .any(|&m| self.materials[m as usize].is_emissive())
+    }
+
+    /// The camera of [`Camera::framing`] for these bounds and the settings' aspect ratio.
+    pub fn auto_camera(&self) -> Option<Camera> {
+        let (lo, hi) = self.bounds()?;
+        let aspect = self.settings.width as f32 / self.settings.height.max(1) as f32;
+        Camera::framing(lo, hi, aspect)
+    }
+
+    /// Gives a scene with neither emitters nor an environment the default light,
+    /// `Environment::Uniform { radiance: 1 }`, and says so in the warnings.
+    pub fn add_default_light_if_dark(&mut self) {
+        if self.environment.is_none() && !self.has_emitters() {
+            self.environment = Some(Environment::Uniform {
+                radiance: Vec3::ONE,
+            });
+            self.warnings.push(format!(
+                "{}: the scene has no emitters and no environment; added a uniform white \
+                 environment of radiance 1",
+                self.source.display()
+            ));
+        }
+    }
 }

@@ -1,0 +1,437 @@
+//! Scene files: TOML naming OBJ models with transforms, the camera, image size, samples,
+//! integrator settings, the environment and material overrides. Every key, unit and default is
+//! documented in `docs/scene-format.md`.
+//!
+//! ```toml
+//! [[model]]
+//! path = "cornell-box.obj"             # relative to this file
+//! transform = [{ rotate_y = 30 }, { translate = [0, 1, 0] }]
+//!
+//! [camera]
+//! position = [278, 273, -800]
+//! look_at = [278, 273, 0]
+//! fov_y = 39.3077                      # degrees
+//!
+//! [image]
+//! width = 256
+//! height = 256
+//!
+//! [render]
+//! spp = 64
+//! ```
+//!
+//! The schema is strict: an unknown key, a wrong type or a value out of range is an error that
+//! names the file and the key (the TOML parser adds the line and column).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use glam::Vec3;
+use serde::Deserialize;
+
+use super::error::SceneError;
+use super::material::SurfaceModel;
+use super::obj::{read_obj, read_text};
+use super::transform::{compose, TransformOp};
+use super::{Camera, Environment, IntegratorKind, Mesh, RenderSettings, Scene};
+
+/// A colour: one number for all channels or `[r, g, b]`.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Rgb {
+    /// The same value on every channel.
+    Grey(f32),
+    /// Red, green, blue.
+    Rgb([f32; 3]),
+}
+
+impl Rgb {
+    /// As a vector.
+    pub fn to_vec3(self) -> Vec3 {
+        match self {
+            Rgb::Grey(v) => Vec3::splat(v),
+            Rgb::Rgb(c) => Vec3::from_array(c),
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    #[serde(default)]
+    model: Vec<ModelEntry>,
+    camera: Option<CameraEntry>,
+    #[serde(default)]
+    image: ImageEntry,
+    #[serde(default)]
+    render: RenderEntry,
+    environment: Option<EnvironmentEntry>,
+    #[serde(default)]
+    materials: BTreeMap<String, MaterialOverride>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelEntry {
+    path: String,
+    #[serde(default)]
+    transform: Vec<TransformOp>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraEntry {
+    model: Option<String>,
+    position: [f32; 3],
+    look_at: [f32; 3],
+    up: Option<[f32; 3]>,
+    fov_y: Option<f32>,
+    /// Reserved for `model = "thin_lens"`.
+    lens_radius: Option<f32>,
+    /// Reserved for `model = "thin_lens"`.
+    focus_distance: Option<f32>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImageEntry {
+    width: Option<i64>,
+    height: Option<i64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RrDepth {
+    Depth(i64),
+    Word(String),
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RenderEntry {
+    spp: Option<i64>,
+    integrator: Option<String>,
+    max_depth: Option<i64>,
+    rr_depth: Option<RrDepth>,
+    seed: Option<i64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvironmentEntry {
+    #[serde(rename = "type")]
+    kind: Option<String>,
+    radiance: Rgb,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialOverride {
+    kind: Option<String>,
+    albedo: Option<Rgb>,
+    emission: Option<Rgb>,
+}
+
+/// Loads a scene file (see the module documentation and `docs/scene-format.md`).
+pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
+    let mut warnings = Vec::new();
+    let text = read_text(path, "scene file", &mut warnings)?;
+    let file: SceneFile = toml::from_str(&text).map_err(|e| SceneError::SceneFile {
+        path: path.to_path_buf(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
+    let invalid = |message: String| SceneError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+
+    let settings = settings(&file).map_err(&invalid)?;
+    settings.validate().map_err(|e| invalid(e.to_string()))?;
+
+    if file.model.is_empty() {
+        return Err(invalid(
+            "no models: add at least one `[[model]]` table with `path = \"....obj\"`".into(),
+        ));
+    }
+    let dir = path.parent().unwrap_or(Path::new(""));
+    let mut mesh = Mesh::default();
+    let mut materials = Vec::new();
+    for (i, entry) in file.model.iter().enumerate() {
+        let model_path = dir.join(&entry.path);
+        let is_obj = model_path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+        if !is_obj {
+            return Err(invalid(format!(
+                "model[{i}].path = \"{}\": only .obj models are supported",
+                entry.path
+            )));
+        }
+        let matrix = compose(&entry.transform)
+            .map_err(|e| invalid(format!("model[{i}] (\"{}\"): {e}", entry.path)))?;
+        let part = read_obj(&model_path, matrix)?;
+        mesh.append(part.mesh, materials.len() as u32);
+        materials.extend(part.materials);
+        warnings.extend(part.warnings);
+    }
+
+    for (name, o) in &file.materials {
+        let targets: Vec<usize> = (0..materials.len())
+            .filter(|&m| materials[m].name == *name)
+            .collect();
+        if targets.is_empty() {
+            let mut names: Vec<&str> = materials.iter().map(|m| m.name.as_str()).collect();
+            names.sort_unstable();
+            names.dedup();
+            return Err(invalid(format!(
+                "materials.{name}: no material named '{name}'; the models define: {}",
+                names.join(", ")
+            )));
+        }
+        if let Some(kind) = &o.kind {
+            if kind != "lambertian" {
+                return Err(invalid(format!(
+                    "materials.{name}.kind = \"{kind}\" is not supported (supported: \
+                     \"lambertian\")"
+                )));
+            }
+        }
+        let albedo = match o.albedo.map(Rgb::to_vec3) {
+            Some(a)
+                if !(a.is_finite() && a.cmpge(Vec3::ZERO).all() && a.cmple(Vec3::ONE).all()) =>
+            {
+                return Err(invalid(format!(
+                    "materials.{name}.albedo = {:?} must be in 0..=1 per channel",
+                    a.to_array()
+                )))
+            }
+            a => a,
+        };
+        let emission = match o.emission.map(Rgb::to_vec3) {
+            Some(e) if !(e.is_finite() && e.cmpge(Vec3::ZERO).all()) => {
+                return Err(invalid(format!(
+                    "materials.{name}.emission = {:?} must be finite and non-negative",
+                    e.to_array()
+                )))
+            }
+            e => e,
+        };
+        for m in targets {
+            let mat = &mut materials[m];
+            if o.kind.is_some() || albedo.is_some() {
+                let SurfaceModel::Lambertian { albedo: old } = mat.surface;
+                mat.surface = SurfaceModel::Lambertian {
+                    albedo: albedo.unwrap_or(old),
+                };
+            }
+            if let Some(e) = emission {
+                mat.emission = e;
+            }
+        }
+    }
+
+    let environment = match &file.environment {
+        None => None,
+        Some(env) => {
+            let kind = env.kind.as_deref().unwrap_or("uniform");
+            if kind != "uniform" {
+                return Err(invalid(format!(
+                    "environment.type = \"{kind}\" is not supported (supported: \"uniform\")"
+                )));
+            }
+            let radiance = env.radiance.to_vec3();
+            if !(radiance.is_finite() && radiance.cmpge(Vec3::ZERO).all()) {
+                return Err(invalid(format!(
+                    "environment.radiance = {:?} must be finite and non-negative",
+                    radiance.to_array()
+                )));
+            }
+            Some(Environment::Uniform { radiance })
+        }
+    };
+    // An explicit black environment means "no environment", and no default light either.
+    let explicit_dark =
+        matches!(environment, Some(Environment::Uniform { radiance }) if radiance == Vec3::ZERO);
+    let environment = environment.filter(|_| !explicit_dark);
+
+    let camera = match &file.camera {
+        Some(c) => camera(c).map_err(&invalid)?,
+        None => Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, Camera::AUTO_FOV_Y_DEGREES)
+            .expect("a fixed valid camera"),
+    };
+    let mut scene = Scene {
+        source: path.to_path_buf(),
+        mesh,
+        materials,
+        camera,
+        environment,
+        settings,
+        warnings,
+    };
+    if file.camera.is_none() {
+        scene.camera = scene
+            .auto_camera()
+            .ok_or_else(|| invalid("cannot place a camera: the bounds are not finite".into()))?;
+    }
+    if !explicit_dark {
+        scene.add_default_light_if_dark();
+    }
+    Ok(scene)
+}
+
+fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
+    let mut s = RenderSettings::default();
+    let to_u32 = |key: &str, v: i64| -> Result<u32, String> {
+        u32::try_from(v).map_err(|_| format!("{key} = {v} is invalid: must be a positive integer"))
+    };
+    if let Some(w) = file.image.width {
+        s.width = to_u32("image.width", w)?;
+    }
+    if let Some(h) = file.image.height {
+        s.height = to_u32("image.height", h)?;
+    }
+    let r = &file.render;
+    if let Some(spp) = r.spp {
+        s.spp = to_u32("render.spp", spp)?;
+    }
+    if let Some(d) = r.max_depth {
+        s.max_depth = to_u32("render.max_depth", d)?;
+    }
+    match &r.rr_depth {
+        None => {}
+        Some(RrDepth::Depth(d)) => s.rr_depth = Some(to_u32("render.rr_depth", *d)?),
+        Some(RrDepth::Word(w)) if w == "off" => s.rr_depth = None,
+        Some(RrDepth::Word(w)) => {
+            return Err(format!(
+                "render.rr_depth = \"{w}\" is invalid: give a depth (integer) or \"off\""
+            ))
+        }
+    }
+    if let Some(seed) = r.seed {
+        s.seed = u64::try_from(seed)
+            .map_err(|_| format!("render.seed = {seed} is invalid: must be non-negative"))?;
+    }
+    if let Some(name) = &r.integrator {
+        s.integrator = match name.as_str() {
+            "path" => IntegratorKind::Path,
+            other => {
+                return Err(format!(
+                    "render.integrator = \"{other}\" is not supported yet (supported: \"path\")"
+                ))
+            }
+        };
+    }
+    Ok(s)
+}
+
+fn camera(c: &CameraEntry) -> Result<Camera, String> {
+    match c.model.as_deref().unwrap_or("pinhole") {
+        "pinhole" => {}
+        "thin_lens" => {
+            return Err(
+                "camera.model = \"thin_lens\" is not supported yet (supported: \"pinhole\")".into(),
+            )
+        }
+        other => {
+            return Err(format!(
+                "camera.model = \"{other}\" is unknown (supported: \"pinhole\")"
+            ))
+        }
+    }
+    for (key, v) in [
+        ("camera.lens_radius", c.lens_radius),
+        ("camera.focus_distance", c.focus_distance),
+    ] {
+        if v.is_some() {
+            return Err(format!(
+                "{key} only applies to model = \"thin_lens\", which is not supported yet"
+            ));
+        }
+    }
+    let position = Vec3::from_array(c.position);
+    let target = Vec3::from_array(c.look_at);
+    let up = Vec3::from_array(c.up.unwrap_or([0.0, 1.0, 0.0]));
+    let fov = c.fov_y.unwrap_or(Camera::AUTO_FOV_Y_DEGREES);
+    for (key, v) in [
+        ("camera.position", position),
+        ("camera.look_at", target),
+        ("camera.up", up),
+    ] {
+        if !v.is_finite() {
+            return Err(format!("{key} = {:?} is not finite", v.to_array()));
+        }
+    }
+    let Some(forward) = (target - position).try_normalize() else {
+        return Err(format!(
+            "camera.position and camera.look_at are the same point {:?}: no view direction",
+            position.to_array()
+        ));
+    };
+    let Some(up_dir) = up.try_normalize() else {
+        return Err("camera.up is the zero vector".into());
+    };
+    if forward.cross(up_dir).length() < 1e-6 {
+        return Err(format!(
+            "camera.up = {:?} is parallel to the view direction {:?} (look_at − position)",
+            up.to_array(),
+            forward.to_array()
+        ));
+    }
+    if !(fov > 0.0 && fov < 180.0) {
+        return Err(format!(
+            "camera.fov_y = {fov} is invalid: must be in (0, 180) degrees"
+        ));
+    }
+    Camera::look_at(position, target, up_dir, fov)
+        .ok_or_else(|| "camera: cannot build an orthonormal frame".to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cam(position: [f32; 3], look_at: [f32; 3], up: [f32; 3]) -> CameraEntry {
+        CameraEntry {
+            model: None,
+            position,
+            look_at,
+            up: Some(up),
+            fov_y: Some(40.0),
+            lens_radius: None,
+            focus_distance: None,
+        }
+    }
+
+    #[test]
+    fn camera_checks_name_the_key() {
+        let e = camera(&cam([1.0; 3], [1.0; 3], [0.0, 1.0, 0.0])).unwrap_err();
+        assert!(e.contains("same point"), "{e}");
+        let e = camera(&cam([0.0; 3], [0.0, 5.0, 0.0], [0.0, 1.0, 0.0])).unwrap_err();
+        assert!(e.contains("parallel"), "{e}");
+        let e = camera(&cam([f32::NAN, 0.0, 0.0], [0.0; 3], [0.0, 1.0, 0.0])).unwrap_err();
+        assert!(
+            e.contains("camera.position") && e.contains("not finite"),
+            "{e}"
+        );
+        let mut c = cam([0.0, 0.0, 1.0], [0.0; 3], [0.0, 1.0, 0.0]);
+        c.model = Some("thin_lens".into());
+        assert!(camera(&c).unwrap_err().contains("not supported yet"));
+    }
+
+    #[test]
+    fn camera_right_is_forward_cross_up() {
+        // The Cornell box camera: looking +z with +y up puts +x on the left of the image.
+        let c = camera(&cam(
+            [278.0, 273.0, -800.0],
+            [278.0, 273.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ))
+        .unwrap();
+        assert_eq!(c.forward, Vec3::Z);
+        assert_eq!(c.right, Vec3::NEG_X);
+        let left = c.generate_ray(0.0, 128.0, 256, 256);
+        assert!(left.d().x > 0.0);
+    }
+}
