@@ -186,6 +186,10 @@ fn a_sample_replayed_alone_equals_its_contribution_to_the_render() {
     for pixel in [0u32, 17, 200, 383] {
         let v = tandem::integrator::replay_sample(&shading, &scene.settings, &tracer, pixel, 0);
         let diff = (v - img[pixel as usize]).abs().max_element();
-        assert!(diff < 1e-6, "pixel {pixel}: replay {v} vs render {}", img[pixel as usize]);
+        assert!(
+            diff < 1e-6,
+            "pixel {pixel}: replay {v} vs render {}",
+            img[pixel as usize]
+        );
     }
 }

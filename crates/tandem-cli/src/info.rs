@@ -28,8 +28,14 @@ pub fn run(args: InfoArgs) -> Result<()> {
     println!("scene {}", scene.source.display());
     println!("  triangles          {}", mesh.len());
     println!("  bounds             {lo} .. {hi} (size {})", hi - lo);
-    println!("  shading normals    {}", if mesh.normals.is_empty() { "no" } else { "yes" });
-    println!("  texture coords     {}", if mesh.uvs.is_empty() { "no" } else { "yes" });
+    println!(
+        "  shading normals    {}",
+        if mesh.normals.is_empty() { "no" } else { "yes" }
+    );
+    println!(
+        "  texture coords     {}",
+        if mesh.uvs.is_empty() { "no" } else { "yes" }
+    );
     println!("  materials          {}", scene.materials.len());
     let mut used = vec![0usize; scene.materials.len()];
     for &m in &mesh.material {
@@ -37,8 +43,15 @@ pub fn run(args: InfoArgs) -> Result<()> {
     }
     for (m, n) in scene.materials.iter().zip(&used) {
         let SurfaceModel::Lambertian { albedo } = m.surface;
-        let e = if m.is_emissive() { format!(", emits {}", m.emission) } else { String::new() };
-        println!("    {:<20} lambertian albedo {albedo}{e} ({n} triangles)", m.name);
+        let e = if m.is_emissive() {
+            format!(", emits {}", m.emission)
+        } else {
+            String::new()
+        };
+        println!(
+            "    {:<20} lambertian albedo {albedo}{e} ({n} triangles)",
+            m.name
+        );
     }
     let lights = &shading.lights;
     let power: f32 = lights
@@ -56,7 +69,10 @@ pub fn run(args: InfoArgs) -> Result<()> {
         }
     );
     let c = &scene.camera;
-    println!("  camera             at {} looking {} up {} ({:?})", c.position, c.forward, c.up, c.projection);
+    println!(
+        "  camera             at {} looking {} up {} ({:?})",
+        c.position, c.forward, c.up, c.projection
+    );
     let s = &scene.settings;
     println!(
         "  settings           {}×{}, {} spp, max depth {}, roulette {}, seed {}, integrator {:?}",
@@ -64,7 +80,8 @@ pub fn run(args: InfoArgs) -> Result<()> {
         s.height,
         s.spp,
         s.max_depth,
-        s.rr_depth.map_or("off".to_string(), |d| format!("from depth {d}")),
+        s.rr_depth
+            .map_or("off".to_string(), |d| format!("from depth {d}")),
         s.seed,
         s.integrator
     );

@@ -62,7 +62,9 @@ pub struct RenderArgs {
 }
 
 fn default_out(scene: &Path) -> PathBuf {
-    let stem = scene.file_stem().map_or("render".into(), |s| s.to_string_lossy().into_owned());
+    let stem = scene
+        .file_stem()
+        .map_or("render".into(), |s| s.to_string_lossy().into_owned());
     PathBuf::from("out").join(format!("{stem}.exr"))
 }
 
@@ -105,7 +107,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
 
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.scene));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create output folder {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create output folder {}", dir.display()))?;
     }
 
     let t_bvh = Instant::now();
@@ -116,7 +119,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let settings = scene.settings.clone();
     let film = Film::new(settings.width, settings.height);
     let options = RenderOptions {
-        threads: args.threads.unwrap_or(RenderOptions::default().threads).max(1),
+        threads: args
+            .threads
+            .unwrap_or(RenderOptions::default().threads)
+            .max(1),
         time_limit: args.time.map(Duration::from_secs_f64),
         wave_size: args.wave_size.max(1),
         waves_per_worker: args.waves.max(1),
@@ -148,19 +154,28 @@ pub fn run(args: RenderArgs) -> Result<()> {
         ProgressBar::new(total)
     };
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% {per_sec} samples {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {percent:>3}% {per_sec} samples {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
+    let done = std::sync::atomic::AtomicBool::new(false);
     let stats = std::thread::scope(|sc| {
-        let done = std::sync::atomic::AtomicBool::new(false);
         let watcher = sc.spawn(|| {
             while !done.load(Ordering::Relaxed) {
                 bar.set_position(control.samples_done.load(Ordering::Relaxed));
                 std::thread::sleep(Duration::from_millis(100));
             }
         });
-        let stats = render(&shading, &settings, &tracer as &dyn Tracer, &film, &options, &control);
+        let stats = render(
+            &shading,
+            &settings,
+            &tracer as &dyn Tracer,
+            &film,
+            &options,
+            &control,
+        );
         done.store(true, Ordering::Relaxed);
         let _ = watcher.join();
         stats
@@ -179,7 +194,11 @@ pub fn run(args: RenderArgs) -> Result<()> {
 
 fn validate_settings(s: &tandem::scene::RenderSettings) -> Result<()> {
     if s.width == 0 || s.height == 0 || s.width > 16384 || s.height > 16384 {
-        bail!("image size {}×{} is out of range (each side 1 to 16384 pixels)", s.width, s.height);
+        bail!(
+            "image size {}×{} is out of range (each side 1 to 16384 pixels)",
+            s.width,
+            s.height
+        );
     }
     if s.spp == 0 {
         bail!("samples per pixel must be at least 1");
@@ -206,11 +225,25 @@ fn print_summary(
     let shade = pct(t.shade_time);
     let trace = pct(t.submit_time);
     let wait = pct(t.wait_time);
-    println!("rendered {} ({} triangles) with {} on {} threads", scene.source.display(), scene.mesh.len(), stats.tracer, stats.threads);
+    println!(
+        "rendered {} ({} triangles) with {} on {} threads",
+        scene.source.display(),
+        scene.mesh.len(),
+        stats.tracer,
+        stats.threads
+    );
     if stats.stopped_early {
-        println!("  stopped early: the image holds the {} samples finished", t.samples);
+        println!(
+            "  stopped early: the image holds the {} samples finished",
+            t.samples
+        );
     }
-    println!("  {:.3} s render, {} samples, {:.3} M samples/s", wall, t.samples, stats.samples_per_second() / 1e6);
+    println!(
+        "  {:.3} s render, {} samples, {:.3} M samples/s",
+        wall,
+        t.samples,
+        stats.samples_per_second() / 1e6
+    );
     println!(
         "  {:.3} M rays/s ({} closest-hit, {} shadow), {} batches of {:.0} rays on average",
         stats.rays_per_second() / 1e6,
