@@ -1,5 +1,6 @@
 //! `tandem`: render scenes, inspect them, and trace ray files.
 
+mod bench;
 mod info;
 mod render;
 
@@ -19,6 +20,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Print what a scene loads as, and its render plan.
     Info(info::InfoArgs),
+    /// Render one scene in several modes (cpu, hybrid) with the same seed and compare speed.
+    Bench(bench::BenchArgs),
 }
 
 fn main() {
@@ -26,6 +29,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(a) => render::run(a),
         Command::Info(a) => info::run(a),
+        Command::Bench(a) => bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -192,7 +192,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-fn validate_settings(s: &tandem::scene::RenderSettings) -> Result<()> {
+/// Checks settings that came from the scene or the command line.
+pub fn validate_settings(s: &tandem::scene::RenderSettings) -> Result<()> {
     if s.width == 0 || s.height == 0 || s.width > 16384 || s.height > 16384 {
         bail!(
             "image size {}×{} is out of range (each side 1 to 16384 pixels)",

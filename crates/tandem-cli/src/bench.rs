@@ -1,0 +1,207 @@
+//! `tandem bench`: the same scene and seed rendered in several modes, one table.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Result};
+use clap::Args;
+use tandem::accel::{Bvh, BvhKind};
+use tandem::film::Film;
+use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
+use tandem::interaction::ShadingScene;
+use tandem::tracer::{CpuTracer, Tracer};
+
+/// Arguments of `tandem bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Scene file (.toml) or model (.obj).
+    pub scene: PathBuf,
+    /// Modes to compare, comma-separated (cpu, hybrid); the first is the baseline.
+    #[arg(long, value_delimiter = ',', default_value = "cpu")]
+    pub modes: Vec<String>,
+    /// Samples per pixel of every run (equal samples).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Seconds per run instead of a sample count (equal time).
+    #[arg(long)]
+    pub time: Option<f64>,
+    /// Worker threads.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Image width (overrides the scene).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height (overrides the scene).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Maximum path length in segments (overrides the scene).
+    #[arg(long)]
+    pub max_depth: Option<u32>,
+    /// Russian roulette start depth, 0 = off (overrides the scene).
+    #[arg(long)]
+    pub rr_depth: Option<u32>,
+    /// Runs per mode; the table reports the median.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Paths per wave.
+    #[arg(long, default_value_t = 4096)]
+    pub wave_size: usize,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+struct ModeResult {
+    mode: String,
+    stats: RenderStats,
+}
+
+/// Share of worker time spent inside the tracer (CPU mode: traversal in the worker).
+fn trace_share(s: &RenderStats) -> f64 {
+    let worker = s.wall.as_secs_f64() * s.threads as f64;
+    (s.totals.submit_time + s.totals.wait_time).as_secs_f64() / worker.max(1e-12)
+}
+
+fn shade_share(s: &RenderStats) -> f64 {
+    let worker = s.wall.as_secs_f64() * s.threads as f64;
+    s.totals.shade_time.as_secs_f64() / worker.max(1e-12)
+}
+
+/// Runs `tandem bench`.
+pub fn run(args: BenchArgs) -> Result<()> {
+    let mut scene = tandem::scene::load(&args.scene)?;
+    let s = &mut scene.settings;
+    if let Some(v) = args.spp {
+        s.spp = v;
+    }
+    if let Some(v) = args.width {
+        s.width = v;
+    }
+    if let Some(v) = args.height {
+        s.height = v;
+    }
+    if let Some(v) = args.max_depth {
+        s.max_depth = v;
+    }
+    if let Some(v) = args.rr_depth {
+        s.rr_depth = (v > 0).then_some(v);
+    }
+    if args.time.is_some() && args.spp.is_none() {
+        s.spp = u32::MAX / 2;
+    }
+    crate::render::validate_settings(s)?;
+    let settings = scene.settings.clone();
+    let shading = ShadingScene::new(&scene);
+    let bvh = Bvh::build(&scene.mesh.positions, BvhKind::default());
+    let cpu = CpuTracer::new(bvh);
+    let options = RenderOptions {
+        threads: args
+            .threads
+            .unwrap_or(RenderOptions::default().threads)
+            .max(1),
+        time_limit: args.time.map(Duration::from_secs_f64),
+        wave_size: args.wave_size.max(1),
+        ..RenderOptions::default()
+    };
+    let mut results = Vec::new();
+    for mode in &args.modes {
+        let tracer: &dyn Tracer = match mode.as_str() {
+            "cpu" => &cpu,
+            other => bail!("unknown mode '{other}' (this build knows: cpu)"),
+        };
+        let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
+            .map(|_| {
+                let film = Film::new(settings.width, settings.height);
+                render(
+                    &shading,
+                    &settings,
+                    tracer,
+                    &film,
+                    &options,
+                    &RenderControl::default(),
+                )
+            })
+            .collect();
+        runs.sort_by(|a, b| a.samples_per_second().total_cmp(&b.samples_per_second()));
+        let median = runs.swap_remove(runs.len() / 2);
+        results.push(ModeResult {
+            mode: mode.clone(),
+            stats: median,
+        });
+    }
+    let base = &results[0].stats;
+    let base_sps = base.samples_per_second();
+    // Amdahl: a tracer of zero cost would remove the baseline's tracing share of worker time.
+    let amdahl = 1.0 / (1.0 - trace_share(base)).max(1e-9);
+    if args.json {
+        let rows: Vec<serde_json::Value> = results
+            .iter()
+            .map(|r| {
+                let s = &r.stats;
+                let speedup = s.samples_per_second() / base_sps;
+                serde_json::json!({
+                    "mode": r.mode,
+                    "tracer": s.tracer,
+                    "threads": s.threads,
+                    "seconds": s.wall.as_secs_f64(),
+                    "samples": s.totals.samples,
+                    "samples_per_second": s.samples_per_second(),
+                    "rays_per_second": s.rays_per_second(),
+                    "batches": s.totals.batches,
+                    "mean_batch_size": s.mean_batch_size(),
+                    "shading_share": shade_share(s),
+                    "tracing_share": trace_share(s),
+                    "speedup": speedup,
+                    "amdahl_bound": amdahl,
+                    "share_of_amdahl_bound": speedup / amdahl,
+                })
+            })
+            .collect();
+        let doc = serde_json::json!({
+            "scene": scene.source.display().to_string(),
+            "width": settings.width, "height": settings.height,
+            "spp": if args.time.is_some() && args.spp.is_none() { serde_json::Value::Null } else { settings.spp.into() },
+            "max_depth": settings.max_depth,
+            "rr_depth": settings.rr_depth,
+            "seed": settings.seed,
+            "repeat": args.repeat,
+            "runs": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+        return Ok(());
+    }
+    println!(
+        "bench {} at {}×{}, max depth {}, roulette {}, {} threads, median of {}",
+        scene.source.display(),
+        settings.width,
+        settings.height,
+        settings.max_depth,
+        settings.rr_depth.map_or("off".into(), |d| d.to_string()),
+        options.threads,
+        args.repeat
+    );
+    println!(
+        "{:<8} {:>10} {:>12} {:>12} {:>9} {:>8} {:>8} {:>9}",
+        "mode", "seconds", "Msamples/s", "Mrays/s", "speedup", "shade %", "trace %", "of bound"
+    );
+    for r in &results {
+        let s = &r.stats;
+        let speedup = s.samples_per_second() / base_sps;
+        println!(
+            "{:<8} {:>10.3} {:>12.3} {:>12.3} {:>8.2}× {:>8.1} {:>8.1} {:>8.1}%",
+            r.mode,
+            s.wall.as_secs_f64(),
+            s.samples_per_second() / 1e6,
+            s.rays_per_second() / 1e6,
+            speedup,
+            100.0 * shade_share(s),
+            100.0 * trace_share(s),
+            100.0 * speedup / amdahl
+        );
+    }
+    println!(
+        "Amdahl bound (zero-cost tracer, from the {} run): {:.2}×",
+        results[0].mode, amdahl
+    );
+    Ok(())
+}
