@@ -9,5 +9,5 @@
 pub mod accel;
 pub mod geometry;
 pub mod scene;
-pub mod tracer;
 pub mod testdata;
+pub mod tracer;

@@ -1,0 +1,765 @@
+//! The GPU driver thread and its ring of slots.
+//!
+//! One thread owns the wgpu device. Worker queues send it [`Job`]s (a batch and the channel to
+//! answer on); it splits each into chunks of at most `batch_size` rays, and for each chunk takes a
+//! free slot and, with that slot's own buffers:
+//!
+//! 1. writes the rays and a [`Params`] record (`queue.write_buffer`),
+//! 2. dispatches the closest-hit and the occlusion kernel in one compute pass,
+//! 3. copies the results into the slot's read-back buffer, asks for the mapping at submit
+//!    (`map_buffer_on_submit`) and submits.
+//!
+//! While slots are free and work is waiting it keeps submitting; then it blocks in
+//! `device.poll(Wait { submission_index: oldest })` (it never spins), copies the oldest slot's
+//! results into its batch, unmaps, and frees the slot. A batch goes back to its worker when all its
+//! chunks are in. Buffers are made once, at start; nothing is allocated per batch on this side.
+//!
+//! On a lost device or a failed submission the thread stops using the GPU and returns every
+//! unanswered batch marked untraced; the worker's queue traces it on the CPU.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use crossbeam_channel::{Receiver, Sender, TryRecvError};
+use tandem::accel::Bvh;
+use tandem::geometry::{Hit, Ray};
+use tandem::tracer::RayBatch;
+use wgpu::util::DeviceExt;
+
+use crate::layout::{GpuTriangle, Params, STACK_SIZE, TRACE_WGSL, WORKGROUP_SIZE};
+use crate::{is_software, GpuError, GpuOptions, Shared};
+
+/// A batch on its way to the driver thread.
+pub struct Job {
+    /// The worker's tag, returned with the batch.
+    pub tag: usize,
+    /// The queries.
+    pub batch: RayBatch,
+    /// Where to send it back.
+    pub reply: Sender<Reply>,
+}
+
+/// A batch on its way back.
+pub struct Reply {
+    /// The worker's tag.
+    pub tag: usize,
+    /// The batch, with `hits` and `occluded` filled when `traced`.
+    pub batch: RayBatch,
+    /// False when the GPU failed: the receiver must trace the batch itself.
+    pub traced: bool,
+}
+
+/// The wgpu instance Tandem uses: every compiled-in backend, flags from the environment.
+pub(crate) fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+/// One slot of the ring: its own ray, result and read-back buffers.
+struct Slot {
+    rays: wgpu::Buffer,
+    results: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    params: wgpu::Buffer,
+    bind: wgpu::BindGroup,
+    queries: Option<(wgpu::QuerySet, wgpu::Buffer)>,
+    /// 0 pending, 1 mapped, 2 mapping failed.
+    mapped: Arc<AtomicU8>,
+}
+
+/// The device with the scene uploaded and the slots made: everything the driver thread owns.
+pub(crate) struct Context {
+    pub info: wgpu::AdapterInfo,
+    pub device: wgpu::Device,
+    queue: wgpu::Queue,
+    closest: wgpu::ComputePipeline,
+    occlusion: wgpu::ComputePipeline,
+    scene: wgpu::BindGroup,
+    slots: Vec<Slot>,
+    node_count: u32,
+    capacity: usize,
+    pub timestamps: bool,
+    timestamp_period_ns: f64,
+    max_workgroups: u32,
+}
+
+/// Depth of the CWBVH (root = 1), which bounds the traversal stack.
+fn bvh_depth(nodes: &[obvhs::cwbvh::node::CwBvhNode]) -> usize {
+    if nodes.is_empty() {
+        return 0;
+    }
+    let mut depth = 0;
+    let mut todo = vec![(0usize, 1usize)];
+    while let Some((n, d)) = todo.pop() {
+        depth = depth.max(d);
+        let node = &nodes[n];
+        for k in 0..node.imask.count_ones() as usize {
+            let child = node.child_base_idx as usize + k;
+            if child < nodes.len() {
+                todo.push((child, d + 1));
+            }
+        }
+    }
+    depth
+}
+
+fn choose_adapter(options: &GpuOptions) -> Result<wgpu::Adapter, GpuError> {
+    let instance = instance();
+    let mut all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    let names: Vec<String> = all
+        .iter()
+        .map(|a| {
+            let i = a.get_info();
+            format!("{} ({:?}, {:?})", i.name, i.device_type, i.backend)
+        })
+        .collect();
+    if let Some(want) = &options.adapter {
+        let w = want.to_lowercase();
+        all.retain(|a| a.get_info().name.to_lowercase().contains(&w));
+    }
+    let rank = |t: wgpu::DeviceType| match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    };
+    all.sort_by_key(|a| rank(a.get_info().device_type));
+    let Some(first) = all.first() else {
+        return Err(GpuError::NoAdapter {
+            wanted: options.adapter.clone(),
+            available: names,
+        });
+    };
+    let info = first.get_info();
+    if is_software(&info) && !options.allow_software {
+        return Err(GpuError::SoftwareOnly {
+            name: info.name,
+            device_type: info.device_type,
+        });
+    }
+    Ok(all.swap_remove(0))
+}
+
+fn check_limit(
+    what: impl Into<String>,
+    needed: u64,
+    limit_name: &'static str,
+    limit: u64,
+) -> Result<(), GpuError> {
+    if needed > limit {
+        return Err(GpuError::TooLarge {
+            what: what.into(),
+            needed,
+            limit_name,
+            limit,
+        });
+    }
+    Ok(())
+}
+
+impl Context {
+    /// Opens the device, checks the scene against its limits, uploads it and makes the slots.
+    pub(crate) fn new(bvh: &Bvh, options: &GpuOptions) -> Result<Context, GpuError> {
+        let adapter = choose_adapter(options)?;
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let nodes = bvh.cwbvh_nodes();
+        let tris = bvh.triangles_bvh_order();
+        let original = bvh.original_indices();
+
+        let depth = bvh_depth(nodes);
+        if depth > STACK_SIZE {
+            return Err(GpuError::TooDeep {
+                depth,
+                max: STACK_SIZE,
+            });
+        }
+        let binding = limits.max_storage_buffer_binding_size;
+        let max_buffer = limits.max_buffer_size;
+        let node_bytes = std::mem::size_of_val(nodes) as u64;
+        let tri_bytes = (tris.len() * std::mem::size_of::<GpuTriangle>()) as u64;
+        let cap = options.batch_size;
+        let ray_bytes = (cap * std::mem::size_of::<Ray>()) as u64;
+        let result_bytes = (cap * std::mem::size_of::<Hit>()) as u64;
+        for (what, bytes) in [
+            (
+                format!("the BVH ({} CWBVH nodes of 80 B)", nodes.len()),
+                node_bytes,
+            ),
+            (format!("the triangles ({} of 48 B)", tris.len()), tri_bytes),
+            (
+                format!("a slot's rays (batch_size {cap} × 32 B)"),
+                ray_bytes,
+            ),
+            (
+                format!("a slot's results (batch_size {cap} × 16 B)"),
+                result_bytes,
+            ),
+        ] {
+            check_limit(
+                what.clone(),
+                bytes,
+                "max_storage_buffer_binding_size",
+                binding,
+            )?;
+            check_limit(what, bytes, "max_buffer_size", max_buffer)?;
+        }
+        let max_workgroups = limits.max_compute_workgroups_per_dimension;
+        let groups = cap.div_ceil(WORKGROUP_SIZE as usize) as u64;
+        let grid = max_workgroups as u64 * max_workgroups as u64;
+        check_limit(
+            format!("a slot's dispatch ({groups} workgroups)"),
+            groups,
+            "max_compute_workgroups_per_dimension squared",
+            grid,
+        )?;
+
+        let timestamps = adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let mut features = wgpu::Features::empty();
+        if timestamps {
+            features |= wgpu::Features::TIMESTAMP_QUERY;
+        }
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("tandem-gpu"),
+            required_features: features,
+            required_limits: limits.clone(),
+            experimental_features: Default::default(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| GpuError::Device {
+            adapter: info.name.clone(),
+            message: e.to_string(),
+        })?;
+
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let internal = device.push_error_scope(wgpu::ErrorFilter::Internal);
+
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("trace.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(TRACE_WGSL.into()),
+        });
+        let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("scene"),
+            entries: &[storage(0, true), storage(1, true)],
+        });
+        let slot_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("slot"),
+            entries: &[
+                storage(0, true),
+                storage(1, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("trace"),
+            bind_group_layouts: &[Some(&scene_layout), Some(&slot_layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |entry: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let closest = pipeline("closest_hit");
+        let occlusion = pipeline("occlusion");
+
+        // Scene buffers, uploaded once. Empty scenes get one zeroed element (bindings can't be
+        // empty); node_count = 0 makes every ray miss without reading them.
+        let gpu_tris: Vec<GpuTriangle> = if tris.is_empty() {
+            vec![GpuTriangle::default()]
+        } else {
+            tris.iter()
+                .zip(original)
+                .map(|(t, &i)| GpuTriangle::new(t, i))
+                .collect()
+        };
+        let node_data: Vec<obvhs::cwbvh::node::CwBvhNode> = if nodes.is_empty() || tris.is_empty() {
+            vec![Default::default()]
+        } else {
+            Vec::new()
+        };
+        let node_slice = if node_data.is_empty() {
+            nodes
+        } else {
+            &node_data
+        };
+        let node_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("nodes"),
+            contents: bytemuck::cast_slice(node_slice),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let tri_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("triangles"),
+            contents: bytemuck::cast_slice(&gpu_tris),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let scene = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene"),
+            layout: &scene_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: node_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: tri_buf.as_entire_binding(),
+                },
+            ],
+        });
+
+        let timestamp_bytes = if timestamps { 16 } else { 0 };
+        let slots = (0..options.slots)
+            .map(|i| {
+                let buf = |label: &str, size: u64, usage| {
+                    device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some(label),
+                        size,
+                        usage,
+                        mapped_at_creation: false,
+                    })
+                };
+                use wgpu::BufferUsages as U;
+                let rays = buf("slot rays", ray_bytes, U::STORAGE | U::COPY_DST);
+                let results = buf("slot results", result_bytes, U::STORAGE | U::COPY_SRC);
+                let readback = buf(
+                    "slot read-back",
+                    result_bytes + timestamp_bytes,
+                    U::MAP_READ | U::COPY_DST,
+                );
+                let params = buf(
+                    "slot params",
+                    std::mem::size_of::<Params>() as u64,
+                    U::UNIFORM | U::COPY_DST,
+                );
+                let queries = timestamps.then(|| {
+                    let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+                        label: Some("slot timestamps"),
+                        ty: wgpu::QueryType::Timestamp,
+                        count: 2,
+                    });
+                    let resolve = buf("slot timestamp resolve", 16, U::QUERY_RESOLVE | U::COPY_SRC);
+                    (set, resolve)
+                });
+                let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("slot"),
+                    layout: &slot_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: rays.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: results.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 2,
+                            resource: params.as_entire_binding(),
+                        },
+                    ],
+                });
+                let _ = i;
+                Slot {
+                    rays,
+                    results,
+                    readback,
+                    params,
+                    bind,
+                    queries,
+                    mapped: Arc::new(AtomicU8::new(0)),
+                }
+            })
+            .collect();
+
+        let errors = [
+            pollster::block_on(internal.pop()),
+            pollster::block_on(validation.pop()),
+            pollster::block_on(oom.pop()),
+        ];
+        if let Some(e) = errors.into_iter().flatten().next() {
+            return Err(GpuError::Wgpu {
+                stage: "uploading the scene and creating the pipelines",
+                message: e.to_string(),
+            });
+        }
+        let timestamp_period_ns = queue.get_timestamp_period() as f64;
+        Ok(Context {
+            info,
+            device,
+            queue,
+            closest,
+            occlusion,
+            scene,
+            slots,
+            node_count: if tris.is_empty() {
+                0
+            } else {
+                nodes.len() as u32
+            },
+            capacity: cap,
+            timestamps,
+            timestamp_period_ns,
+            max_workgroups,
+        })
+    }
+
+    /// Workgroup grid covering `n` threads.
+    fn grid(&self, n: usize) -> (u32, u32) {
+        let groups = n.div_ceil(WORKGROUP_SIZE as usize) as u64;
+        let max = self.max_workgroups as u64;
+        if groups <= max {
+            (groups as u32, 1)
+        } else {
+            (max as u32, groups.div_ceil(max) as u32)
+        }
+    }
+}
+
+/// A job being split into chunks and answered.
+struct Active {
+    job: Job,
+    /// Closest and shadow rays already handed to slots.
+    next_closest: usize,
+    next_shadow: usize,
+    /// Chunks submitted and not yet read back.
+    outstanding: usize,
+}
+
+impl Active {
+    fn split_done(&self) -> bool {
+        self.next_closest == self.job.batch.closest.len()
+            && self.next_shadow == self.job.batch.shadow.len()
+    }
+}
+
+/// A submitted chunk.
+struct Chunk {
+    /// Index of its job in `active`, counted from the first job ever (see `retired`).
+    job: u64,
+    slot: usize,
+    closest: std::ops::Range<usize>,
+    shadow: std::ops::Range<usize>,
+    index: wgpu::SubmissionIndex,
+    submitted: Instant,
+}
+
+struct Driver {
+    ctx: Context,
+    shared: Arc<Shared>,
+    active: VecDeque<Active>,
+    /// Number of jobs retired from the front of `active` so far.
+    retired: u64,
+    free: Vec<usize>,
+    in_flight: VecDeque<Chunk>,
+    /// When the device last became idle (for merged busy time).
+    busy_until: Instant,
+}
+
+/// The driver thread's body: serves jobs until every sender is gone and all work is answered.
+pub(crate) fn run(ctx: Context, shared: Arc<Shared>, jobs: Receiver<Job>) {
+    let free = (0..ctx.slots.len()).rev().collect();
+    let mut d = Driver {
+        ctx,
+        shared,
+        active: VecDeque::new(),
+        retired: 0,
+        free,
+        in_flight: VecDeque::new(),
+        busy_until: Instant::now(),
+    };
+    let mut open = true;
+    loop {
+        if d.shared.failed.load(Ordering::SeqCst) {
+            d.fall_back(&jobs);
+            return;
+        }
+        // Keep every free slot busy while work is waiting.
+        while let Some(&slot) = d.free.last() {
+            let has_work = d.active.back().is_some_and(|a| !a.split_done());
+            if !has_work {
+                if !open {
+                    break;
+                }
+                let next = if d.in_flight.is_empty() {
+                    jobs.recv().ok()
+                } else {
+                    match jobs.try_recv() {
+                        Ok(j) => Some(j),
+                        Err(TryRecvError::Empty) => break,
+                        Err(TryRecvError::Disconnected) => None,
+                    }
+                };
+                match next {
+                    Some(mut job) => {
+                        job.batch.hits.resize(job.batch.closest.len(), Hit::MISS);
+                        job.batch.occluded.resize(job.batch.shadow.len(), 0);
+                        d.active.push_back(Active {
+                            job,
+                            next_closest: 0,
+                            next_shadow: 0,
+                            outstanding: 0,
+                        });
+                        d.retire();
+                        continue;
+                    }
+                    None => {
+                        open = false;
+                        break;
+                    }
+                }
+            }
+            d.free.pop();
+            d.submit(slot);
+            if d.shared.failed.load(Ordering::SeqCst) {
+                break;
+            }
+        }
+        if d.shared.failed.load(Ordering::SeqCst) {
+            continue;
+        }
+        if d.in_flight.is_empty() {
+            if !open && d.active.is_empty() {
+                return;
+            }
+            continue;
+        }
+        d.complete_oldest();
+    }
+}
+
+impl Driver {
+    /// Submits the next chunk of the newest job into `slot`.
+    fn submit(&mut self, slot: usize) {
+        let cap = self.ctx.capacity;
+        let job_id = self.retired + self.active.len() as u64 - 1;
+        let a = self.active.back_mut().expect("a job with work");
+        let b = &a.job.batch;
+        let c0 = a.next_closest;
+        let nc = (b.closest.len() - c0).min(cap);
+        let s0 = a.next_shadow;
+        let ns = (b.shadow.len() - s0).min(cap - nc);
+        a.next_closest += nc;
+        a.next_shadow += ns;
+        a.outstanding += 1;
+
+        let ctx = &self.ctx;
+        let s = &ctx.slots[slot];
+        let q = &ctx.queue;
+        if nc > 0 {
+            q.write_buffer(&s.rays, 0, bytemuck::cast_slice(&b.closest[c0..c0 + nc]));
+        }
+        if ns > 0 {
+            q.write_buffer(
+                &s.rays,
+                (nc * 32) as u64,
+                bytemuck::cast_slice(&b.shadow[s0..s0 + ns]),
+            );
+        }
+        let params = Params {
+            closest_count: nc as u32,
+            shadow_count: ns as u32,
+            node_count: ctx.node_count,
+            pad: 0,
+        };
+        q.write_buffer(&s.params, 0, bytemuck::bytes_of(&params));
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("trace chunk"),
+            });
+        {
+            let timestamp_writes =
+                s.queries
+                    .as_ref()
+                    .map(|(set, _)| wgpu::ComputePassTimestampWrites {
+                        query_set: set,
+                        beginning_of_pass_write_index: Some(0),
+                        end_of_pass_write_index: Some(1),
+                    });
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("trace"),
+                timestamp_writes,
+            });
+            pass.set_bind_group(0, &ctx.scene, &[]);
+            pass.set_bind_group(1, &s.bind, &[]);
+            if nc > 0 {
+                let (x, y) = ctx.grid(nc);
+                pass.set_pipeline(&ctx.closest);
+                pass.dispatch_workgroups(x, y, 1);
+            }
+            if ns > 0 {
+                let (x, y) = ctx.grid(ns);
+                pass.set_pipeline(&ctx.occlusion);
+                pass.dispatch_workgroups(x, y, 1);
+            }
+        }
+        let result_bytes = (nc * 16 + ns * 4) as u64;
+        if result_bytes > 0 {
+            enc.copy_buffer_to_buffer(&s.results, 0, &s.readback, 0, result_bytes);
+        }
+        let ts_offset = (cap * 16) as u64;
+        if let Some((set, resolve)) = &s.queries {
+            enc.resolve_query_set(set, 0..2, resolve, 0);
+            enc.copy_buffer_to_buffer(resolve, 0, &s.readback, ts_offset, 16);
+        }
+        let flag = s.mapped.clone();
+        flag.store(0, Ordering::SeqCst);
+        enc.map_buffer_on_submit(&s.readback, wgpu::MapMode::Read, .., move |r| {
+            flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::SeqCst);
+        });
+        let now = Instant::now();
+        let index = q.submit([enc.finish()]);
+        if self.in_flight.is_empty() {
+            self.busy_until = now;
+        }
+        let c = &self.shared.counters;
+        c.submissions.fetch_add(1, Ordering::Relaxed);
+        c.closest_rays.fetch_add(nc as u64, Ordering::Relaxed);
+        c.shadow_rays.fetch_add(ns as u64, Ordering::Relaxed);
+        c.bytes_up.fetch_add(
+            ((nc + ns) * 32 + std::mem::size_of::<Params>()) as u64,
+            Ordering::Relaxed,
+        );
+        self.in_flight.push_back(Chunk {
+            job: job_id,
+            slot,
+            closest: c0..c0 + nc,
+            shadow: s0..s0 + ns,
+            index,
+            submitted: now,
+        });
+    }
+
+    /// Blocks until the oldest submission is done, copies its results into its batch and frees
+    /// its slot.
+    fn complete_oldest(&mut self) {
+        let chunk = self.in_flight.pop_front().expect("a chunk in flight");
+        let wait_start = Instant::now();
+        let polled = self.ctx.device.poll(wgpu::PollType::Wait {
+            submission_index: Some(chunk.index.clone()),
+            timeout: None,
+        });
+        let done = Instant::now();
+        let c = &self.shared.counters;
+        c.wait_ns
+            .fetch_add((done - wait_start).as_nanos() as u64, Ordering::Relaxed);
+        let start = chunk.submitted.max(self.busy_until);
+        c.busy_ns.fetch_add(
+            done.saturating_duration_since(start).as_nanos() as u64,
+            Ordering::Relaxed,
+        );
+        self.busy_until = done;
+        if let Err(e) = polled {
+            self.shared.fail(format!("waiting for a submission: {e}"));
+            return;
+        }
+        let s = &self.ctx.slots[chunk.slot];
+        if s.mapped.load(Ordering::SeqCst) != 1 {
+            self.shared
+                .fail("the read-back buffer could not be mapped".into());
+            return;
+        }
+        let a = &mut self.active[(chunk.job - self.retired) as usize];
+        let nc = chunk.closest.len();
+        let ns = chunk.shadow.len();
+        let copy_start = Instant::now();
+        {
+            let Ok(view) = s.readback.get_mapped_range(..) else {
+                self.shared
+                    .fail("the read-back buffer's range could not be read".into());
+                return;
+            };
+            let bytes: &[u8] = &view;
+            let hits: &[Hit] = bytemuck::cast_slice(&bytes[..nc * 16]);
+            a.job.batch.hits[chunk.closest.clone()].copy_from_slice(hits);
+            let occ: &[u32] = bytemuck::cast_slice(&bytes[nc * 16..nc * 16 + ns * 4]);
+            a.job.batch.occluded[chunk.shadow.clone()].copy_from_slice(occ);
+            if s.queries.is_some() {
+                let off = self.ctx.capacity * 16;
+                let ts: &[u64] = bytemuck::cast_slice(&bytes[off..off + 16]);
+                let ticks = ts[1].saturating_sub(ts[0]);
+                c.kernel_ns.fetch_add(
+                    (ticks as f64 * self.ctx.timestamp_period_ns) as u64,
+                    Ordering::Relaxed,
+                );
+            }
+        }
+        s.readback.unmap();
+        c.copy_ns
+            .fetch_add(copy_start.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        let ts_bytes = if s.queries.is_some() { 16 } else { 0 };
+        c.bytes_down
+            .fetch_add((nc * 16 + ns * 4 + ts_bytes) as u64, Ordering::Relaxed);
+        a.outstanding -= 1;
+        self.free.push(chunk.slot);
+        self.retire();
+    }
+
+    /// Sends back every job at the front that is fully answered.
+    fn retire(&mut self) {
+        while self
+            .active
+            .front()
+            .is_some_and(|a| a.split_done() && a.outstanding == 0)
+        {
+            let a = self.active.pop_front().expect("front job");
+            self.retired += 1;
+            self.shared.counters.batches.fetch_add(1, Ordering::Relaxed);
+            let Job { tag, batch, reply } = a.job;
+            let _ = reply.send(Reply {
+                tag,
+                batch,
+                traced: true,
+            });
+        }
+    }
+
+    /// The GPU failed: hand every unanswered batch back untraced, now and until all senders go.
+    fn fall_back(&mut self, jobs: &Receiver<Job>) {
+        self.in_flight.clear();
+        for a in self.active.drain(..) {
+            let Job { tag, batch, reply } = a.job;
+            let _ = reply.send(Reply {
+                tag,
+                batch,
+                traced: false,
+            });
+        }
+        for Job { tag, batch, reply } in jobs.iter() {
+            let _ = reply.send(Reply {
+                tag,
+                batch,
+                traced: false,
+            });
+        }
+    }
+}

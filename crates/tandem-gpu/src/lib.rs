@@ -1,0 +1,421 @@
+//! # tandem-gpu
+//!
+//! The wgpu ray tracer behind Tandem's hybrid mode. It traverses the same obvhs CWBVH8 nodes and
+//! the same triangles as the CPU tracer ([`tandem::accel::Bvh`]), uploaded once per scene, and
+//! answers [`RayBatch`]es through the [`Tracer`] interface: nothing else in the renderer knows a
+//! GPU exists.
+//!
+//! A driver thread owns the device and a ring of slots (see [`driver`]); worker threads talk to it
+//! through [`Tracer::queue`]. If the device is lost or a submission fails mid-render, every batch
+//! not yet answered is traced on the CPU by the worker that sent it, and [`GpuTracer::fell_back`]
+//! says so.
+//!
+//! ```no_run
+//! use std::sync::Arc;
+//! use tandem::accel::{Bvh, BvhKind};
+//! use tandem::tracer::{RayBatch, Tracer};
+//! use tandem_gpu::{GpuOptions, GpuTracer};
+//! # let triangles: Vec<[glam::Vec3; 3]> = vec![];
+//! let bvh = Arc::new(Bvh::build(&triangles, BvhKind::Cwbvh));
+//! let gpu = GpuTracer::new(bvh, GpuOptions::default())?;
+//! let mut batch = RayBatch::default();
+//! gpu.trace(&mut batch);
+//! # Ok::<(), tandem_gpu::GpuError>(())
+//! ```
+
+pub mod driver;
+pub mod layout;
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{Receiver, Sender};
+use tandem::accel::Bvh;
+use tandem::geometry::Hit;
+use tandem::tracer::{RayBatch, TraceQueue, Tracer};
+
+pub use wgpu::AdapterInfo;
+
+/// Default rays per slot (closest and shadow together), chosen by measurement (docs/hybrid.md).
+pub const DEFAULT_BATCH_SIZE: usize = 1 << 16;
+
+/// Default number of slots in the ring, chosen by measurement (docs/hybrid.md).
+pub const DEFAULT_SLOTS: usize = 3;
+
+/// How the GPU tracer is set up.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GpuOptions {
+    /// Use the first adapter whose name contains this (case-insensitive); `None` picks the first
+    /// hardware adapter (discrete before integrated), or a software one if allowed.
+    pub adapter: Option<String>,
+    /// Rays per slot (closest and shadow together); larger batches are split into chunks.
+    pub batch_size: usize,
+    /// Slots in the ring (at least 2 for overlap; 1 is allowed for measurement).
+    pub slots: usize,
+    /// Whether a software adapter (lavapipe, `DeviceType::Cpu`) may be used.
+    pub allow_software: bool,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions {
+            adapter: None,
+            batch_size: DEFAULT_BATCH_SIZE,
+            slots: DEFAULT_SLOTS,
+            allow_software: false,
+        }
+    }
+}
+
+/// Why the GPU tracer could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    /// No adapter matched.
+    #[error("no GPU adapter{}; adapters present: [{}]", wanted.as_ref().map(|w| format!(" matching {w:?}")).unwrap_or_default(), available.join(", "))]
+    NoAdapter {
+        /// The name substring asked for, if any.
+        wanted: Option<String>,
+        /// Names of the adapters wgpu found.
+        available: Vec<String>,
+    },
+    /// Only a software adapter matched and `allow_software` is off.
+    #[error("adapter {name:?} is a software implementation ({device_type:?}); set allow_software to use it")]
+    SoftwareOnly {
+        /// The adapter's name.
+        name: String,
+        /// Its device type.
+        device_type: wgpu::DeviceType,
+    },
+    /// The adapter refused a device.
+    #[error("requesting a device from adapter {adapter:?} failed: {message}")]
+    Device {
+        /// The adapter's name.
+        adapter: String,
+        /// wgpu's message.
+        message: String,
+    },
+    /// Something is larger than a device limit allows.
+    #[error(
+        "{what} needs {needed} bytes, more than the device limit {limit_name} = {limit} bytes"
+    )]
+    TooLarge {
+        /// What was too large.
+        what: String,
+        /// Bytes it needs.
+        needed: u64,
+        /// The wgpu limit it exceeds.
+        limit_name: &'static str,
+        /// The limit's value on this device.
+        limit: u64,
+    },
+    /// The BVH is deeper than the kernel's traversal stack.
+    #[error("BVH depth {depth} exceeds the GPU traversal stack of {max} entries")]
+    TooDeep {
+        /// Depth of the BVH.
+        depth: usize,
+        /// Stack entries per thread.
+        max: usize,
+    },
+    /// Options out of range.
+    #[error("invalid GPU options: {0}")]
+    Options(String),
+    /// wgpu reported an error while setting up.
+    #[error("wgpu error while {stage}: {message}")]
+    Wgpu {
+        /// What was being done.
+        stage: &'static str,
+        /// wgpu's message.
+        message: String,
+    },
+}
+
+/// A snapshot of what the GPU tracer did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GpuStats {
+    /// Batches answered (by the GPU or, after a failure, the CPU fallback).
+    pub batches: u64,
+    /// Submissions (chunks of at most `batch_size` rays).
+    pub submissions: u64,
+    /// Closest-hit rays traced on the GPU.
+    pub closest_rays: u64,
+    /// Occlusion rays traced on the GPU.
+    pub shadow_rays: u64,
+    /// Bytes written to the device (rays and parameters).
+    pub bytes_up: u64,
+    /// Bytes read back (hits, occlusion answers and timestamps).
+    pub bytes_down: u64,
+    /// Time the device had at least one submission outstanding (submit to completion, merged).
+    pub busy: Duration,
+    /// Kernel time by timestamp queries, when the adapter supports them.
+    pub kernel: Option<Duration>,
+    /// Time the driver thread spent blocked waiting for a submission.
+    pub wait: Duration,
+    /// Time spent copying results out of mapped memory.
+    pub copy_out: Duration,
+    /// Batches traced on the CPU because the GPU failed.
+    pub fell_back_batches: u64,
+}
+
+/// Counters the driver thread and the queues update.
+#[derive(Default)]
+pub(crate) struct Counters {
+    pub batches: AtomicU64,
+    pub submissions: AtomicU64,
+    pub closest_rays: AtomicU64,
+    pub shadow_rays: AtomicU64,
+    pub bytes_up: AtomicU64,
+    pub bytes_down: AtomicU64,
+    pub busy_ns: AtomicU64,
+    pub kernel_ns: AtomicU64,
+    pub wait_ns: AtomicU64,
+    pub copy_ns: AtomicU64,
+    pub fell_back: AtomicU64,
+}
+
+/// State shared by the tracer, its queues and the driver thread.
+pub(crate) struct Shared {
+    pub bvh: Arc<Bvh>,
+    pub counters: Counters,
+    /// Set once the device is lost or a submission failed; never cleared.
+    pub failed: AtomicBool,
+    /// What went wrong first.
+    pub failure: Mutex<Option<String>>,
+    pub timestamps: bool,
+}
+
+impl Shared {
+    pub(crate) fn fail(&self, why: String) {
+        if let Ok(mut f) = self.failure.lock() {
+            f.get_or_insert(why);
+        }
+        self.failed.store(true, Ordering::SeqCst);
+    }
+}
+
+/// The adapters wgpu finds on this machine (all backends compiled in), software ones included.
+pub fn adapters() -> Vec<AdapterInfo> {
+    let instance = driver::instance();
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+        .iter()
+        .map(|a| a.get_info())
+        .collect()
+}
+
+/// Whether `info` describes a software implementation (lavapipe, SwiftShader, WARP).
+pub fn is_software(info: &AdapterInfo) -> bool {
+    info.device_type == wgpu::DeviceType::Cpu
+}
+
+/// Whether a hardware (non-software) adapter exists: what `--mode auto` asks.
+pub fn hardware_adapter_available() -> bool {
+    adapters().iter().any(|a| !is_software(a))
+}
+
+/// The GPU tracer: a driver thread owning a wgpu device with the scene uploaded.
+pub struct GpuTracer {
+    shared: Arc<Shared>,
+    jobs: Option<Sender<driver::Job>>,
+    thread: Option<JoinHandle<()>>,
+    info: AdapterInfo,
+    device: wgpu::Device,
+    options: GpuOptions,
+}
+
+impl GpuTracer {
+    /// Picks an adapter, creates the device, uploads `bvh`'s nodes and triangles and starts the
+    /// driver thread. The BVH is kept for the CPU fallback.
+    pub fn new(bvh: Arc<Bvh>, options: GpuOptions) -> Result<GpuTracer, GpuError> {
+        if options.batch_size == 0 {
+            return Err(GpuError::Options("batch_size must be at least 1".into()));
+        }
+        if options.slots == 0 {
+            return Err(GpuError::Options("slots must be at least 1".into()));
+        }
+        let ctx = driver::Context::new(&bvh, &options)?;
+        let info = ctx.info.clone();
+        let device = ctx.device.clone();
+        let shared = Arc::new(Shared {
+            bvh,
+            counters: Counters::default(),
+            failed: AtomicBool::new(false),
+            failure: Mutex::new(None),
+            timestamps: ctx.timestamps,
+        });
+        {
+            let s = shared.clone();
+            device.on_uncaptured_error(Arc::new(move |e| s.fail(format!("wgpu error: {e}"))));
+            let s = shared.clone();
+            device.set_device_lost_callback(move |reason, msg| {
+                s.fail(format!("device lost ({reason:?}): {msg}"))
+            });
+        }
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let s = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("tandem-gpu-driver".into())
+            .spawn(move || driver::run(ctx, s, rx))
+            .map_err(|e| GpuError::Wgpu {
+                stage: "starting the driver thread",
+                message: e.to_string(),
+            })?;
+        Ok(GpuTracer {
+            shared,
+            jobs: Some(tx),
+            thread: Some(thread),
+            info,
+            device,
+            options,
+        })
+    }
+
+    /// The adapter in use.
+    pub fn adapter_info(&self) -> &AdapterInfo {
+        &self.info
+    }
+
+    /// The options it was created with.
+    pub fn options(&self) -> &GpuOptions {
+        &self.options
+    }
+
+    /// Whether timestamp queries time the kernels ([`GpuStats::kernel`]).
+    pub fn has_timestamps(&self) -> bool {
+        self.shared.timestamps
+    }
+
+    /// Whether the GPU failed and batches have been (or will be) traced on the CPU instead.
+    pub fn fell_back(&self) -> bool {
+        self.shared.failed.load(Ordering::SeqCst)
+    }
+
+    /// What made the tracer fall back, if it did.
+    pub fn failure(&self) -> Option<String> {
+        self.shared.failure.lock().ok().and_then(|f| f.clone())
+    }
+
+    /// A snapshot of the counters.
+    pub fn stats(&self) -> GpuStats {
+        let c = &self.shared.counters;
+        let ld = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        GpuStats {
+            batches: ld(&c.batches),
+            submissions: ld(&c.submissions),
+            closest_rays: ld(&c.closest_rays),
+            shadow_rays: ld(&c.shadow_rays),
+            bytes_up: ld(&c.bytes_up),
+            bytes_down: ld(&c.bytes_down),
+            busy: Duration::from_nanos(ld(&c.busy_ns)),
+            kernel: self
+                .shared
+                .timestamps
+                .then(|| Duration::from_nanos(ld(&c.kernel_ns))),
+            wait: Duration::from_nanos(ld(&c.wait_ns)),
+            copy_out: Duration::from_nanos(ld(&c.copy_ns)),
+            fell_back_batches: ld(&c.fell_back),
+        }
+    }
+
+    /// Destroys the device as a driver reset would, so that tests and drills can check that the
+    /// render goes on on the CPU and loses no batch.
+    pub fn simulate_device_loss(&self) {
+        self.device.destroy();
+    }
+}
+
+impl Drop for GpuTracer {
+    fn drop(&mut self) {
+        self.jobs.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Traces `batch` on the CPU with `bvh` (the fallback path).
+fn trace_on_cpu(bvh: &Bvh, batch: &mut RayBatch) {
+    batch.hits.resize(batch.closest.len(), Hit::MISS);
+    batch.occluded.resize(batch.shadow.len(), 0);
+    bvh.intersect_batch(&batch.closest, &mut batch.hits);
+    bvh.occluded_batch(&batch.shadow, &mut batch.occluded);
+}
+
+impl Tracer for GpuTracer {
+    fn name(&self) -> String {
+        format!("gpu: {} ({:?})", self.info.name, self.info.backend)
+    }
+
+    fn trace(&self, batch: &mut RayBatch) {
+        let mut q = self.queue();
+        q.submit(0, std::mem::take(batch));
+        if let Some((_, b)) = q.receive() {
+            *batch = b;
+        }
+    }
+
+    fn queue(&self) -> Box<dyn TraceQueue + '_> {
+        let (reply_tx, reply_rx) = crossbeam_channel::unbounded();
+        Box::new(GpuQueue {
+            shared: &self.shared,
+            jobs: self.jobs.clone(),
+            reply_tx,
+            reply_rx,
+            in_flight: 0,
+        })
+    }
+}
+
+/// One worker's queue to the driver thread; replies come back on its own channel, in order.
+struct GpuQueue<'a> {
+    shared: &'a Shared,
+    jobs: Option<Sender<driver::Job>>,
+    reply_tx: Sender<driver::Reply>,
+    reply_rx: Receiver<driver::Reply>,
+    in_flight: usize,
+}
+
+impl TraceQueue for GpuQueue<'_> {
+    fn submit(&mut self, tag: usize, batch: RayBatch) {
+        self.in_flight += 1;
+        let job = driver::Job {
+            tag,
+            batch,
+            reply: self.reply_tx.clone(),
+        };
+        let job = match &self.jobs {
+            Some(tx) => match tx.send(job) {
+                Ok(()) => return,
+                Err(e) => e.0,
+            },
+            None => job,
+        };
+        // The driver thread is gone: answer on the CPU, in order.
+        self.shared.fail("the GPU driver thread stopped".into());
+        let _ = self.reply_tx.send(driver::Reply {
+            tag: job.tag,
+            batch: job.batch,
+            traced: false,
+        });
+    }
+
+    fn receive(&mut self) -> Option<(usize, RayBatch)> {
+        if self.in_flight == 0 {
+            return None;
+        }
+        // The queue holds a sender of its own channel, so this only fails if it was dropped.
+        let mut reply = self.reply_rx.recv().ok()?;
+        self.in_flight -= 1;
+        if !reply.traced {
+            trace_on_cpu(&self.shared.bvh, &mut reply.batch);
+            let c = &self.shared.counters;
+            c.fell_back.fetch_add(1, Ordering::Relaxed);
+            c.batches.fetch_add(1, Ordering::Relaxed);
+        }
+        Some((reply.tag, reply.batch))
+    }
+
+    fn in_flight(&self) -> usize {
+        self.in_flight
+    }
+}
