@@ -9,7 +9,8 @@ use tandem::accel::{Bvh, BvhKind};
 use tandem::film::Film;
 use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
 use tandem::interaction::ShadingScene;
-use tandem::tracer::{CpuTracer, Tracer};
+
+use crate::mode::{make_tracer, GpuArgs, Mode};
 
 /// Arguments of `tandem bench`.
 #[derive(Args, Debug)]
@@ -46,6 +47,15 @@ pub struct BenchArgs {
     /// Paths per wave.
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
+    /// GPU adapter for hybrid mode (a substring of its name).
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Rays per GPU slot.
+    #[arg(long)]
+    pub gpu_batch: Option<usize>,
+    /// Slots in the GPU ring.
+    #[arg(long)]
+    pub gpu_slots: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -92,8 +102,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
     crate::render::validate_settings(s)?;
     let settings = scene.settings.clone();
     let shading = ShadingScene::new(&scene);
-    let bvh = Bvh::build(&scene.mesh.positions, BvhKind::default());
-    let cpu = CpuTracer::new(bvh);
+    let bvh = std::sync::Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let gpu_args = GpuArgs {
+        adapter: args.adapter.clone(),
+        batch_size: args.gpu_batch,
+        slots: args.gpu_slots,
+    };
     let options = RenderOptions {
         threads: args
             .threads
@@ -105,10 +119,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
     };
     let mut results = Vec::new();
     for mode in &args.modes {
-        let tracer: &dyn Tracer = match mode.as_str() {
-            "cpu" => &cpu,
-            other => bail!("unknown mode '{other}' (this build knows: cpu)"),
+        let m = match mode.as_str() {
+            "cpu" => Mode::Cpu,
+            "hybrid" => Mode::Hybrid,
+            "auto" => Mode::Auto,
+            other => bail!("unknown mode '{other}' (known: cpu, hybrid, auto)"),
         };
+        let (active, note) = make_tracer(m, &gpu_args, bvh.clone())?;
+        eprintln!("{note}");
+        let tracer = active.as_tracer();
         let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
             .map(|_| {
                 let film = Film::new(settings.width, settings.height);

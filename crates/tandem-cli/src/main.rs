@@ -2,6 +2,7 @@
 
 mod bench;
 mod info;
+mod mode;
 mod render;
 
 use clap::{Parser, Subcommand};

@@ -12,7 +12,8 @@ use tandem::accel::{Bvh, BvhKind};
 use tandem::film::Film;
 use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
 use tandem::interaction::ShadingScene;
-use tandem::tracer::{CpuTracer, Tracer};
+
+use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
 
 /// Arguments of `tandem render`.
 #[derive(Args, Debug)]
@@ -59,6 +60,18 @@ pub struct RenderArgs {
     /// Print no progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Where rays are traced: cpu, hybrid (GPU), or auto (hybrid if a hardware GPU exists).
+    #[arg(long, value_enum, default_value_t = Mode::Auto)]
+    pub mode: Mode,
+    /// GPU adapter to use (a substring of its name), in hybrid mode.
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Rays per GPU slot (default measured, see docs/performance.md).
+    #[arg(long)]
+    pub gpu_batch: Option<usize>,
+    /// Slots in the GPU ring.
+    #[arg(long)]
+    pub gpu_slots: Option<usize>,
 }
 
 fn default_out(scene: &Path) -> PathBuf {
@@ -114,7 +127,13 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let t_bvh = Instant::now();
     let bvh = Bvh::build(&scene.mesh.positions, BvhKind::default());
     let bvh_time = t_bvh.elapsed();
-    let tracer = CpuTracer::new(bvh);
+    let gpu_args = GpuArgs {
+        adapter: args.adapter.clone(),
+        batch_size: args.gpu_batch,
+        slots: args.gpu_slots,
+    };
+    let (tracer, mode_note) = make_tracer(args.mode, &gpu_args, Arc::new(bvh))?;
+    eprintln!("{mode_note}");
     let shading = ShadingScene::new(&scene);
     let settings = scene.settings.clone();
     let film = Film::new(settings.width, settings.height);
@@ -171,7 +190,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         let stats = render(
             &shading,
             &settings,
-            &tracer as &dyn Tracer,
+            tracer.as_tracer(),
             &film,
             &options,
             &control,
@@ -188,7 +207,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     film.write_png(&png, args.exposure)?;
     let out_time = t_out.elapsed();
 
-    print_summary(&scene, &stats, load_time, bvh_time, out_time, &out, &png);
+    print_summary(&scene, &stats, &tracer, load_time, bvh_time, out_time, &out, &png);
     Ok(())
 }
 
@@ -210,9 +229,11 @@ pub fn validate_settings(s: &tandem::scene::RenderSettings) -> Result<()> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn print_summary(
     scene: &tandem::scene::Scene,
     stats: &RenderStats,
+    tracer: &ActiveTracer,
     load: Duration,
     bvh: Duration,
     output: Duration,
@@ -264,6 +285,23 @@ fn print_summary(
         wall,
         output.as_secs_f64()
     );
+    if let Some(g) = tracer.gpu_stats() {
+        println!(
+            "  GPU: {} batches in {} submissions, busy {:.1} % of the render, {:.1} MB/s up, {:.1} MB/s back ({:.1} bytes per ray both ways)",
+            g.batches,
+            g.submissions,
+            100.0 * g.busy.as_secs_f64() / wall.max(1e-12),
+            g.bytes_up as f64 / wall.max(1e-12) / 1e6,
+            g.bytes_down as f64 / wall.max(1e-12) / 1e6,
+            (g.bytes_up + g.bytes_down) as f64 / (g.closest_rays + g.shadow_rays).max(1) as f64
+        );
+        if let Some(why) = tracer.failure() {
+            println!(
+                "  the GPU failed mid-render ({why}); {} batches were traced on the CPU instead, no sample was lost",
+                g.fell_back_batches
+            );
+        }
+    }
     if t.nonfinite > 0 {
         let (p, s) = t.first_nonfinite.unwrap_or((0, 0));
         println!(

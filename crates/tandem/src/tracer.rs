@@ -4,6 +4,8 @@
 //! occlusion queries and hand it to a [`Tracer`]. The CPU tracer answers inside the worker that
 //! asked; a GPU tracer (crate `tandem-gpu`) answers asynchronously through the same trait.
 
+use std::sync::Arc;
+
 use crate::accel::Bvh;
 use crate::geometry::{Hit, Ray};
 
@@ -103,12 +105,17 @@ impl<T: Tracer + ?Sized> TraceQueue for SyncQueue<'_, T> {
 
 /// The CPU tracer: BVH traversal in the calling thread.
 pub struct CpuTracer {
-    bvh: Bvh,
+    bvh: Arc<Bvh>,
 }
 
 impl CpuTracer {
     /// A tracer over a built BVH.
     pub fn new(bvh: Bvh) -> Self {
+        CpuTracer { bvh: Arc::new(bvh) }
+    }
+
+    /// A tracer over a BVH shared with others (a GPU tracer's CPU fallback, for instance).
+    pub fn shared(bvh: Arc<Bvh>) -> Self {
         CpuTracer { bvh }
     }
 
