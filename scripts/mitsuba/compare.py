@@ -7,8 +7,9 @@
 The reference JSON holds the image mean and an 8x8 grid of 32x32-pixel block means (row-major from
 the top-left) with their standard errors. Tandem's own noise enters the z-scores as follows:
 
-  * two or more Tandem EXRs (independent seeds, same settings): the standard error of their mean
-    comes from the spread between them, and their mean is compared;
+  * two or more Tandem EXRs (independent seeds, same settings): their mean is compared; its
+    standard error is the reference's times one factor, pooled over all blocks from the spread
+    between the EXRs (per-block spreads from a few EXRs alone are too noisy for z-scores);
   * one EXR and --tandem-spp N: Tandem's standard error is taken as the reference's scaled by
     sqrt(ref_spp / N) (assumes a per-sample variance like Mitsuba's MIS path tracer);
   * one EXR alone: only the reference's error is used (the z-scores are then too large; a
@@ -106,9 +107,18 @@ def main():
     t_mean = t_mean_each.mean(axis=0)
 
     if k >= 2:
-        t_blocks_se = t_blocks_each.std(axis=0, ddof=1) / math.sqrt(k)
-        t_mean_se = t_mean_each.std(axis=0, ddof=1) / math.sqrt(k)
-        how = f"Tandem error from the spread of {k} renders"
+        # The spread of k renders gives each block's error with only k - 1 degrees of freedom
+        # (heavy-tailed z-scores for small k), so pool it: one variance ratio between Tandem's
+        # block errors and the reference's, averaged over all block channels (E[s^2] = sigma^2,
+        # so the mean of the squared ratios is unbiased), then scale the reference's errors.
+        raw = t_blocks_each.std(axis=0, ddof=1) / math.sqrt(k)
+        use = ref_blocks_se > 0
+        f2 = float(np.mean((raw[use] / ref_blocks_se[use]) ** 2))
+        f = math.sqrt(f2)
+        t_blocks_se = ref_blocks_se * f
+        t_mean_se = ref_mean_se * f
+        how = (f"Tandem error pooled from the spread of {k} renders: reference error x {f:.3f}"
+               f" (equivalent to {ref_spp / f2:.0f} reference spp)")
     elif args.tandem_spp:
         s = math.sqrt(ref_spp / args.tandem_spp)
         t_blocks_se = ref_blocks_se * s

@@ -15,6 +15,7 @@ Sub-commands:
            standard errors from the spread between passes).
   bench    samples per second of the current variant (llvm_ad_rgb by default).
   check    prints the scene bounds, the light's face normal and the image orientation check.
+  merge-bench  embeds a bench JSON into a reference JSON as "samples_per_second".
 
 Run `python3 cornell.py -h` for the options. Needs DRJIT_LIBLLVM_PATH (see README.md).
 """
@@ -417,6 +418,16 @@ def cmd_bench(args):
             f.write("\n")
 
 
+def cmd_merge_bench(args):
+    with open(args.ref) as f:
+        ref = json.load(f)
+    with open(args.bench) as f:
+        ref["samples_per_second"] = json.load(f)
+    with open(args.ref, "w") as f:
+        json.dump(ref, f, indent=1)
+        f.write("\n")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--variant", default="llvm_ad_rgb")
@@ -448,6 +459,11 @@ def main():
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out")
     p.set_defaults(fn=cmd_bench)
+
+    p = sub.add_parser("merge-bench", help="embed a bench JSON into a reference JSON")
+    p.add_argument("ref")
+    p.add_argument("bench")
+    p.set_defaults(fn=cmd_merge_bench)
 
     args = ap.parse_args()
     args.fn(args)
