@@ -129,12 +129,305 @@ fn bare_obj_without_emitters_gets_the_default_light() {
     );
 }
 
+
+/// The shipped Cornell box: our own OBJ/MTL from the published measurements.
+#[test]
+fn shipped_cornell_box_loads() {
+    let path = tandem::testdata::repo_root().join("scenes/cornell-box.toml");
+    let scene = scene::load(&path).unwrap();
+    assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    // floor 2, ceiling frame 16, light 2, three walls 6, two blocks 5 quads each.
+    assert_eq!(scene.mesh.len(), 46);
+    let names: Vec<&str> = scene.materials.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(names, ["white", "red", "green", "light"]);
+    assert_eq!(scene.settings.width, 256);
+    assert_eq!(scene.settings.height, 256);
+    assert_eq!(scene.settings.spp, 64);
+    assert!(scene.environment.is_none());
+    assert_eq!(scene.camera.position, Vec3::new(278.0, 273.0, -800.0));
+    assert_eq!(scene.camera.forward, Vec3::Z);
+    assert_eq!(scene.camera.right, Vec3::NEG_X);
+
+    let light = 3u32;
+    let mut light_area = 0.0;
+    let centre = Vec3::new(278.0, 274.4, 279.6);
+    for i in 0..scene.mesh.len() {
+        let [p0, p1, p2] = scene.mesh.positions[i];
+        let n = scene.mesh.geometric_normal(i);
+        if scene.mesh.material[i] == light {
+            assert!((n - Vec3::NEG_Y).length() < 1e-6, "light normal {n}");
+            assert_eq!(p0.y, 548.8);
+            light_area += 0.5 * (p1 - p0).cross(p2 - p0).length();
+        }
+        // Walls, floor and ceiling (the triangles on the box's boundary) face into the box.
+        let on_boundary = [p0, p1, p2].iter().all(|p| p.y == 0.0)
+            || [p0, p1, p2].iter().all(|p| p.y == 548.8)
+            || [p0, p1, p2].iter().all(|p| p.z == 559.2)
+            || [p0, p1, p2].iter().all(|p| p.x == 0.0)
+            || scene.mesh.material[i] == 1;
+        if on_boundary {
+            assert!(n.dot(centre - p0) > 0.0, "triangle {i} faces out of the box");
+        }
+    }
+    assert!((light_area - 130.0 * 105.0).abs() < 1e-2, "light area {light_area}");
+
+    // The left edge of the image sees the red wall, the right edge the green one.
+    let first_hit = |x: f32| {
+        let ray = scene.camera.generate_ray(x, 128.0, 256, 256);
+        (0..scene.mesh.len())
+            .filter_map(|i| {
+                let [a, b, c] = scene.mesh.positions[i];
+                tandem::geometry::Triangle::new(a, b, c).intersect(&ray).map(|h| (h.t, i))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, i)| scene.materials[scene.mesh.material[i] as usize].name.clone())
+    };
+    assert_eq!(first_hit(10.0).as_deref(), Some("red"));
+    assert_eq!(first_hit(246.0).as_deref(), Some("green"));
+}
+
+#[test]
+fn shared_sphere_box_warns_about_mirror_and_glass() {
+    let Some(path) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
+        return;
+    };
+    let scene = scene::load(&path).unwrap();
+    assert_eq!(scene.mesh.len(), 2188);
+    let approximated: Vec<&String> =
+        scene.warnings.iter().filter(|w| w.contains("approximated by a Lambertian")).collect();
+    assert!(approximated.iter().any(|w| w.contains("illum 5")), "{:?}", scene.warnings);
+    assert!(approximated.iter().any(|w| w.contains("illum 7")), "{:?}", scene.warnings);
+    // The raw MTL values stay available for the BSDFs that come later.
+    let glass = scene
+        .materials
+        .iter()
+        .find(|m| m.mtl.as_ref().is_some_and(|p| p.illum == Some(7)))
+        .expect("a glass material");
+    assert!(glass.mtl.as_ref().unwrap().optical_density.is_some());
+}
+
+#[test]
+fn bunny_loads_without_normals() {
+    let Some(path) = tandem::testdata::shared_data("meshes/stanford-bunny.obj") else {
+        return;
+    };
+    let scene = scene::load(&path).unwrap();
+    assert!(scene.mesh.len() <= 69_451 && scene.mesh.len() > 69_000, "{}", scene.mesh.len());
+    assert!(scene.mesh.normals.is_empty() && scene.mesh.uvs.is_empty());
+    assert!(scene.environment.is_some());
+    let (lo, hi) = scene.bounds().unwrap();
+    let c = 0.5 * (lo + hi);
+    assert!(scene.camera.position.z > hi.z);
+    assert!((scene.camera.forward - (c - scene.camera.position).normalize()).length() < 1e-5);
+}
+
 #[test]
 fn missing_obj_is_an_error() {
     let dir = temp_dir("missing-obj");
-    expect_error(
-        &dir,
-        "nothing.obj",
-        &["nothing.obj", "cannot read OBJ file"],
+    let e = expect_error(&dir, "nothing.obj", &["nothing.obj", "cannot read OBJ file"]);
+    assert!(matches!(e, SceneError::Io { .. }));
+    // ... and named by a scene file, too.
+    let dir = write_files("missing-obj-toml", &[("s.toml", "[[model]]\npath = \"gone.obj\"\n")]);
+    expect_error(&dir, "s.toml", &["gone.obj", "cannot read OBJ file"]);
+}
+
+#[test]
+fn missing_mtl_is_an_error_naming_both_files() {
+    let obj = format!("mtllib absent.mtl\nusemtl red\n{TRIANGLE}");
+    let dir = write_files("missing-mtl", &[("m.obj", &obj)]);
+    expect_error(&dir, "m.obj", &["absent.mtl", "cannot read MTL file", "m.obj:1"]);
+}
+
+#[test]
+fn malformed_obj_names_the_line() {
+    let cases = [
+        ("v 0 0 0\nv 1 0 zero\nv 0 1 0\nf 1 2 3\n", "bad.obj:2:", "vertex position"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 x 3\n", "bad.obj:4:", "face"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0\nf 1 2 3\n", "bad.obj:4:", "normal"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n", "bad.obj:5:", "out of range"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "bad.obj:4:", "out of range"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n", "bad.obj:5:", "texture"),
+    ];
+    for (text, place, what) in cases {
+        let dir = write_files("bad-obj", &[("bad.obj", text)]);
+        expect_error(&dir, "bad.obj", &[place, what]);
+    }
+}
+
+#[test]
+fn malformed_mtl_names_the_line() {
+    let obj = format!("mtllib m.mtl\nusemtl a\n{TRIANGLE}");
+    for (mtl, what) in [
+        ("newmtl a\nKd 0.5 0.5\n", "needs 3 numbers"),
+        ("newmtl a\nNs high\n", "malformed material statement"),
+        ("newmtl a\nKd 1 0 0\nKe spectral lamp.spd\n", "spectral"),
+    ] {
+        let dir = write_files("bad-mtl", &[("o.obj", &obj), ("m.mtl", mtl)]);
+        expect_error(&dir, "o.obj", &["m.mtl:", what]);
+    }
+}
+
+#[test]
+fn non_finite_coordinates_are_errors_naming_face_and_vertex() {
+    for bad in ["nan", "inf", "-inf", "NaN"] {
+        let text = format!("v 0 0 0\nv 1 {bad} 0\nv 0 1 0\nv 1 1 0\nf 1 3 4\nf 1 2 3\n");
+        let dir = write_files("nan", &[("nan.obj", &text)]);
+        expect_error(&dir, "nan.obj", &["nan.obj:6:", "non-finite", "line 2"]);
+    }
+}
+
+#[test]
+fn zero_area_triangles_are_skipped_with_one_warning() {
+    let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\n\
+                f 1 2 3\nf 1 1 2\nf 1 2 4\nf 3 3 3\n";
+    let dir = write_files("degenerate", &[("d.obj", text)]);
+    let scene = scene::load(&dir.join("d.obj")).unwrap();
+    assert_eq!(scene.mesh.len(), 1);
+    let w: Vec<&String> = scene.warnings.iter().filter(|w| w.contains("zero-area")).collect();
+    assert_eq!(w.len(), 1, "{:?}", scene.warnings);
+    assert!(w[0].contains("skipped 3") && w[0].contains("d.obj:6:"), "{}", w[0]);
+}
+
+#[test]
+fn empty_scenes_are_errors() {
+    let dir = write_files(
+        "empty",
+        &[
+            ("none.obj", "# nothing here\nv 0 0 0\n"),
+            ("flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n"),
+        ],
     );
+    let e = expect_error(&dir, "none.obj", &["none.obj", "empty", "no faces"]);
+    assert!(matches!(e, SceneError::Empty { .. }));
+    expect_error(&dir, "flat.obj", &["flat.obj", "empty", "zero area"]);
+}
+
+#[test]
+fn normals_are_normalised_and_zero_ones_fall_back() {
+    let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 2\nvn 0 0 0\n\
+                f 1//1 2//1 3//1\nf 1//2 2//1 3//1\nf 1 3 2\n";
+    let dir = write_files("normals", &[("n.obj", text)]);
+    let scene = scene::load(&dir.join("n.obj")).unwrap();
+    assert_eq!(scene.mesh.len(), 3);
+    assert_eq!(scene.mesh.normals[0], [Vec3::Z; 3]);
+    // The zero normal falls back to the geometric normal, with one warning.
+    assert_eq!(scene.mesh.normals[1], [Vec3::Z; 3]);
+    assert!(scene.warnings.iter().any(|w| w.contains("zero length") && w.contains("n.obj:7:")));
+    // A face without normals gets its geometric normal (it is wound the other way).
+    assert_eq!(scene.mesh.normals[2], [Vec3::NEG_Z; 3]);
+    assert!(scene.mesh.uvs.is_empty());
+}
+
+#[test]
+fn texture_coordinates_are_kept() {
+    let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0.25 0.5\nvt 1 0\nf 1/1 2/2 3/1\nf 1 3 2\n";
+    let dir = write_files("uvs", &[("t.obj", text)]);
+    let scene = scene::load(&dir.join("t.obj")).unwrap();
+    assert_eq!(scene.mesh.uvs.len(), 2);
+    assert_eq!(scene.mesh.uvs[0][1], glam::Vec2::new(1.0, 0.0));
+    assert_eq!(scene.mesh.uvs[0][2], glam::Vec2::new(0.25, 0.5));
+    assert_eq!(scene.mesh.uvs[1], scene::obj::DEFAULT_UVS);
+}
+
+#[test]
+fn unknown_usemtl_warns_and_uses_the_default() {
+    let obj = format!("mtllib m.mtl\nusemtl nosuch\n{TRIANGLE}");
+    let dir = write_files("usemtl", &[("o.obj", &obj), ("m.mtl", "newmtl a\nKd 1 0 0\n")]);
+    let scene = scene::load(&dir.join("o.obj")).unwrap();
+    assert!(scene.warnings.iter().any(|w| w.contains("o.obj:2:") && w.contains("nosuch")));
+    let m = &scene.materials[scene.mesh.material[0] as usize];
+    assert_eq!(m.name, "default");
+}
+
+/// A scene file around a one-triangle OBJ, with `extra` appended.
+fn scene_with(tag: &str, extra: &str) -> PathBuf {
+    let toml = format!("[[model]]\npath = \"tri.obj\"\n{extra}");
+    write_files(tag, &[("tri.obj", TRIANGLE), ("s.toml", &toml)])
+}
+
+const CAMERA: &str = "[camera]\nposition = [0, 0, 5]\nlook_at = [0, 0, 0]\n";
+
+#[test]
+fn scene_file_errors_name_the_file_and_the_key() {
+    let cases: &[(&str, &str, &[&str])] = &[
+        ("malformed", "[camera\nposition = [0, 0, 1]\n", &["s.toml", "line 3"]),
+        ("unknown-top", "spp = 4\n", &["s.toml", "unknown field `spp`"]),
+        ("unknown-camera", "[camera]\nposition = [0,0,1]\nlook_at = [0,0,0]\nfov = 30\n", &["unknown field `fov`", "fov_y"]),
+        ("unknown-render", "[render]\nsamples = 4\n", &["unknown field `samples`"]),
+        ("wrong-type", "[image]\nwidth = \"wide\"\n", &["s.toml", "width"]),
+        ("same-point", "[camera]\nposition = [1, 1, 1]\nlook_at = [1, 1, 1]\n", &["s.toml", "same point", "no view direction"]),
+        ("parallel", "[camera]\nposition = [0, 0, 0]\nlook_at = [0, 3, 0]\n", &["camera.up", "parallel"]),
+        ("nan-camera", "[camera]\nposition = [nan, 0, 0]\nlook_at = [0, 3, 0]\n", &["camera.position", "not finite"]),
+        ("fov", &format!("{CAMERA}fov_y = 180\n"), &["camera.fov_y", "(0, 180)"]),
+        ("thin-lens", &format!("{CAMERA}model = \"thin_lens\"\n"), &["thin_lens", "not supported yet"]),
+        ("zero-width", "[image]\nwidth = 0\n", &["image.width = 0", "1..=16384"]),
+        ("negative-height", "[image]\nheight = -3\n", &["image.height = -3"]),
+        ("absurd-width", "[image]\nwidth = 100000\n", &["image.width = 100000", "1..=16384"]),
+        ("too-many-pixels", "[image]\nwidth = 16384\nheight = 16384\n", &["pixels"]),
+        ("spp-zero", "[render]\nspp = 0\n", &["render.spp = 0"]),
+        ("depth-zero", "[render]\nmax_depth = 0\n", &["render.max_depth = 0"]),
+        ("rr-word", "[render]\nrr_depth = \"never\"\n", &["render.rr_depth", "off"]),
+        ("integrator", "[render]\nintegrator = \"bdpt\"\n", &["render.integrator", "bdpt", "not supported yet"]),
+        ("seed", "[render]\nseed = -1\n", &["render.seed"]),
+        ("override", "[materials.marble]\nalbedo = 0.5\n", &["materials.marble", "no material named 'marble'", "default"]),
+        ("override-range", "[materials.default]\nalbedo = 1.5\n", &["materials.default.albedo", "0..=1"]),
+        ("override-kind", "[materials.default]\nkind = \"glass\"\n", &["materials.default.kind", "lambertian"]),
+        ("env", "[environment]\ntype = \"sky\"\nradiance = 1\n", &["environment.type", "uniform"]),
+        ("env-negative", "[environment]\nradiance = [1, -1, 1]\n", &["environment.radiance"]),
+        ("scale-zero", "", &[]),
+    ];
+    for (tag, extra, needles) in cases {
+        if needles.is_empty() {
+            continue;
+        }
+        let dir = scene_with(tag, extra);
+        expect_error(&dir, "s.toml", needles);
+    }
+    // Transforms are checked per model.
+    let toml = "[[model]]\npath = \"tri.obj\"\ntransform = [{ scale = 0 }]\n";
+    let dir = write_files("scale-zero", &[("tri.obj", TRIANGLE), ("s.toml", toml)]);
+    expect_error(&dir, "s.toml", &["model[0]", "tri.obj", "transform[0]", "scale"]);
+    let toml = "[[model]]\npath = \"tri.obj\"\ntransform = [{ spin = 3 }]\n";
+    let dir = write_files("bad-op", &[("tri.obj", TRIANGLE), ("s.toml", toml)]);
+    expect_error(&dir, "s.toml", &["s.toml", "spin"]);
+    let dir = write_files("no-models", &[("s.toml", CAMERA)]);
+    expect_error(&dir, "s.toml", &["s.toml", "no models"]);
+    let dir = write_files("ext", &[("s.json", "{}")]);
+    expect_error(&dir, "s.json", &["s.json", "unsupported"]);
+}
+
+#[test]
+fn scene_file_settings_overrides_and_transforms_apply() {
+    let extra = format!(
+        "{CAMERA}fov_y = 30\n[image]\nwidth = 64\nheight = 32\n[render]\nspp = 3\nmax_depth = 7\n\
+         rr_depth = \"off\"\nseed = 42\n[materials.default]\nalbedo = [0.1, 0.2, 0.3]\nemission = 2\n"
+    );
+    let dir = scene_with("settings", &extra);
+    let scene = scene::load(&dir.join("s.toml")).unwrap();
+    let s = &scene.settings;
+    assert_eq!((s.width, s.height, s.spp, s.max_depth, s.rr_depth, s.seed), (64, 32, 3, 7, None, 42));
+    assert_eq!(scene.camera.projection, tandem::scene::Projection::Pinhole { fov_y_degrees: 30.0 });
+    let m = &scene.materials[0];
+    assert_eq!(m.surface, SurfaceModel::Lambertian { albedo: Vec3::new(0.1, 0.2, 0.3) });
+    assert_eq!(m.emission, Vec3::splat(2.0));
+    // An emitter now exists: no default light.
+    assert!(scene.environment.is_none());
+
+    // Two instances of the model: one moved, one mirrored. The mirror keeps the emitting side.
+    let toml = "[[model]]\npath = \"tri.obj\"\ntransform = [{ rotate_z = 90 }, { translate = [10, 0, 0] }]\n\
+                [[model]]\npath = \"tri.obj\"\ntransform = [{ scale = [-1, 1, 1] }]\n\
+                [environment]\nradiance = 0.5\n";
+    let dir = write_files("transforms", &[("tri.obj", TRIANGLE), ("s.toml", toml)]);
+    let scene = scene::load(&dir.join("s.toml")).unwrap();
+    assert_eq!(scene.mesh.len(), 2);
+    assert_eq!(scene.materials.len(), 2);
+    assert_eq!(scene.mesh.material, [0, 1]);
+    let [p0, p1, _] = scene.mesh.positions[0];
+    assert!((p0 - Vec3::new(10.0, 0.0, 0.0)).length() < 1e-5);
+    assert!((p1 - Vec3::new(10.0, 1.0, 0.0)).length() < 1e-5);
+    assert!((scene.mesh.geometric_normal(0) - Vec3::Z).length() < 1e-6);
+    assert!((scene.mesh.geometric_normal(1) - Vec3::Z).length() < 1e-6);
+    assert_eq!(scene.environment, Some(Environment::Uniform { radiance: Vec3::splat(0.5) }));
+    // No camera given: the automatic one, from +z.
+    assert_eq!(scene.camera.forward, Vec3::NEG_Z);
 }

@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use glam::{Mat3, Mat4, Vec2, Vec3};
 
 use super::error::{LineRef, SceneError};
+use crate::geometry::Triangle;
 use super::material::{Material, MtlParams, SurfaceModel, DEFAULT_ALBEDO};
 use super::Mesh;
 
@@ -866,8 +867,9 @@ impl<'a> Builder<'a> {
                     n.swap(1, 2);
                     uv.swap(1, 2);
                 }
-                let geometric = (p[1] - p[0]).cross(p[2] - p[0]);
-                let Some(ng) = geometric.try_normalize() else {
+                // The same validity rule as the geometry module: finite, non-zero area.
+                let ng = (p[1] - p[0]).cross(p[2] - p[0]).try_normalize();
+                let Some(ng) = ng.filter(|_| Triangle::new(p[0], p[1], p[2]).is_valid()) else {
                     degenerate.0 += 1;
                     degenerate.1 = degenerate.1.or(line);
                     continue;
