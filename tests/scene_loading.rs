@@ -37,6 +37,8 @@ fn expect_error(dir: &Path, name: &str, needles: &[&str]) -> SceneError {
         Err(e) => e,
     };
     let msg = err.to_string();
+    // Shown with --nocapture, to read the messages as a user would.
+    eprintln!("[{name}] {msg}");
     for needle in needles {
         assert!(msg.contains(needle), "message {msg:?} lacks {needle:?}");
     }
@@ -129,7 +131,6 @@ fn bare_obj_without_emitters_gets_the_default_light() {
     );
 }
 
-
 /// The shipped Cornell box: our own OBJ/MTL from the published measurements.
 #[test]
 fn shipped_cornell_box_loads() {
@@ -166,10 +167,16 @@ fn shipped_cornell_box_loads() {
             || [p0, p1, p2].iter().all(|p| p.x == 0.0)
             || scene.mesh.material[i] == 1;
         if on_boundary {
-            assert!(n.dot(centre - p0) > 0.0, "triangle {i} faces out of the box");
+            assert!(
+                n.dot(centre - p0) > 0.0,
+                "triangle {i} faces out of the box"
+            );
         }
     }
-    assert!((light_area - 130.0 * 105.0).abs() < 1e-2, "light area {light_area}");
+    assert!(
+        (light_area - 130.0 * 105.0).abs() < 1e-2,
+        "light area {light_area}"
+    );
 
     // The left edge of the image sees the red wall, the right edge the green one.
     let first_hit = |x: f32| {
@@ -177,10 +184,16 @@ fn shipped_cornell_box_loads() {
         (0..scene.mesh.len())
             .filter_map(|i| {
                 let [a, b, c] = scene.mesh.positions[i];
-                tandem::geometry::Triangle::new(a, b, c).intersect(&ray).map(|h| (h.t, i))
+                tandem::geometry::Triangle::new(a, b, c)
+                    .intersect(&ray)
+                    .map(|h| (h.t, i))
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|(_, i)| scene.materials[scene.mesh.material[i] as usize].name.clone())
+            .map(|(_, i)| {
+                scene.materials[scene.mesh.material[i] as usize]
+                    .name
+                    .clone()
+            })
     };
     assert_eq!(first_hit(10.0).as_deref(), Some("red"));
     assert_eq!(first_hit(246.0).as_deref(), Some("green"));
@@ -193,10 +206,21 @@ fn shared_sphere_box_warns_about_mirror_and_glass() {
     };
     let scene = scene::load(&path).unwrap();
     assert_eq!(scene.mesh.len(), 2188);
-    let approximated: Vec<&String> =
-        scene.warnings.iter().filter(|w| w.contains("approximated by a Lambertian")).collect();
-    assert!(approximated.iter().any(|w| w.contains("illum 5")), "{:?}", scene.warnings);
-    assert!(approximated.iter().any(|w| w.contains("illum 7")), "{:?}", scene.warnings);
+    let approximated: Vec<&String> = scene
+        .warnings
+        .iter()
+        .filter(|w| w.contains("approximated by a Lambertian"))
+        .collect();
+    assert!(
+        approximated.iter().any(|w| w.contains("illum 5")),
+        "{:?}",
+        scene.warnings
+    );
+    assert!(
+        approximated.iter().any(|w| w.contains("illum 7")),
+        "{:?}",
+        scene.warnings
+    );
     // The raw MTL values stay available for the BSDFs that come later.
     let glass = scene
         .materials
@@ -212,7 +236,11 @@ fn bunny_loads_without_normals() {
         return;
     };
     let scene = scene::load(&path).unwrap();
-    assert!(scene.mesh.len() <= 69_451 && scene.mesh.len() > 69_000, "{}", scene.mesh.len());
+    assert!(
+        scene.mesh.len() <= 69_451 && scene.mesh.len() > 69_000,
+        "{}",
+        scene.mesh.len()
+    );
     assert!(scene.mesh.normals.is_empty() && scene.mesh.uvs.is_empty());
     assert!(scene.environment.is_some());
     let (lo, hi) = scene.bounds().unwrap();
@@ -224,29 +252,69 @@ fn bunny_loads_without_normals() {
 #[test]
 fn missing_obj_is_an_error() {
     let dir = temp_dir("missing-obj");
-    let e = expect_error(&dir, "nothing.obj", &["nothing.obj", "cannot read OBJ file"]);
+    let e = expect_error(
+        &dir,
+        "nothing.obj",
+        &["nothing.obj", "cannot read OBJ file"],
+    );
     assert!(matches!(e, SceneError::Io { .. }));
     // ... and named by a scene file, too.
-    let dir = write_files("missing-obj-toml", &[("s.toml", "[[model]]\npath = \"gone.obj\"\n")]);
-    expect_error(&dir, "s.toml", &["gone.obj", "cannot read OBJ file"]);
+    let dir = write_files(
+        "missing-obj-toml",
+        &[("s.toml", "[[model]]\npath = \"gone.obj\"\n")],
+    );
+    expect_error(
+        &dir,
+        "s.toml",
+        &[
+            "gone.obj",
+            "cannot read OBJ file",
+            "model[0].path in",
+            "s.toml",
+        ],
+    );
 }
 
 #[test]
 fn missing_mtl_is_an_error_naming_both_files() {
     let obj = format!("mtllib absent.mtl\nusemtl red\n{TRIANGLE}");
     let dir = write_files("missing-mtl", &[("m.obj", &obj)]);
-    expect_error(&dir, "m.obj", &["absent.mtl", "cannot read MTL file", "m.obj:1"]);
+    expect_error(
+        &dir,
+        "m.obj",
+        &["absent.mtl", "cannot read MTL file", "m.obj:1"],
+    );
 }
 
 #[test]
 fn malformed_obj_names_the_line() {
     let cases = [
-        ("v 0 0 0\nv 1 0 zero\nv 0 1 0\nf 1 2 3\n", "bad.obj:2:", "vertex position"),
+        (
+            "v 0 0 0\nv 1 0 zero\nv 0 1 0\nf 1 2 3\n",
+            "bad.obj:2:",
+            "vertex position",
+        ),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 x 3\n", "bad.obj:4:", "face"),
-        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0\nf 1 2 3\n", "bad.obj:4:", "normal"),
-        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n", "bad.obj:5:", "out of range"),
-        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "bad.obj:4:", "out of range"),
-        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n", "bad.obj:5:", "texture"),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0\nf 1 2 3\n",
+            "bad.obj:4:",
+            "normal",
+        ),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n",
+            "bad.obj:5:",
+            "out of range",
+        ),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n",
+            "bad.obj:4:",
+            "out of range",
+        ),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n",
+            "bad.obj:5:",
+            "texture",
+        ),
     ];
     for (text, place, what) in cases {
         let dir = write_files("bad-obj", &[("bad.obj", text)]);
@@ -283,9 +351,17 @@ fn zero_area_triangles_are_skipped_with_one_warning() {
     let dir = write_files("degenerate", &[("d.obj", text)]);
     let scene = scene::load(&dir.join("d.obj")).unwrap();
     assert_eq!(scene.mesh.len(), 1);
-    let w: Vec<&String> = scene.warnings.iter().filter(|w| w.contains("zero-area")).collect();
+    let w: Vec<&String> = scene
+        .warnings
+        .iter()
+        .filter(|w| w.contains("zero-area"))
+        .collect();
     assert_eq!(w.len(), 1, "{:?}", scene.warnings);
-    assert!(w[0].contains("skipped 3") && w[0].contains("d.obj:6:"), "{}", w[0]);
+    assert!(
+        w[0].contains("skipped 3") && w[0].contains("d.obj:6:"),
+        "{}",
+        w[0]
+    );
 }
 
 #[test]
@@ -312,7 +388,10 @@ fn normals_are_normalised_and_zero_ones_fall_back() {
     assert_eq!(scene.mesh.normals[0], [Vec3::Z; 3]);
     // The zero normal falls back to the geometric normal, with one warning.
     assert_eq!(scene.mesh.normals[1], [Vec3::Z; 3]);
-    assert!(scene.warnings.iter().any(|w| w.contains("zero length") && w.contains("n.obj:7:")));
+    assert!(scene
+        .warnings
+        .iter()
+        .any(|w| w.contains("zero length") && w.contains("n.obj:7:")));
     // A face without normals gets its geometric normal (it is wound the other way).
     assert_eq!(scene.mesh.normals[2], [Vec3::NEG_Z; 3]);
     assert!(scene.mesh.uvs.is_empty());
@@ -332,9 +411,15 @@ fn texture_coordinates_are_kept() {
 #[test]
 fn unknown_usemtl_warns_and_uses_the_default() {
     let obj = format!("mtllib m.mtl\nusemtl nosuch\n{TRIANGLE}");
-    let dir = write_files("usemtl", &[("o.obj", &obj), ("m.mtl", "newmtl a\nKd 1 0 0\n")]);
+    let dir = write_files(
+        "usemtl",
+        &[("o.obj", &obj), ("m.mtl", "newmtl a\nKd 1 0 0\n")],
+    );
     let scene = scene::load(&dir.join("o.obj")).unwrap();
-    assert!(scene.warnings.iter().any(|w| w.contains("o.obj:2:") && w.contains("nosuch")));
+    assert!(scene
+        .warnings
+        .iter()
+        .any(|w| w.contains("o.obj:2:") && w.contains("nosuch")));
     let m = &scene.materials[scene.mesh.material[0] as usize];
     assert_eq!(m.name, "default");
 }
@@ -350,30 +435,130 @@ const CAMERA: &str = "[camera]\nposition = [0, 0, 5]\nlook_at = [0, 0, 0]\n";
 #[test]
 fn scene_file_errors_name_the_file_and_the_key() {
     let cases: &[(&str, &str, &[&str])] = &[
-        ("malformed", "[camera\nposition = [0, 0, 1]\n", &["s.toml", "line 3"]),
-        ("unknown-top", "spp = 4\n", &["s.toml", "unknown field `spp`"]),
-        ("unknown-camera", "[camera]\nposition = [0,0,1]\nlook_at = [0,0,0]\nfov = 30\n", &["unknown field `fov`", "fov_y"]),
-        ("unknown-render", "[render]\nsamples = 4\n", &["unknown field `samples`"]),
-        ("wrong-type", "[image]\nwidth = \"wide\"\n", &["s.toml", "width"]),
-        ("same-point", "[camera]\nposition = [1, 1, 1]\nlook_at = [1, 1, 1]\n", &["s.toml", "same point", "no view direction"]),
-        ("parallel", "[camera]\nposition = [0, 0, 0]\nlook_at = [0, 3, 0]\n", &["camera.up", "parallel"]),
-        ("nan-camera", "[camera]\nposition = [nan, 0, 0]\nlook_at = [0, 3, 0]\n", &["camera.position", "not finite"]),
-        ("fov", &format!("{CAMERA}fov_y = 180\n"), &["camera.fov_y", "(0, 180)"]),
-        ("thin-lens", &format!("{CAMERA}model = \"thin_lens\"\n"), &["thin_lens", "not supported yet"]),
-        ("zero-width", "[image]\nwidth = 0\n", &["image.width = 0", "1..=16384"]),
-        ("negative-height", "[image]\nheight = -3\n", &["image.height = -3"]),
-        ("absurd-width", "[image]\nwidth = 100000\n", &["image.width = 100000", "1..=16384"]),
-        ("too-many-pixels", "[image]\nwidth = 16384\nheight = 16384\n", &["pixels"]),
-        ("spp-zero", "[render]\nspp = 0\n", &["render.spp = 0"]),
-        ("depth-zero", "[render]\nmax_depth = 0\n", &["render.max_depth = 0"]),
-        ("rr-word", "[render]\nrr_depth = \"never\"\n", &["render.rr_depth", "off"]),
-        ("integrator", "[render]\nintegrator = \"bdpt\"\n", &["render.integrator", "bdpt", "not supported yet"]),
+        (
+            "malformed",
+            "[camera\nposition = [0, 0, 1]\n",
+            &["s.toml", "line 3"],
+        ),
+        (
+            "unknown-top",
+            "spp = 4\n",
+            &["s.toml", "unknown field `spp`"],
+        ),
+        (
+            "unknown-camera",
+            "[camera]\nposition = [0,0,1]\nlook_at = [0,0,0]\nfov = 30\n",
+            &["unknown field `fov`", "fov_y"],
+        ),
+        (
+            "unknown-render",
+            "[render]\nsamples = 4\n",
+            &["unknown field `samples`"],
+        ),
+        (
+            "wrong-type",
+            "[image]\nwidth = \"wide\"\n",
+            &["s.toml", "width"],
+        ),
+        (
+            "same-point",
+            "[camera]\nposition = [1, 1, 1]\nlook_at = [1, 1, 1]\n",
+            &[
+                "s.toml:4: camera.position",
+                "same point",
+                "no view direction",
+            ],
+        ),
+        (
+            "parallel",
+            "[camera]\nposition = [0, 0, 0]\nlook_at = [0, 3, 0]\n",
+            &["camera.up", "parallel"],
+        ),
+        (
+            "nan-camera",
+            "[camera]\nposition = [nan, 0, 0]\nlook_at = [0, 3, 0]\n",
+            &["camera.position", "not finite"],
+        ),
+        (
+            "fov",
+            &format!("{CAMERA}fov_y = 180\n"),
+            &["camera.fov_y", "(0, 180)"],
+        ),
+        (
+            "thin-lens",
+            &format!("{CAMERA}model = \"thin_lens\"\n"),
+            &["thin_lens", "not supported yet"],
+        ),
+        (
+            "zero-width",
+            "[image]\nwidth = 0\n",
+            &["s.toml:4: image.width = 0", "1..=16384"],
+        ),
+        (
+            "negative-height",
+            "[image]\nheight = -3\n",
+            &["image.height = -3"],
+        ),
+        (
+            "absurd-width",
+            "[image]\nwidth = 100000\n",
+            &["image.width = 100000", "1..=16384"],
+        ),
+        (
+            "too-many-pixels",
+            "[image]\nwidth = 16384\nheight = 16384\n",
+            &["pixels"],
+        ),
+        (
+            "spp-zero",
+            "[render]\nspp = 0\n",
+            &["s.toml:4: render.spp = 0"],
+        ),
+        (
+            "depth-zero",
+            "[render]\nmax_depth = 0\n",
+            &["render.max_depth = 0"],
+        ),
+        (
+            "rr-word",
+            "[render]\nrr_depth = \"never\"\n",
+            &["render.rr_depth", "off"],
+        ),
+        (
+            "integrator",
+            "[render]\nintegrator = \"bdpt\"\n",
+            &["render.integrator", "bdpt", "not supported yet"],
+        ),
         ("seed", "[render]\nseed = -1\n", &["render.seed"]),
-        ("override", "[materials.marble]\nalbedo = 0.5\n", &["materials.marble", "no material named 'marble'", "default"]),
-        ("override-range", "[materials.default]\nalbedo = 1.5\n", &["materials.default.albedo", "0..=1"]),
-        ("override-kind", "[materials.default]\nkind = \"glass\"\n", &["materials.default.kind", "lambertian"]),
-        ("env", "[environment]\ntype = \"sky\"\nradiance = 1\n", &["environment.type", "uniform"]),
-        ("env-negative", "[environment]\nradiance = [1, -1, 1]\n", &["environment.radiance"]),
+        (
+            "override",
+            "[materials.marble]\nalbedo = 0.5\n",
+            &[
+                "s.toml:3: materials.marble",
+                "no material named 'marble'",
+                "default",
+            ],
+        ),
+        (
+            "override-range",
+            "[materials.default]\nalbedo = 1.5\n",
+            &["materials.default.albedo", "0..=1"],
+        ),
+        (
+            "override-kind",
+            "[materials.default]\nkind = \"glass\"\n",
+            &["materials.default.kind", "lambertian"],
+        ),
+        (
+            "env",
+            "[environment]\ntype = \"sky\"\nradiance = 1\n",
+            &["environment.type", "uniform"],
+        ),
+        (
+            "env-negative",
+            "[environment]\nradiance = [1, -1, 1]\n",
+            &["environment.radiance"],
+        ),
         ("scale-zero", "", &[]),
     ];
     for (tag, extra, needles) in cases {
@@ -386,7 +571,11 @@ fn scene_file_errors_name_the_file_and_the_key() {
     // Transforms are checked per model.
     let toml = "[[model]]\npath = \"tri.obj\"\ntransform = [{ scale = 0 }]\n";
     let dir = write_files("scale-zero", &[("tri.obj", TRIANGLE), ("s.toml", toml)]);
-    expect_error(&dir, "s.toml", &["model[0]", "tri.obj", "transform[0]", "scale"]);
+    expect_error(
+        &dir,
+        "s.toml",
+        &["s.toml:1: model[0]", "tri.obj", "transform[0]", "scale"],
+    );
     let toml = "[[model]]\npath = \"tri.obj\"\ntransform = [{ spin = 3 }]\n";
     let dir = write_files("bad-op", &[("tri.obj", TRIANGLE), ("s.toml", toml)]);
     expect_error(&dir, "s.toml", &["s.toml", "spin"]);
@@ -405,10 +594,23 @@ fn scene_file_settings_overrides_and_transforms_apply() {
     let dir = scene_with("settings", &extra);
     let scene = scene::load(&dir.join("s.toml")).unwrap();
     let s = &scene.settings;
-    assert_eq!((s.width, s.height, s.spp, s.max_depth, s.rr_depth, s.seed), (64, 32, 3, 7, None, 42));
-    assert_eq!(scene.camera.projection, tandem::scene::Projection::Pinhole { fov_y_degrees: 30.0 });
+    assert_eq!(
+        (s.width, s.height, s.spp, s.max_depth, s.rr_depth, s.seed),
+        (64, 32, 3, 7, None, 42)
+    );
+    assert_eq!(
+        scene.camera.projection,
+        tandem::scene::Projection::Pinhole {
+            fov_y_degrees: 30.0
+        }
+    );
     let m = &scene.materials[0];
-    assert_eq!(m.surface, SurfaceModel::Lambertian { albedo: Vec3::new(0.1, 0.2, 0.3) });
+    assert_eq!(
+        m.surface,
+        SurfaceModel::Lambertian {
+            albedo: Vec3::new(0.1, 0.2, 0.3)
+        }
+    );
     assert_eq!(m.emission, Vec3::splat(2.0));
     // An emitter now exists: no default light.
     assert!(scene.environment.is_none());
@@ -427,7 +629,12 @@ fn scene_file_settings_overrides_and_transforms_apply() {
     assert!((p1 - Vec3::new(10.0, 1.0, 0.0)).length() < 1e-5);
     assert!((scene.mesh.geometric_normal(0) - Vec3::Z).length() < 1e-6);
     assert!((scene.mesh.geometric_normal(1) - Vec3::Z).length() < 1e-6);
-    assert_eq!(scene.environment, Some(Environment::Uniform { radiance: Vec3::splat(0.5) }));
+    assert_eq!(
+        scene.environment,
+        Some(Environment::Uniform {
+            radiance: Vec3::splat(0.5)
+        })
+    );
     // No camera given: the automatic one, from +z.
     assert_eq!(scene.camera.forward, Vec3::NEG_Z);
 }

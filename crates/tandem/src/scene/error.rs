@@ -62,10 +62,12 @@ pub enum SceneError {
     },
     /// A value in a scene file is out of range or inconsistent (zero image size, `spp = 0`, a
     /// camera without a valid direction, an unknown material name, ...).
-    #[error("{}: {message}", path.display())]
+    #[error("{}{line}: {message}", path.display())]
     Invalid {
         /// The file.
         path: PathBuf,
+        /// The line of the offending key, where it could be found.
+        line: LineRef,
         /// What was wrong, naming the key.
         message: String,
     },

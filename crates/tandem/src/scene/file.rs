@@ -29,7 +29,7 @@ use std::path::Path;
 use glam::Vec3;
 use serde::Deserialize;
 
-use super::error::SceneError;
+use super::error::{LineRef, SceneError};
 use super::material::SurfaceModel;
 use super::obj::{read_obj, read_text};
 use super::transform::{compose, TransformOp};
@@ -143,6 +143,7 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
     })?;
     let invalid = |message: String| SceneError::Invalid {
         path: path.to_path_buf(),
+        line: LineRef(line_of_message_key(&text, &message)),
         message,
     };
 
@@ -171,7 +172,18 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         }
         let matrix = compose(&entry.transform)
             .map_err(|e| invalid(format!("model[{i}] (\"{}\"): {e}", entry.path)))?;
-        let part = read_obj(&model_path, matrix)?;
+        let part = read_obj(&model_path, matrix).map_err(|e| match e {
+            SceneError::Io {
+                path: p,
+                what,
+                source,
+            } => SceneError::Io {
+                path: p,
+                what: format!("{what} (model[{i}].path in {})", path.display()),
+                source,
+            },
+            other => other,
+        })?;
         mesh.append(part.mesh, materials.len() as u32);
         materials.extend(part.materials);
         warnings.extend(part.warnings);
@@ -279,6 +291,62 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         scene.add_default_light_if_dark();
     }
     Ok(scene)
+}
+
+/// The line of the key that an error message starts with (`image.width = 0 ...`,
+/// `materials.red.albedo ...`, `model[1] ...`), found by a light scan of the text: tables
+/// `[a.b]` and `[[model]]`, keys at the start of a line. `None` where the key is written some
+/// other way (dotted keys, inline tables) or is absent (a default).
+fn line_of_message_key(text: &str, message: &str) -> Option<usize> {
+    let key: String = message
+        .chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '[' | ']'))
+        .collect();
+    let header = |line: &str| -> Option<String> {
+        let t = line.trim();
+        let inner = t.strip_prefix("[[").and_then(|r| r.strip_suffix("]]"));
+        let inner = inner.or_else(|| t.strip_prefix('[').and_then(|r| r.strip_suffix(']')));
+        inner.map(|s| s.split('.').map(str::trim).collect::<Vec<_>>().join("."))
+    };
+    if let Some(index) = key
+        .strip_prefix("model[")
+        .and_then(|r| r.split(']').next())
+        .and_then(|n| n.parse::<usize>().ok())
+    {
+        return text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| header(l).as_deref() == Some("model") && l.contains("[["))
+            .nth(index)
+            .map(|(i, _)| i + 1);
+    }
+    let key = key.trim_end_matches('.');
+    let find_in = |table: &str, name: &str| -> Option<usize> {
+        let mut current = String::new();
+        for (i, line) in text.lines().enumerate() {
+            if let Some(h) = header(line) {
+                current = h;
+                continue;
+            }
+            if current != table {
+                continue;
+            }
+            if let Some(rest) = line.trim_start().strip_prefix(name) {
+                if rest.trim_start().starts_with('=') {
+                    return Some(i + 1);
+                }
+            }
+        }
+        None
+    };
+    if let Some((table, name)) = key.rsplit_once('.') {
+        if let Some(line) = find_in(table, name) {
+            return Some(line);
+        }
+    }
+    text.lines()
+        .position(|l| header(l).as_deref() == Some(key))
+        .map(|i| i + 1)
 }
 
 fn settings(file: &SceneFile) -> Result<RenderSettings, String> {

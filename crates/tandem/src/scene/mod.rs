@@ -63,6 +63,7 @@ pub fn load_obj(path: &Path) -> Result<Scene, SceneError> {
     };
     scene.camera = scene.auto_camera().ok_or_else(|| SceneError::Invalid {
         path: path.to_path_buf(),
+        line: error::LineRef(None),
         message: "cannot place a camera: the model's bounds are not finite".into(),
     })?;
     scene.add_default_light_if_dark();

@@ -17,9 +17,9 @@ use std::path::{Path, PathBuf};
 use glam::{Mat3, Mat4, Vec2, Vec3};
 
 use super::error::{LineRef, SceneError};
-use crate::geometry::Triangle;
 use super::material::{Material, MtlParams, SurfaceModel, DEFAULT_ALBEDO};
 use super::Mesh;
+use crate::geometry::Triangle;
 
 /// The texture coordinates given to the vertices of a triangle without any (pbrt's default).
 pub const DEFAULT_UVS: [Vec2; 3] = [
