@@ -638,3 +638,35 @@ fn scene_file_settings_overrides_and_transforms_apply() {
     // No camera given: the automatic one, from +z.
     assert_eq!(scene.camera.forward, Vec3::NEG_Z);
 }
+
+#[test]
+fn load_with_adjusts_settings_before_the_automatic_camera() {
+    let dir = write_files("adjust", &[("tri.obj", TRIANGLE)]);
+    let path = dir.join("tri.obj");
+    let square = scene::load(&path).unwrap();
+    let wide = scene::load_with(&path, |s| {
+        s.width = 400;
+        s.height = 100;
+    })
+    .unwrap();
+    assert_eq!((wide.settings.width, wide.settings.height), (400, 100));
+    // A wide image fits the bounding sphere vertically: the camera comes no closer than for a
+    // square image (for which the horizontal fit is the same as the vertical one).
+    assert!((wide.camera.position - square.camera.position).length() < 1e-4);
+    let tall = scene::load_with(&path, |s| s.height = 2048).unwrap();
+    assert!(tall.camera.position.z > square.camera.position.z);
+    // Overrides are validated too.
+    let e = scene::load_with(&path, |s| s.spp = 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("render.spp = 0") && e.contains("tri.obj"), "{e}");
+    let toml = "[[model]]\npath = \"tri.obj\"\n";
+    std::fs::write(dir.join("s.toml"), toml).unwrap();
+    let e = scene::load_with(&dir.join("s.toml"), |s| s.width = 0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("image.width = 0") && e.contains("overrides"),
+        "{e}"
+    );
+}

@@ -134,7 +134,13 @@ struct MaterialOverride {
 }
 
 /// Loads a scene file (see the module documentation and `docs/scene-format.md`).
-pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
+///
+/// `adjust` changes the settings after the file's are read and validated (command-line
+/// overrides); see [`super::load_with`].
+pub fn load_scene_file(
+    path: &Path,
+    adjust: impl FnOnce(&mut RenderSettings),
+) -> Result<Scene, SceneError> {
     let mut warnings = Vec::new();
     let text = read_text(path, "scene file", &mut warnings)?;
     let file: SceneFile = toml::from_str(&text).map_err(|e| SceneError::SceneFile {
@@ -147,8 +153,13 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         message,
     };
 
-    let settings = settings(&file).map_err(&invalid)?;
+    let mut settings = settings(&file).map_err(&invalid)?;
     settings.validate().map_err(|e| invalid(e.to_string()))?;
+    let before = settings.clone();
+    adjust(&mut settings);
+    if settings != before {
+        super::check_adjusted(path, &settings)?;
+    }
 
     if file.model.is_empty() {
         return Err(invalid(

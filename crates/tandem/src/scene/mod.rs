@@ -33,13 +33,24 @@ pub use material::{Material, MtlParams, SurfaceModel};
 /// }
 /// ```
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    load_with(path, |_| {})
+}
+
+/// [`load`], with `adjust` applied to the render settings (image size, samples, ...) before
+/// the automatic camera is placed, so that command-line overrides of the image size frame a bare
+/// model correctly. The adjusted settings are validated like the file's
+/// ([`RenderSettings::validate`]).
+pub fn load_with(
+    path: &Path,
+    adjust: impl FnOnce(&mut RenderSettings),
+) -> Result<Scene, SceneError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
-        Some("toml") => file::load_scene_file(path),
-        Some("obj") => load_obj(path),
+        Some("toml") => file::load_scene_file(path, adjust),
+        Some("obj") => load_obj_with(path, adjust),
         _ => Err(SceneError::UnsupportedFileType {
             path: path.to_path_buf(),
         }),
@@ -49,8 +60,26 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 /// Loads an OBJ model (and its MTL files) as a whole scene, with the automatic camera and
 /// default light described at [`load`].
 pub fn load_obj(path: &Path) -> Result<Scene, SceneError> {
+    load_obj_with(path, |_| {})
+}
+
+/// Validates settings changed by a caller's `adjust` (not the file's own values).
+pub(crate) fn check_adjusted(path: &Path, settings: &RenderSettings) -> Result<(), SceneError> {
+    settings.validate().map_err(|e| SceneError::Invalid {
+        path: path.to_path_buf(),
+        line: error::LineRef(None),
+        message: format!("{e} (after overrides of the scene's settings)"),
+    })
+}
+
+fn load_obj_with(
+    path: &Path,
+    adjust: impl FnOnce(&mut RenderSettings),
+) -> Result<Scene, SceneError> {
     let model = obj::read_obj(path, glam::Mat4::IDENTITY)?;
-    let settings = RenderSettings::default();
+    let mut settings = RenderSettings::default();
+    adjust(&mut settings);
+    check_adjusted(path, &settings)?;
     let mut scene = Scene {
         source: path.to_path_buf(),
         mesh: model.mesh,

@@ -667,7 +667,7 @@ fn convert_material(
         .keys()
         .map(String::as_str)
         .filter(|k| *k != "Tf" || !transmissive)
-        .filter(|k| *k != "Tf" || params.transmission_filter.is_none_or(|t| t == [1.0; 3]))
+        .filter(|k| *k != "Tf" || params.transmission_filter != Some([1.0; 3]))
         .collect();
     if !ignored.is_empty() {
         warn(
