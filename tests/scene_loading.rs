@@ -236,11 +236,8 @@ fn bunny_loads_without_normals() {
         return;
     };
     let scene = scene::load(&path).unwrap();
-    assert!(
-        scene.mesh.len() <= 69_451 && scene.mesh.len() > 69_000,
-        "{}",
-        scene.mesh.len()
-    );
+    // The README counts 69,451 triangles: none is degenerate.
+    assert_eq!(scene.mesh.len(), 69_451);
     assert!(scene.mesh.normals.is_empty() && scene.mesh.uvs.is_empty());
     assert!(scene.environment.is_some());
     let (lo, hi) = scene.bounds().unwrap();
@@ -669,4 +666,23 @@ fn load_with_adjusts_settings_before_the_automatic_camera() {
         e.contains("image.width = 0") && e.contains("overrides"),
         "{e}"
     );
+}
+
+#[test]
+fn crlf_line_endings_and_trailing_comments_are_read() {
+    let obj = "mtllib m.mtl\r\nv 0 0 0\r\nv 1 0 0\r\nv 0 1 0\r\nusemtl lamp\r\nf 1 2 3\r\n";
+    let mtl = "newmtl lamp\r\nKd 0.5 # grey\r\nKe 1 2 3\r\n";
+    let dir = write_files("crlf", &[("c.obj", obj), ("m.mtl", mtl)]);
+    let scene = scene::load(&dir.join("c.obj")).unwrap();
+    assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    assert_eq!(scene.materials[0].name, "lamp");
+    assert_eq!(scene.materials[0].emission, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(
+        scene.materials[0].surface,
+        SurfaceModel::Lambertian {
+            albedo: Vec3::splat(0.5)
+        }
+    );
+    // An emitter: no default light.
+    assert!(scene.environment.is_none());
 }
