@@ -19,6 +19,7 @@ use glam::{Mat3, Mat4, Vec2, Vec3};
 use super::error::{LineRef, SceneError};
 use super::material::{Material, MtlParams, SurfaceModel, DEFAULT_ALBEDO};
 use super::Mesh;
+use crate::geometry::Triangle;
 
 /// The texture coordinates given to the vertices of a triangle without any (pbrt's default).
 pub const DEFAULT_UVS: [Vec2; 3] = [
@@ -666,7 +667,7 @@ fn convert_material(
         .keys()
         .map(String::as_str)
         .filter(|k| *k != "Tf" || !transmissive)
-        .filter(|k| *k != "Tf" || params.transmission_filter.is_none_or(|t| t == [1.0; 3]))
+        .filter(|k| *k != "Tf" || params.transmission_filter != Some([1.0; 3]))
         .collect();
     if !ignored.is_empty() {
         warn(
@@ -866,8 +867,9 @@ impl<'a> Builder<'a> {
                     n.swap(1, 2);
                     uv.swap(1, 2);
                 }
-                let geometric = (p[1] - p[0]).cross(p[2] - p[0]);
-                let Some(ng) = geometric.try_normalize() else {
+                // The same validity rule as the geometry module: finite, non-zero area.
+                let ng = (p[1] - p[0]).cross(p[2] - p[0]).try_normalize();
+                let Some(ng) = ng.filter(|_| Triangle::new(p[0], p[1], p[2]).is_valid()) else {
                     degenerate.0 += 1;
                     degenerate.1 = degenerate.1.or(line);
                     continue;
