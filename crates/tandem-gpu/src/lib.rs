@@ -23,6 +23,7 @@
 //! # Ok::<(), tandem_gpu::GpuError>(())
 //! ```
 
+pub mod agreement;
 pub mod driver;
 pub mod layout;
 
