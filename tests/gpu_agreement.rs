@@ -241,8 +241,8 @@ fn device_loss_falls_back_to_the_cpu() {
         }
         let mut occ = vec![0; cpu.shadow.len()];
         bvh.occluded_batch(&cpu.shadow, &mut occ);
-        for i in 0..occ.len() {
-            a.compare_occlusion(i, occ[i], got.occluded[i]);
+        for (i, (&c, &g)) in occ.iter().zip(&got.occluded).enumerate() {
+            a.compare_occlusion(i, c, g);
         }
         settle_disputes(&mut a, &bvh, &g, &tris, &got.shadow, &occ, &got.occluded);
         assert!(
