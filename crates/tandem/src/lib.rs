@@ -8,6 +8,7 @@
 
 pub mod accel;
 pub mod geometry;
+pub mod rayfile;
 pub mod scene;
-pub mod tracer;
 pub mod testdata;
+pub mod tracer;

@@ -1,13 +1,29 @@
-//! The CPU acceleration structure: an obvhs BVH over the scene's triangles, traversed in the
-//! calling thread.
+//! The CPU acceleration structure: a BVH over the scene's triangles, traversed in the calling
+//! thread.
 //!
-//! Triangles are stored in BVH order so a leaf's primitives are contiguous; hits report the
-//! caller's original triangle index.
+//! The hierarchy is built by obvhs (PLOC plus reinsertion, optionally with pre-splits). From that
+//! one binary build come three traversable layouts, chosen by [`BvhKind`]:
+//!
+//! - [`BvhKind::Wide8`] (the default): Tandem's own 8-wide BVH with exact float boxes in
+//!   structure-of-arrays form and leaves of up to four triangles packed for SIMD, tested with the
+//!   watertight test; see [`wide`].
+//! - [`BvhKind::Cwbvh`]: obvhs's compressed wide BVH8 traversed by obvhs.
+//! - [`BvhKind::Bvh2`]: obvhs's binary BVH (collapsed leaves) traversed by obvhs.
+//!
+//! The CWBVH nodes are always built, whatever the kind: a GPU tracer uploads
+//! [`Bvh::cwbvh_nodes`] with [`Bvh::triangles_bvh_order`] as they are.
+//!
+//! Every layout reports the caller's *original* triangle index. Triangles that are degenerate
+//! (zero area) or have non-finite vertices are left out of the hierarchy, so they are never hit;
+//! rays with a non-finite origin or direction, a zero direction or a NaN bound miss everything.
+
+pub mod wide;
 
 use std::time::{Duration, Instant};
 
 use glam::Vec3;
-use obvhs::cwbvh::{builder::build_cwbvh_from_tris, CwBvh};
+use obvhs::bvh2::Bvh2;
+use obvhs::cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, CwBvh};
 use obvhs::ray::{Ray as BvhRay, RayHit};
 use obvhs::triangle::Triangle as BvhTriangle;
 use obvhs::BvhBuildParams;
@@ -15,128 +31,573 @@ use obvhs::BvhBuildParams;
 use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
 
-/// Which obvhs node layout backs the BVH.
+/// Which traversable layout backs the BVH.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BvhKind {
-    /// Binary BVH (obvhs `Bvh2`, 48-byte nodes).
+    /// Binary BVH (obvhs `Bvh2`, 48-byte nodes), traversed by obvhs.
     Bvh2,
-    /// Compressed wide BVH8 (obvhs `CwBvh`, 80-byte nodes).
-    #[default]
+    /// Compressed wide BVH8 (obvhs `CwBvh`, 80-byte nodes), traversed by obvhs.
     Cwbvh,
+    /// Tandem's 8-wide BVH with float boxes and 4-triangle SIMD leaves ([`wide::Wide8`]).
+    #[default]
+    Wide8,
+}
+
+impl std::str::FromStr for BvhKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "bvh2" => Ok(BvhKind::Bvh2),
+            "cwbvh" => Ok(BvhKind::Cwbvh),
+            "wide8" => Ok(BvhKind::Wide8),
+            _ => Err(format!(
+                "unknown BVH kind `{s}`: expected bvh2, cwbvh or wide8"
+            )),
+        }
+    }
+}
+
+/// How much effort the obvhs build spends (its `fast_build`, `medium_build`, `slow_build`
+/// presets). `Slow` pre-splits large triangles, so a triangle can sit in several leaves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BuildPreset {
+    /// obvhs `fast_build`.
+    Fast,
+    /// obvhs `medium_build`.
+    #[default]
+    Medium,
+    /// obvhs `slow_build` (pre-splits).
+    Slow,
+}
+
+impl std::str::FromStr for BuildPreset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fast" => Ok(BuildPreset::Fast),
+            "medium" => Ok(BuildPreset::Medium),
+            "slow" => Ok(BuildPreset::Slow),
+            _ => Err(format!(
+                "unknown build preset `{s}`: expected fast, medium or slow"
+            )),
+        }
+    }
+}
+
+impl BuildPreset {
+    fn params(self) -> BvhBuildParams {
+        match self {
+            BuildPreset::Fast => BvhBuildParams::fast_build(),
+            BuildPreset::Medium => BvhBuildParams::medium_build(),
+            BuildPreset::Slow => BvhBuildParams::slow_build(),
+        }
+    }
+}
+
+/// Build settings of a [`Bvh`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BvhOptions {
+    /// The layout traversed on the CPU.
+    pub kind: BvhKind,
+    /// The obvhs build preset.
+    pub preset: BuildPreset,
+}
+
+/// The obvhs binary BVH with its triangles in leaf order.
+struct Bvh2Layout {
+    bvh2: Bvh2,
+    tris: Vec<[Vec3; 3]>,
+    original: Vec<u32>,
+}
+
+/// The layout traversed on the CPU.
+enum Layout {
+    Empty,
+    Bvh2(Bvh2Layout),
+    Cwbvh,
+    Wide8(wide::Wide8),
 }
 
 /// A BVH over a triangle soup with triangles reordered into leaf order.
 pub struct Bvh {
     cwbvh: CwBvh,
-    /// Triangles in BVH order.
+    /// Triangles in CWBVH leaf order.
     tris: Vec<[Vec3; 3]>,
-    /// For each BVH-order triangle, its index in the caller's array.
+    /// For each CWBVH-order triangle, its index in the caller's array.
     original: Vec<u32>,
+    layout: Layout,
+    options: BvhOptions,
+    input_count: usize,
     build_time: Duration,
 }
 
+/// Whether a triangle can ever be hit: finite vertices and a non-zero area.
+fn triangle_is_hittable(t: &[Vec3; 3]) -> bool {
+    if !t.iter().all(|p| p.is_finite()) {
+        return false;
+    }
+    let a = t[1].as_dvec3() - t[0].as_dvec3();
+    let b = t[2].as_dvec3() - t[0].as_dvec3();
+    a.cross(b).length_squared() > 0.0
+}
+
+/// Whether a ray can hit anything at all: finite origin and direction, a non-zero direction and
+/// bounds that are not NaN.
+#[inline]
+pub(crate) fn ray_is_traceable(ray: &Ray) -> bool {
+    let o = ray.o();
+    let d = ray.d();
+    o.is_finite()
+        && d.is_finite()
+        && d != Vec3::ZERO
+        && !ray.tmin.is_nan()
+        && !ray.tmax.is_nan()
+        && ray.tmin < ray.tmax
+}
+
 impl Bvh {
-    /// Builds a BVH over `triangles`, which must be valid (finite, non-zero area).
-    pub fn build(triangles: &[[Vec3; 3]], _kind: BvhKind) -> Bvh {
+    /// Builds a BVH of layout `kind` over `triangles` with the default (medium) preset.
+    ///
+    /// Any input is accepted: degenerate or non-finite triangles are kept out of the hierarchy
+    /// and never hit; an empty list gives a BVH that misses everything.
+    ///
+    /// ```
+    /// use glam::Vec3;
+    /// use tandem::accel::{Bvh, BvhKind};
+    /// use tandem::geometry::Ray;
+    /// let tri = [Vec3::new(-1.0, -1.0, 2.0), Vec3::new(1.0, -1.0, 2.0), Vec3::new(0.0, 1.0, 2.0)];
+    /// let bvh = Bvh::build(&[tri], BvhKind::default());
+    /// let hit = bvh.intersect(&Ray::new(Vec3::ZERO, Vec3::Z, 0.0, f32::INFINITY));
+    /// assert_eq!(hit.prim, 0);
+    /// assert!((hit.t - 2.0).abs() < 1e-6);
+    /// ```
+    pub fn build(triangles: &[[Vec3; 3]], kind: BvhKind) -> Bvh {
+        Bvh::build_with(
+            triangles,
+            BvhOptions {
+                kind,
+                ..Default::default()
+            },
+        )
+    }
+
+    /// Builds a BVH with explicit options.
+    pub fn build_with(triangles: &[[Vec3; 3]], options: BvhOptions) -> Bvh {
         let start = Instant::now();
-        let src: Vec<BvhTriangle> = triangles
+        // Only hittable triangles enter the hierarchy; `valid[i]` is the caller's index.
+        let valid: Vec<u32> = (0..triangles.len() as u32)
+            .filter(|&i| triangle_is_hittable(&triangles[i as usize]))
+            .collect();
+        if valid.is_empty() {
+            return Bvh {
+                cwbvh: CwBvh::default(),
+                tris: Vec::new(),
+                original: Vec::new(),
+                layout: Layout::Empty,
+                options,
+                input_count: triangles.len(),
+                build_time: start.elapsed(),
+            };
+        }
+        let src: Vec<BvhTriangle> = valid
             .iter()
-            .map(|t| BvhTriangle {
-                v0: t[0].into(),
-                v1: t[1].into(),
-                v2: t[2].into(),
+            .map(|&i| {
+                let t = &triangles[i as usize];
+                BvhTriangle {
+                    v0: t[0].into(),
+                    v1: t[1].into(),
+                    v2: t[2].into(),
+                }
             })
             .collect();
-        let mut core = Duration::default();
-        let cwbvh = build_cwbvh_from_tris(&src, BvhBuildParams::medium_build(), &mut core);
-        let original: Vec<u32> = cwbvh.primitive_indices.clone();
+        let params = options.preset.params();
+        let bvh2 = build_binary(&src, &params);
+
+        let cwbvh = bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false);
+        let original: Vec<u32> = cwbvh
+            .primitive_indices
+            .iter()
+            .map(|&i| valid[i as usize])
+            .collect();
         let tris = original.iter().map(|&i| triangles[i as usize]).collect();
+
+        let layout = match options.kind {
+            BvhKind::Cwbvh => Layout::Cwbvh,
+            BvhKind::Wide8 => Layout::Wide8(wide::Wide8::from_bvh2(&bvh2, triangles, &valid)),
+            BvhKind::Bvh2 => {
+                let mut b = bvh2;
+                obvhs::bvh2::leaf_collapser::collapse(
+                    &mut b,
+                    params.max_prims_per_leaf.clamp(1, 255),
+                    params.collapse_traversal_cost,
+                );
+                let mut opt = obvhs::bvh2::reinsertion::ReinsertionOptimizer::default();
+                opt.run(
+                    &mut b,
+                    params.reinsertion_batch_ratio
+                        * params.post_collapse_reinsertion_batch_ratio_multiplier,
+                    None,
+                );
+                let original: Vec<u32> = b
+                    .primitive_indices
+                    .iter()
+                    .map(|&i| valid[i as usize])
+                    .collect();
+                let tris = original.iter().map(|&i| triangles[i as usize]).collect();
+                Layout::Bvh2(Bvh2Layout {
+                    bvh2: b,
+                    tris,
+                    original,
+                })
+            }
+        };
         Bvh {
             cwbvh,
             tris,
             original,
+            layout,
+            options,
+            input_count: triangles.len(),
             build_time: start.elapsed(),
         }
     }
 
-    /// Wall time the build took.
+    /// Wall time the build took (binary build, CWBVH conversion and the CPU layout).
     pub fn build_time(&self) -> Duration {
         self.build_time
     }
 
-    /// The obvhs CWBVH8 nodes, `repr(C)` and `Pod`, for upload to a GPU as they are.
+    /// The options this BVH was built with.
+    pub fn options(&self) -> BvhOptions {
+        self.options
+    }
+
+    /// Number of triangles the caller passed to the build, hittable or not.
+    pub fn input_count(&self) -> usize {
+        self.input_count
+    }
+
+    /// The obvhs CWBVH8 nodes, `repr(C)` and `Pod`, for upload to a GPU as they are. Empty
+    /// when no triangle is hittable.
     pub fn cwbvh_nodes(&self) -> &[obvhs::cwbvh::node::CwBvhNode] {
         &self.cwbvh.nodes
     }
 
-    /// Triangles in BVH order: leaf primitive indices of the nodes index this array directly.
+    /// Triangles in CWBVH order: leaf primitive indices of [`Bvh::cwbvh_nodes`] index this array
+    /// directly. With the `Slow` preset (pre-splits) a triangle can appear more than once.
     pub fn triangles_bvh_order(&self) -> &[[Vec3; 3]] {
         &self.tris
     }
 
-    /// For each BVH-order triangle, the index of the triangle the caller passed to
-    /// [`Bvh::build`].
+    /// For each entry of [`Bvh::triangles_bvh_order`], the index of the triangle the caller
+    /// passed to [`Bvh::build`].
     pub fn original_indices(&self) -> &[u32] {
         &self.original
     }
 
-    /// Number of triangles referenced by leaves.
+    /// Number of triangle references in the CWBVH leaves (can exceed the hittable triangle
+    /// count with pre-splits).
     pub fn triangle_count(&self) -> usize {
         self.tris.len()
     }
 
-    /// The closest hit of `ray`, or [`Hit::MISS`].
+    /// Bytes held by the CPU traversal layout (nodes plus triangles), not counting the CWBVH
+    /// kept for upload.
+    pub fn layout_bytes(&self) -> usize {
+        match &self.layout {
+            Layout::Empty => 0,
+            Layout::Bvh2(b) => {
+                b.bvh2.nodes.len() * std::mem::size_of::<obvhs::bvh2::node::Bvh2Node>()
+                    + b.tris.len() * 36
+                    + b.original.len() * 4
+            }
+            Layout::Cwbvh => {
+                self.cwbvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
+                    + self.tris.len() * 36
+                    + self.original.len() * 4
+            }
+            Layout::Wide8(w) => w.memory_bytes(),
+        }
+    }
+
+    /// Number of nodes of the CPU traversal layout.
+    pub fn layout_node_count(&self) -> usize {
+        match &self.layout {
+            Layout::Empty => 0,
+            Layout::Bvh2(b) => b.bvh2.nodes.len(),
+            Layout::Cwbvh => self.cwbvh.nodes.len(),
+            Layout::Wide8(w) => w.node_count(),
+        }
+    }
+
+    /// The closest hit of `ray` strictly inside `(tmin, tmax)`, or [`Hit::MISS`].
     pub fn intersect(&self, ray: &Ray) -> Hit {
-        if self.tris.is_empty() {
+        if !ray_is_traceable(ray) {
             return Hit::MISS;
         }
-        let pre = WatertightRay::new(ray);
-        let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
-        let mut rh = RayHit::none();
-        let mut best = Hit::MISS;
-        let mut r = *ray;
-        self.cwbvh.ray_traverse(bray, &mut rh, |_, id| {
-            match pre.intersect(&r, &self.tris[id]) {
-                Some(h) => {
-                    r.tmax = h.t;
-                    best = Hit {
-                        prim: self.original[id],
-                        t: h.t,
-                        u: h.u,
-                        v: h.v,
-                    };
-                    h.t
-                }
-                None => f32::INFINITY,
+        match &self.layout {
+            Layout::Empty => Hit::MISS,
+            Layout::Wide8(w) => w.intersect(ray),
+            Layout::Cwbvh => {
+                let pre = WatertightRay::new(ray);
+                let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
+                let mut rh = RayHit::none();
+                let mut best = Hit::MISS;
+                let mut r = *ray;
+                self.cwbvh.ray_traverse(bray, &mut rh, |_, id| {
+                    closest_candidate(&pre, &mut r, &self.tris[id], self.original[id], &mut best)
+                });
+                best
             }
-        });
-        best
+            Layout::Bvh2(b) => {
+                let pre = WatertightRay::new(ray);
+                let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
+                let mut rh = RayHit::none();
+                let mut best = Hit::MISS;
+                let mut r = *ray;
+                b.bvh2.ray_traverse(bray, &mut rh, |_, id| {
+                    closest_candidate(&pre, &mut r, &b.tris[id], b.original[id], &mut best)
+                });
+                best
+            }
+        }
     }
 
-    /// Whether anything lies along `ray` within `(tmin, tmax)`.
+    /// Whether anything lies along `ray` strictly inside `(tmin, tmax)`.
     pub fn occluded(&self, ray: &Ray) -> bool {
-        if self.tris.is_empty() {
+        if !ray_is_traceable(ray) {
             return false;
         }
-        let pre = WatertightRay::new(ray);
-        let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
-        !self.cwbvh.ray_traverse_miss(bray, |_, id| {
-            pre.intersect(ray, &self.tris[id])
-                .map_or(f32::INFINITY, |h| h.t)
-        })
+        match &self.layout {
+            Layout::Empty => false,
+            Layout::Wide8(w) => w.occluded(ray),
+            Layout::Cwbvh => {
+                let pre = WatertightRay::new(ray);
+                let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
+                !self.cwbvh.ray_traverse_miss(bray, |_, id| {
+                    pre.intersect(ray, &self.tris[id])
+                        .map_or(f32::INFINITY, |h| h.t)
+                })
+            }
+            Layout::Bvh2(b) => {
+                let pre = WatertightRay::new(ray);
+                let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
+                !b.bvh2.ray_traverse_miss(bray, |_, id| {
+                    pre.intersect(ray, &b.tris[id])
+                        .map_or(f32::INFINITY, |h| h.t)
+                })
+            }
+        }
     }
 
-    /// Closest hits for a batch of rays.
+    /// Closest hits for a batch of rays, in the calling thread. `hits` must be as long as
+    /// `rays` (extra entries on either side are left alone).
     pub fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
         for (r, h) in rays.iter().zip(hits.iter_mut()) {
             *h = self.intersect(r);
         }
     }
 
-    /// Occlusion answers (1 occluded, 0 free) for a batch of rays.
+    /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread.
     pub fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
         for (r, o) in rays.iter().zip(out.iter_mut()) {
             *o = self.occluded(r) as u32;
+        }
+    }
+}
+
+/// Tests one triangle for the obvhs traversals, keeping the closest hit in `best` and `r.tmax`.
+#[inline(always)]
+fn closest_candidate(
+    pre: &WatertightRay,
+    r: &mut Ray,
+    tri: &[Vec3; 3],
+    original: u32,
+    best: &mut Hit,
+) -> f32 {
+    match pre.intersect(r, tri) {
+        Some(h) => {
+            r.tmax = h.t;
+            *best = Hit {
+                prim: original,
+                t: h.t,
+                u: h.u,
+                v: h.v,
+            };
+            h.t
+        }
+        None => f32::INFINITY,
+    }
+}
+
+/// The obvhs binary build (PLOC, optional pre-splits, reinsertion) with one primitive per leaf,
+/// before any leaf collapse: the common source of every layout.
+fn build_binary(tris: &[BvhTriangle], params: &BvhBuildParams) -> Bvh2 {
+    use obvhs::ploc::PlocBuilder;
+    let mut bvh2 = if params.pre_split {
+        let mut largest_half_area = 0.0f32;
+        let mut avg_area = 0.0f32;
+        let mut aabbs: Vec<obvhs::aabb::Aabb> = tris
+            .iter()
+            .map(|t| {
+                let aabb = t.aabb();
+                let half = aabb.half_area();
+                largest_half_area = largest_half_area.max(half);
+                avg_area += half;
+                aabb
+            })
+            .collect();
+        avg_area /= tris.len() as f32;
+        let mut indices: Vec<u32> = (0..tris.len() as u32).collect();
+        obvhs::splits::split_aabbs_preset(
+            &mut aabbs,
+            &mut indices,
+            tris,
+            avg_area,
+            largest_half_area,
+        );
+        PlocBuilder::with_capacity(aabbs.len()).build(
+            params.ploc_search_distance,
+            &aabbs,
+            indices,
+            params.sort_precision,
+            params.search_depth_threshold,
+        )
+    } else {
+        PlocBuilder::with_capacity(tris.len()).build(
+            params.ploc_search_distance,
+            tris,
+            (0..tris.len() as u32).collect(),
+            params.sort_precision,
+            params.search_depth_threshold,
+        )
+    };
+    bvh2.uses_spatial_splits = params.pre_split;
+    obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(
+        &mut bvh2,
+        params.reinsertion_batch_ratio,
+        None,
+    );
+    bvh2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tri_at(z: f32) -> [Vec3; 3] {
+        [
+            Vec3::new(-1.0, -1.0, z),
+            Vec3::new(1.0, -1.0, z),
+            Vec3::new(0.0, 1.0, z),
+        ]
+    }
+
+    const KINDS: [BvhKind; 3] = [BvhKind::Bvh2, BvhKind::Cwbvh, BvhKind::Wide8];
+
+    #[test]
+    fn empty_and_degenerate_inputs_miss_everything() {
+        let degenerate = [
+            [Vec3::ZERO; 3],
+            [Vec3::ZERO, Vec3::X, Vec3::X * 2.0],
+            [Vec3::NAN, Vec3::X, Vec3::Y],
+            [Vec3::INFINITY, Vec3::X, Vec3::Y],
+        ];
+        let ray = Ray::new(Vec3::new(0.1, 0.1, -1.0), Vec3::Z, 0.0, f32::INFINITY);
+        for kind in KINDS {
+            for input in [&[][..], &degenerate[..]] {
+                let bvh = Bvh::build(input, kind);
+                assert!(!bvh.intersect(&ray).is_hit());
+                assert!(!bvh.occluded(&ray));
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_triangles_beside_real_ones_are_never_hit() {
+        let tris = [[Vec3::ZERO; 3], tri_at(2.0), [Vec3::NAN; 3], tri_at(1.0)];
+        let ray = Ray::new(Vec3::ZERO, Vec3::Z, 0.0, f32::INFINITY);
+        for kind in KINDS {
+            let bvh = Bvh::build(&tris, kind);
+            let h = bvh.intersect(&ray);
+            assert_eq!(h.prim, 3, "{kind:?}");
+            assert_eq!(h.t, 1.0);
+            assert!(bvh.occluded(&ray));
+        }
+    }
+
+    #[test]
+    fn non_finite_rays_never_panic_and_miss() {
+        let tris: Vec<_> = (0..50).map(|i| tri_at(i as f32)).collect();
+        let bad = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1e-40,
+            3e38,
+        ];
+        for kind in KINDS {
+            let bvh = Bvh::build(&tris, kind);
+            for &a in &bad {
+                for &b in &bad {
+                    let rays = [
+                        Ray::new(Vec3::new(a, 0.0, -1.0), Vec3::Z, 0.0, f32::INFINITY),
+                        Ray::new(Vec3::ZERO, Vec3::new(a, b, 1.0), 0.0, f32::INFINITY),
+                        Ray::new(Vec3::ZERO, Vec3::new(a, b, a), b, a),
+                        Ray::new(Vec3::ZERO, Vec3::Z, a, b),
+                    ];
+                    for r in rays {
+                        let h = bvh.intersect(&r);
+                        let o = bvh.occluded(&r);
+                        assert_eq!(h.is_hit(), o, "{kind:?} {r:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn occlusion_is_strictly_inside_the_interval() {
+        let tris = [tri_at(1.0)];
+        for kind in KINDS {
+            let bvh = Bvh::build(&tris, kind);
+            let at = |tmin, tmax| Ray::new(Vec3::ZERO, Vec3::Z, tmin, tmax);
+            assert!(bvh.occluded(&at(0.0, 1.5)));
+            assert!(!bvh.occluded(&at(0.0, 1.0)));
+            assert!(!bvh.occluded(&at(1.0, 2.0)));
+            assert!(!bvh.intersect(&at(0.0, 1.0)).is_hit());
+            assert_eq!(bvh.intersect(&at(0.5, 1.5)).t, 1.0);
+        }
+    }
+
+    #[test]
+    fn presplit_builds_report_original_indices() {
+        // Long thin triangles get pre-split by the slow preset.
+        let mut tris = Vec::new();
+        for i in 0..200 {
+            let z = i as f32 * 0.1;
+            tris.push([
+                Vec3::new(-100.0, -1.0, z),
+                Vec3::new(100.0, -1.0, z),
+                Vec3::new(0.0, 1.0, z + 0.05),
+            ]);
+        }
+        for kind in KINDS {
+            let bvh = Bvh::build_with(
+                &tris,
+                BvhOptions {
+                    kind,
+                    preset: BuildPreset::Slow,
+                },
+            );
+            assert!(bvh.triangle_count() >= tris.len());
+            for x in [-90.0f32, -50.0, 0.0, 37.0, 90.0] {
+                let r = Ray::new(Vec3::new(x, -0.9, -1.0), Vec3::Z, 0.0, f32::INFINITY);
+                let h = bvh.intersect(&r);
+                assert_eq!(h.prim, 0, "{kind:?} at x = {x}");
+            }
         }
     }
 }

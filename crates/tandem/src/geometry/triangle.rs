@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 
+use super::spawn::gamma;
 use super::Ray;
 
 /// A triangle by its three vertices, world space.
@@ -133,10 +134,38 @@ impl WatertightRay {
         if !(t > ray.tmin && t < ray.tmax) {
             return None;
         }
+        // pbrt-v4 (`IntersectTriangle`): reject hits whose `t` is not provably positive given
+        // the rounding error of the sheared coordinates, so a ray spawned just off a surface
+        // cannot re-hit it at a tiny positive `t` that is really zero or negative.
+        if t <= t_error_bound(
+            [ax, bx, cx],
+            [ay, by, cy],
+            [az, bz, cz],
+            [e0, e1, e2],
+            inv_det,
+        ) {
+            return None;
+        }
         Some(TriangleHit {
             t,
             u: e1 * inv_det,
             v: e2 * inv_det,
         })
     }
+}
+
+/// Conservative bound on the absolute error of the `t` computed by the watertight test from the
+/// sheared vertex coordinates `x`, `y`, `z`, the edge functions `e` and `1 / det` (pbrt-v4,
+/// *Physically Based Rendering* 4th ed., section 6.8.7).
+#[inline]
+pub fn t_error_bound(x: [f32; 3], y: [f32; 3], z: [f32; 3], e: [f32; 3], inv_det: f32) -> f32 {
+    let max_zt = z[0].abs().max(z[1].abs()).max(z[2].abs());
+    let max_xt = x[0].abs().max(x[1].abs()).max(x[2].abs());
+    let max_yt = y[0].abs().max(y[1].abs()).max(y[2].abs());
+    let delta_z = gamma(3) * max_zt;
+    let delta_x = gamma(5) * (max_xt + max_zt);
+    let delta_y = gamma(5) * (max_yt + max_zt);
+    let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = e[0].abs().max(e[1].abs()).max(e[2].abs());
+    3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs()
 }

@@ -1,0 +1,596 @@
+//! Tandem's own CPU layout: an 8-wide BVH with exact float boxes and SIMD triangle leaves.
+//!
+//! It is derived from the obvhs binary build (one primitive per leaf). Bottom-up, a surface-area
+//! cost decides which subtrees of at most [`LEAF_MAX`] triangles become leaves; top-down, each
+//! wide node takes the binary children of a node and keeps opening the one of largest surface
+//! area until it has eight. Boxes are stored as structure of arrays (`lo_x[8]`, `hi_x[8]`, …) so
+//! one node test is a few 8-lane vector operations (AVX2 on x86-64-v3); leaves are packets of
+//! four triangles, vertices in structure of arrays, tested four at once with the watertight
+//! test of Woop, Benthin and Wald. The box test is conservative (the far distance is widened by
+//! `1 + 2γ(3)`, Ize 2013), so the traversal never loses a hit the triangle test would report.
+//!
+//! The triangle test gives bit-identical results to
+//! [`WatertightRay::intersect`](crate::geometry::triangle::WatertightRay::intersect): lanes
+//! whose edge functions are exactly zero fall back to that scalar test, and the error bound on
+//! `t` is checked with the same function.
+
+// Lane loops index several structure-of-arrays rows at once; iterators would hide that.
+#![allow(clippy::needless_range_loop)]
+
+use glam::Vec3;
+use obvhs::bvh2::Bvh2;
+
+use crate::geometry::triangle::{t_error_bound, WatertightRay};
+use crate::geometry::{Hit, Ray};
+
+/// Triangles per leaf packet.
+pub const P: usize = 4;
+/// Largest leaf, in triangles (one or more packets).
+pub const LEAF_MAX: usize = 4;
+/// Node width.
+const W: usize = 8;
+/// A child reference: an inner node index, or `LEAF_BIT | first_packet << 2 | (packets - 1)`.
+const LEAF_BIT: u32 = 1 << 31;
+const EMPTY: u32 = u32::MAX;
+/// Cost of a leaf packet test relative to a binary node step in the SAH used for leaf choice.
+const COST_PACKET: f32 = 1.0;
+const COST_NODE: f32 = 0.5;
+
+/// One 8-wide node: child boxes (structure of arrays) and child references.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Node {
+    /// `[lo_x, lo_y, lo_z, hi_x, hi_y, hi_z]`, one lane per child. Empty lanes hold an inverted
+    /// box (`+∞` low, `−∞` high) that no ray hits.
+    b: [[f32; W]; 6],
+    child: [u32; W],
+}
+
+/// Four triangles, vertices as structure of arrays: `v[vertex][axis][lane]`.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Packet {
+    v: [[[f32; P]; 3]; 3],
+    /// Caller's triangle index per lane; unused lanes repeat the last triangle.
+    id: [u32; P],
+}
+
+/// The 8-wide BVH. Built by [`crate::accel::Bvh`]; see the module docs.
+pub struct Wide8 {
+    nodes: Vec<Node>,
+    packets: Vec<Packet>,
+    /// Reference to the root (an inner node, or a leaf when the tree is one leaf).
+    root: u32,
+    /// Deepest path in nodes, bounding the traversal stack.
+    depth: usize,
+}
+
+/// Per-ray constants of the traversal.
+struct RayPre {
+    o: [f32; 3],
+    inv: [f32; 3],
+    /// Which of `b` rows is the near plane per axis (0..3 for `lo`, 3..6 for `hi`).
+    near: [usize; 3],
+    far: [usize; 3],
+    tmin: f32,
+    wt: WatertightRay,
+}
+
+impl RayPre {
+    #[inline(always)]
+    fn new(ray: &Ray) -> RayPre {
+        let d = ray.d();
+        let mut inv = [0.0; 3];
+        let mut near = [0; 3];
+        let mut far = [0; 3];
+        for a in 0..3 {
+            // A zero component becomes a tiny one of the same sign, so (b − o) · inv is never
+            // 0 · ∞ = NaN; the slab it gives is then just very wide, which is conservative.
+            let c = if d[a].abs() < 1e-35 {
+                1e-35f32.copysign(d[a])
+            } else {
+                d[a]
+            };
+            inv[a] = 1.0 / c;
+            if inv[a] >= 0.0 {
+                near[a] = a;
+                far[a] = a + 3;
+            } else {
+                near[a] = a + 3;
+                far[a] = a;
+            }
+        }
+        RayPre {
+            o: ray.origin,
+            inv,
+            near,
+            far,
+            tmin: ray.tmin,
+            wt: WatertightRay::new(ray),
+        }
+    }
+}
+
+/// `γ`-widening of the far slab distance (Ize 2013, pbrt-v4 `Bounds3::IntersectP`).
+const FAR_SCALE: f32 = 1.0 + 2.0 * crate::geometry::spawn::gamma(3);
+
+impl Node {
+    /// Bit mask of the children whose box the ray overlaps within `(tmin, tmax)`, and the near
+    /// distance per lane.
+    #[inline(always)]
+    fn intersect(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
+        let bnx = &self.b[r.near[0]];
+        let bny = &self.b[r.near[1]];
+        let bnz = &self.b[r.near[2]];
+        let bfx = &self.b[r.far[0]];
+        let bfy = &self.b[r.far[1]];
+        let bfz = &self.b[r.far[2]];
+        let mut tn = [0.0f32; W];
+        let mut mask = 0u32;
+        for i in 0..W {
+            let nx = (bnx[i] - r.o[0]) * r.inv[0];
+            let ny = (bny[i] - r.o[1]) * r.inv[1];
+            let nz = (bnz[i] - r.o[2]) * r.inv[2];
+            let fx = (bfx[i] - r.o[0]) * r.inv[0];
+            let fy = (bfy[i] - r.o[1]) * r.inv[1];
+            let fz = (bfz[i] - r.o[2]) * r.inv[2];
+            let near = max(max(nx, ny), max(nz, r.tmin));
+            let far = min(min(fx, fy), fz) * FAR_SCALE;
+            let far = min(far, tmax);
+            tn[i] = near;
+            mask |= ((near <= far) as u32) << i;
+        }
+        (mask, tn)
+    }
+}
+
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The candidate hits of a packet: lanes whose watertight test passed, with their `t`.
+struct PacketHits {
+    mask: u32,
+    t: [f32; P],
+    e: [[f32; P]; 3],
+    inv_det: [f32; P],
+    /// Sheared coordinates, kept for the `t` error bound: `x[vertex][lane]`, …
+    x: [[f32; P]; 3],
+    y: [[f32; P]; 3],
+    z: [[f32; P]; 3],
+    /// Lanes whose edge functions had an exact zero: decided by the scalar test instead.
+    scalar: u32,
+}
+
+impl Packet {
+    /// The watertight test on all four lanes, within `(tmin, tmax)`.
+    #[inline(always)]
+    fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
+        let [kx, ky, kz] = r.wt.k;
+        let (sx, sy, sz) = (r.wt.s.x, r.wt.s.y, r.wt.s.z);
+        let (ox, oy, oz) = (r.o[kx], r.o[ky], r.o[kz]);
+        let mut x = [[0.0f32; P]; 3];
+        let mut y = [[0.0f32; P]; 3];
+        let mut z = [[0.0f32; P]; 3];
+        for v in 0..3 {
+            let px = &self.v[v][kx];
+            let py = &self.v[v][ky];
+            let pz = &self.v[v][kz];
+            for i in 0..P {
+                let az = pz[i] - oz;
+                x[v][i] = (px[i] - ox) - sx * az;
+                y[v][i] = (py[i] - oy) - sy * az;
+                z[v][i] = sz * az;
+            }
+        }
+        let mut e = [[0.0f32; P]; 3];
+        let mut t = [0.0f32; P];
+        let mut inv_det = [0.0f32; P];
+        let mut mask = 0u32;
+        let mut scalar = 0u32;
+        for i in 0..P {
+            let (ax, ay) = (x[0][i], y[0][i]);
+            let (bx, by) = (x[1][i], y[1][i]);
+            let (cx, cy) = (x[2][i], y[2][i]);
+            let e0 = cx * by - cy * bx;
+            let e1 = ax * cy - ay * cx;
+            let e2 = bx * ay - by * ax;
+            let zero = (e0 == 0.0) | (e1 == 0.0) | (e2 == 0.0);
+            let neg = (e0 < 0.0) | (e1 < 0.0) | (e2 < 0.0);
+            let pos = (e0 > 0.0) | (e1 > 0.0) | (e2 > 0.0);
+            let det = e0 + e1 + e2;
+            let ts = e0 * z[0][i] + e1 * z[1][i] + e2 * z[2][i];
+            let id = 1.0 / det;
+            let ti = ts * id;
+            let finite = (det != 0.0) & (det.abs() < f32::INFINITY);
+            let ok = !(neg & pos) & finite & (ti > r.tmin) & (ti < tmax);
+            e[0][i] = e0;
+            e[1][i] = e1;
+            e[2][i] = e2;
+            t[i] = ti;
+            inv_det[i] = id;
+            mask |= ((ok & !zero) as u32) << i;
+            scalar |= (zero as u32) << i;
+        }
+        PacketHits {
+            mask,
+            t,
+            e,
+            inv_det,
+            x,
+            y,
+            z,
+            scalar,
+        }
+    }
+
+    fn triangle(&self, lane: usize) -> [Vec3; 3] {
+        let v = |k: usize| Vec3::new(self.v[k][0][lane], self.v[k][1][lane], self.v[k][2][lane]);
+        [v(0), v(1), v(2)]
+    }
+}
+
+impl PacketHits {
+    /// Whether lane `i` (a candidate) survives the conservative `t` error bound.
+    #[inline(always)]
+    fn passes_error_bound(&self, i: usize) -> bool {
+        let col = |a: &[[f32; P]; 3]| [a[0][i], a[1][i], a[2][i]];
+        self.t[i]
+            > t_error_bound(
+                col(&self.x),
+                col(&self.y),
+                col(&self.z),
+                col(&self.e),
+                self.inv_det[i],
+            )
+    }
+}
+
+impl Wide8 {
+    /// Derives the wide layout from an obvhs binary BVH whose primitive indices index `valid`,
+    /// which in turn holds indices into the caller's `triangles`.
+    pub(crate) fn from_bvh2(bvh2: &Bvh2, triangles: &[[Vec3; 3]], valid: &[u32]) -> Wide8 {
+        let n = bvh2.nodes.len();
+        // Pre-order list of binary nodes, then bottom-up counts and SAH costs.
+        let mut order = Vec::with_capacity(n);
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            order.push(i);
+            let node = &bvh2.nodes[i as usize];
+            if !node.is_leaf() {
+                stack.push(node.first_index);
+                stack.push(node.first_index + 1);
+            }
+        }
+        let mut count = vec![0u32; n];
+        let mut cost = vec![0f32; n];
+        let mut leaf = vec![false; n];
+        let area = |i: usize| bvh2.nodes[i].aabb().half_area().max(0.0);
+        for &i in order.iter().rev() {
+            let i = i as usize;
+            let node = &bvh2.nodes[i];
+            if node.is_leaf() {
+                count[i] = node.prim_count;
+                cost[i] = area(i) * COST_PACKET * (node.prim_count as usize).div_ceil(P) as f32;
+                leaf[i] = node.prim_count as usize <= LEAF_MAX;
+                continue;
+            }
+            let (l, r) = (node.first_index as usize, node.first_index as usize + 1);
+            count[i] = count[l] + count[r];
+            let split = area(i) * COST_NODE + cost[l] + cost[r];
+            let as_leaf = area(i) * COST_PACKET * (count[i] as usize).div_ceil(P) as f32;
+            if (count[i] as usize) <= LEAF_MAX && as_leaf <= split {
+                leaf[i] = true;
+                cost[i] = as_leaf;
+            } else {
+                cost[i] = split;
+            }
+        }
+
+        let mut w = Wide8 {
+            nodes: Vec::with_capacity(n / 4 + 1),
+            packets: Vec::with_capacity(count[0] as usize / 2 + 1),
+            root: 0,
+            depth: 1,
+        };
+        let mut prims = Vec::with_capacity(LEAF_MAX);
+        if leaf[0] {
+            collect_prims(bvh2, 0, &mut prims);
+            w.root = w.push_leaf(&prims, triangles, valid);
+            return w;
+        }
+        w.nodes.push(empty_node());
+        // (binary node, wide node index, depth) still to fill.
+        let mut todo = vec![(0usize, 0usize, 1usize)];
+        while let Some((bi, wi, depth)) = todo.pop() {
+            w.depth = w.depth.max(depth);
+            let node = &bvh2.nodes[bi];
+            let mut kids: Vec<usize> =
+                vec![node.first_index as usize, node.first_index as usize + 1];
+            while kids.len() < W {
+                let open = kids
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &k)| !leaf[k] && !bvh2.nodes[k].is_leaf())
+                    .max_by(|a, b| area(*a.1).total_cmp(&area(*b.1)))
+                    .map(|(j, _)| j);
+                let Some(j) = open else { break };
+                let k = kids.swap_remove(j);
+                let f = bvh2.nodes[k].first_index as usize;
+                kids.push(f);
+                kids.push(f + 1);
+            }
+            let mut out = empty_node();
+            for (lane, &k) in kids.iter().enumerate() {
+                let aabb = bvh2.nodes[k].aabb();
+                for a in 0..3 {
+                    out.b[a][lane] = aabb.min[a];
+                    out.b[a + 3][lane] = aabb.max[a];
+                }
+                if leaf[k] || bvh2.nodes[k].is_leaf() {
+                    prims.clear();
+                    collect_prims(bvh2, k, &mut prims);
+                    out.child[lane] = w.push_leaf(&prims, triangles, valid);
+                } else {
+                    let idx = w.nodes.len();
+                    w.nodes.push(empty_node());
+                    out.child[lane] = idx as u32;
+                    todo.push((k, idx, depth + 1));
+                }
+            }
+            w.nodes[wi] = out;
+        }
+        w
+    }
+
+    /// Packs `prims` (indices into `valid`) into packets and returns the leaf reference.
+    fn push_leaf(&mut self, prims: &[u32], triangles: &[[Vec3; 3]], valid: &[u32]) -> u32 {
+        let first = self.packets.len() as u32;
+        let chunks = prims.chunks(P);
+        let n = chunks.len() as u32;
+        for chunk in chunks {
+            let mut p = Packet {
+                v: [[[0.0; P]; 3]; 3],
+                id: [0; P],
+            };
+            for lane in 0..P {
+                let prim = chunk[lane.min(chunk.len() - 1)];
+                let orig = valid[prim as usize];
+                let tri = &triangles[orig as usize];
+                for v in 0..3 {
+                    for a in 0..3 {
+                        p.v[v][a][lane] = tri[v][a];
+                    }
+                }
+                p.id[lane] = orig;
+            }
+            self.packets.push(p);
+        }
+        debug_assert!((1..=4).contains(&n));
+        LEAF_BIT | (first << 2) | (n - 1)
+    }
+
+    /// Number of wide nodes.
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Bytes of nodes and leaf packets.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>()
+            + self.packets.len() * std::mem::size_of::<Packet>()
+    }
+
+    /// Runs `f` with a traversal stack large enough for this tree.
+    #[inline(always)]
+    fn with_stack<R>(&self, f: impl FnOnce(&mut [(u32, f32)]) -> R) -> R {
+        const FIXED: usize = 256;
+        let need = self.depth * (W - 1) + 1;
+        if need <= FIXED {
+            let mut s = [(0u32, 0f32); FIXED];
+            f(&mut s)
+        } else {
+            let mut s = vec![(0u32, 0f32); need];
+            f(&mut s)
+        }
+    }
+
+    /// Closest hit; `ray` must be traceable (see `ray_is_traceable`).
+    pub(crate) fn intersect(&self, ray: &Ray) -> Hit {
+        let r = RayPre::new(ray);
+        self.with_stack(|stack| self.intersect_with(ray, &r, stack))
+    }
+
+    #[inline(always)]
+    fn intersect_with(&self, ray: &Ray, r: &RayPre, stack: &mut [(u32, f32)]) -> Hit {
+        let mut best = Hit::MISS;
+        let mut tmax = ray.tmax;
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            if cur & LEAF_BIT != 0 {
+                let first = ((cur & !LEAF_BIT) >> 2) as usize;
+                let n = (cur & 3) as usize + 1;
+                for p in &self.packets[first..first + n] {
+                    self.leaf_closest(p, ray, r, &mut tmax, &mut best);
+                }
+            } else {
+                let node = &self.nodes[cur as usize];
+                let (mask, tn) = node.intersect(r, tmax);
+                if mask != 0 {
+                    let cnt = mask.count_ones();
+                    if cnt == 1 {
+                        cur = node.child[mask.trailing_zeros() as usize];
+                        continue;
+                    }
+                    // Push the hit children far to near; continue with the nearest.
+                    let base = sp;
+                    let mut m = mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let item = (node.child[i], tn[i]);
+                        // Insertion sort into stack[base..sp], descending by distance.
+                        let mut j = sp;
+                        while j > base && stack[j - 1].1 < item.1 {
+                            stack[j] = stack[j - 1];
+                            j -= 1;
+                        }
+                        stack[j] = item;
+                        sp += 1;
+                    }
+                    sp -= 1;
+                    cur = stack[sp].0;
+                    continue;
+                }
+            }
+            // Pop the next node still nearer than the closest hit.
+            loop {
+                if sp == 0 {
+                    return best;
+                }
+                sp -= 1;
+                let (c, d) = stack[sp];
+                if d <= tmax {
+                    cur = c;
+                    break;
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn leaf_closest(&self, p: &Packet, ray: &Ray, r: &RayPre, tmax: &mut f32, best: &mut Hit) {
+        let h = p.test(r, *tmax);
+        if (h.mask | h.scalar) == 0 {
+            return;
+        }
+        let mut m = h.mask;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if h.t[i] < *tmax && h.passes_error_bound(i) {
+                *tmax = h.t[i];
+                *best = Hit {
+                    prim: p.id[i],
+                    t: h.t[i],
+                    u: h.e[1][i] * h.inv_det[i],
+                    v: h.e[2][i] * h.inv_det[i],
+                };
+            }
+        }
+        let mut m = h.scalar;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let mut rr = *ray;
+            rr.tmax = *tmax;
+            if let Some(th) = r.wt.intersect(&rr, &p.triangle(i)) {
+                *tmax = th.t;
+                *best = Hit {
+                    prim: p.id[i],
+                    t: th.t,
+                    u: th.u,
+                    v: th.v,
+                };
+            }
+        }
+    }
+
+    /// Whether anything lies strictly inside `(tmin, tmax)`; `ray` must be traceable.
+    pub(crate) fn occluded(&self, ray: &Ray) -> bool {
+        let r = RayPre::new(ray);
+        self.with_stack(|stack| self.occluded_with(ray, &r, stack))
+    }
+
+    #[inline(always)]
+    fn occluded_with(&self, ray: &Ray, r: &RayPre, stack: &mut [(u32, f32)]) -> bool {
+        let tmax = ray.tmax;
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            if cur & LEAF_BIT != 0 {
+                let first = ((cur & !LEAF_BIT) >> 2) as usize;
+                let n = (cur & 3) as usize + 1;
+                for p in &self.packets[first..first + n] {
+                    let h = p.test(r, tmax);
+                    let mut m = h.mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if h.passes_error_bound(i) {
+                            return true;
+                        }
+                    }
+                    let mut m = h.scalar;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if r.wt.intersect(ray, &p.triangle(i)).is_some() {
+                            return true;
+                        }
+                    }
+                }
+            } else {
+                let node = &self.nodes[cur as usize];
+                let (mut mask, _) = node.intersect(r, tmax);
+                if mask != 0 {
+                    cur = node.child[mask.trailing_zeros() as usize];
+                    mask &= mask - 1;
+                    while mask != 0 {
+                        stack[sp] = (node.child[mask.trailing_zeros() as usize], 0.0);
+                        sp += 1;
+                        mask &= mask - 1;
+                    }
+                    continue;
+                }
+            }
+            if sp == 0 {
+                return false;
+            }
+            sp -= 1;
+            cur = stack[sp].0;
+        }
+    }
+}
+
+fn empty_node() -> Node {
+    let mut b = [[0.0; W]; 6];
+    for a in 0..3 {
+        b[a] = [f32::INFINITY; W];
+        b[a + 3] = [f32::NEG_INFINITY; W];
+    }
+    Node {
+        b,
+        child: [EMPTY; W],
+    }
+}
+
+/// The primitive indices (into `valid`) of the binary subtree at `i`.
+fn collect_prims(bvh2: &Bvh2, i: usize, out: &mut Vec<u32>) {
+    let mut stack = vec![i];
+    while let Some(i) = stack.pop() {
+        let node = &bvh2.nodes[i];
+        if node.is_leaf() {
+            let f = node.first_index as usize;
+            out.extend_from_slice(&bvh2.primitive_indices[f..f + node.prim_count as usize]);
+        } else {
+            stack.push(node.first_index as usize);
+            stack.push(node.first_index as usize + 1);
+        }
+    }
+}
