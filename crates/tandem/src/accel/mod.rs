@@ -393,6 +393,17 @@ impl Bvh {
     /// Closest hits for a batch of rays, in the calling thread. `hits` must be as long as
     /// `rays` (extra entries on either side are left alone).
     pub fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
+        if let Layout::Wide8(w) = &self.layout {
+            let mut stack = w.new_stack();
+            for (r, h) in rays.iter().zip(hits.iter_mut()) {
+                *h = if ray_is_traceable(r) {
+                    w.intersect_in(r, &mut stack)
+                } else {
+                    Hit::MISS
+                };
+            }
+            return;
+        }
         for (r, h) in rays.iter().zip(hits.iter_mut()) {
             *h = self.intersect(r);
         }
@@ -400,6 +411,13 @@ impl Bvh {
 
     /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread.
     pub fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
+        if let Layout::Wide8(w) = &self.layout {
+            let mut stack = w.new_stack();
+            for (r, o) in rays.iter().zip(out.iter_mut()) {
+                *o = (ray_is_traceable(r) && w.occluded_in(r, &mut stack)) as u32;
+            }
+            return;
+        }
         for (r, o) in rays.iter().zip(out.iter_mut()) {
             *o = self.occluded(r) as u32;
         }

@@ -117,6 +117,44 @@ const FAR_SCALE: f32 = 1.0 + 2.0 * crate::geometry::spawn::gamma(3);
 impl Node {
     /// Bit mask of the children whose box the ray overlaps within `(tmin, tmax)`, and the near
     /// distance per lane.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[inline(always)]
+    fn intersect(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
+        use std::arch::x86_64::*;
+        // SAFETY: the `avx2` target feature is enabled at compile time (this function only
+        // exists then), and every load reads a whole `[f32; 8]` row of `self.b`.
+        unsafe {
+            let ld = |row: usize| _mm256_loadu_ps(self.b[row].as_ptr());
+            let ox = _mm256_set1_ps(r.o[0]);
+            let oy = _mm256_set1_ps(r.o[1]);
+            let oz = _mm256_set1_ps(r.o[2]);
+            let ix = _mm256_set1_ps(r.inv[0]);
+            let iy = _mm256_set1_ps(r.inv[1]);
+            let iz = _mm256_set1_ps(r.inv[2]);
+            let nx = _mm256_mul_ps(_mm256_sub_ps(ld(r.near[0]), ox), ix);
+            let ny = _mm256_mul_ps(_mm256_sub_ps(ld(r.near[1]), oy), iy);
+            let nz = _mm256_mul_ps(_mm256_sub_ps(ld(r.near[2]), oz), iz);
+            let fx = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[0]), ox), ix);
+            let fy = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[1]), oy), iy);
+            let fz = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[2]), oz), iz);
+            let near = _mm256_max_ps(
+                _mm256_max_ps(nx, ny),
+                _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
+            );
+            let far = _mm256_mul_ps(
+                _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
+                _mm256_set1_ps(FAR_SCALE),
+            );
+            let far = _mm256_min_ps(far, _mm256_set1_ps(tmax));
+            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
+            let mut tn = [0.0f32; W];
+            _mm256_storeu_ps(tn.as_mut_ptr(), near);
+            (mask, tn)
+        }
+    }
+
+    /// Portable form of the AVX2 node test above (same operations, same results).
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     #[inline(always)]
     fn intersect(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
         let bnx = &self.b[r.near[0]];
@@ -144,6 +182,7 @@ impl Node {
     }
 }
 
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
 #[inline(always)]
 fn max(a: f32, b: f32) -> f32 {
     if a > b {
@@ -153,6 +192,7 @@ fn max(a: f32, b: f32) -> f32 {
     }
 }
 
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
 #[inline(always)]
 fn min(a: f32, b: f32) -> f32 {
     if a < b {
@@ -398,7 +438,7 @@ impl Wide8 {
     /// Runs `f` with a traversal stack large enough for this tree.
     #[inline(always)]
     fn with_stack<R>(&self, f: impl FnOnce(&mut [(u32, f32)]) -> R) -> R {
-        const FIXED: usize = 256;
+        const FIXED: usize = 128;
         let need = self.depth * (W - 1) + 1;
         if need <= FIXED {
             let mut s = [(0u32, 0f32); FIXED];
@@ -407,6 +447,25 @@ impl Wide8 {
             let mut s = vec![(0u32, 0f32); need];
             f(&mut s)
         }
+    }
+
+    /// A traversal stack for this tree, to reuse across rays.
+    pub(crate) fn new_stack(&self) -> Vec<(u32, f32)> {
+        vec![(0u32, 0f32); self.depth * (W - 1) + 1]
+    }
+
+    /// Closest hit reusing `stack` (from [`Wide8::new_stack`]); `ray` must be traceable.
+    #[inline]
+    pub(crate) fn intersect_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> Hit {
+        let r = RayPre::new(ray);
+        self.intersect_with(ray, &r, stack)
+    }
+
+    /// Occlusion reusing `stack` (from [`Wide8::new_stack`]); `ray` must be traceable.
+    #[inline]
+    pub(crate) fn occluded_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> bool {
+        let r = RayPre::new(ray);
+        self.occluded_with(ray, &r, stack)
     }
 
     /// Closest hit; `ray` must be traceable (see `ray_is_traceable`).

@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""Trace a Tandem ray file with Embree 4 (through the `embreex` bindings) and report rays/s.
+
+    pip install embreex numpy
+    python3 scripts/embree_bench.py MESH.obj RAYS.bin [--threads 2] [--repeat 5] [--hits OUT.bin]
+
+Reads the same inputs as `tandem trace`: an OBJ mesh (positions only; polygons fan-triangulated
+in file order, like tobj's `triangulate`, so triangle indices match) and a ray file of 8
+little-endian f32 per ray (origin xyz, direction xyz, tmin, tmax). Optionally writes hits in
+Tandem's hit format (per ray an i32 triangle index, -1 for a miss, and an f32 t, +inf for a
+miss), so `scripts/embree_bench.py ... --hits a.bin` and `tandem trace ... --hits b.bin` can be
+compared.
+
+Embree runs in robust mode (`RTC_SCENE_FLAG_ROBUST`, `EmbreeScene(robust=True)`). embreex's
+`EmbreeScene.run` loops over the rays calling `rtcIntersect1` per ray in compiled code with the
+GIL released, so threading is done here: the rays are split into `--threads` contiguous
+slices traced by that many Python threads at once (each calling `run` on its slice). Embree's
+own TBB threads are used only for the build. embreex's `run` takes no `tmin`: Embree starts at
+tnear = 0, so rays with tmin != 0 are rejected; `tmax` is passed as `dists`.
+"""
+
+import argparse
+import statistics
+import sys
+import threading
+import time
+
+import numpy as np
+
+try:
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+except ImportError:  # pragma: no cover - a setup error, told plainly
+    sys.exit("embreex is not installed: pip install embreex numpy")
+
+
+def load_obj(path):
+    """Triangle vertex positions (T, 3, 3) float32 in file order; fan triangulation."""
+    verts = []
+    tris = []
+    with open(path, "r", encoding="utf-8", errors="replace") as f:
+        for lineno, line in enumerate(f, 1):
+            if line.startswith("v "):
+                parts = line.split()
+                verts.append((float(parts[1]), float(parts[2]), float(parts[3])))
+            elif line.startswith("f "):
+                idx = []
+                for tok in line.split()[1:]:
+                    i = int(tok.split("/")[0])
+                    idx.append(i - 1 if i > 0 else len(verts) + i)
+                if len(idx) < 3:
+                    sys.exit(f"{path}:{lineno}: face with fewer than 3 vertices")
+                for k in range(1, len(idx) - 1):
+                    tris.append((idx[0], idx[k], idx[k + 1]))
+    v = np.asarray(verts, dtype=np.float32)
+    t = np.asarray(tris, dtype=np.int64)
+    if t.size and (t.max() >= len(v) or t.min() < 0):
+        sys.exit(f"{path}: face index out of range")
+    return v[t]
+
+
+def load_rays(path):
+    raw = np.fromfile(path, dtype="<f4")
+    if raw.size % 8:
+        sys.exit(f"{path}: size {raw.size * 4} bytes is not a multiple of 32 bytes per ray")
+    rays = raw.reshape(-1, 8)
+    return rays
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("mesh")
+    ap.add_argument("rays")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--hits", help="write hits in Tandem's hit format")
+    args = ap.parse_args()
+
+    tris = load_obj(args.mesh)
+    rays = load_rays(args.rays)
+    if np.any(rays[:, 6] != 0.0):
+        sys.exit(f"{args.rays}: embreex cannot set tmin; every tmin must be 0")
+    origins = np.ascontiguousarray(rays[:, 0:3])
+    dirs = np.ascontiguousarray(rays[:, 3:6])
+    tmax = np.ascontiguousarray(np.minimum(rays[:, 7], np.float32(1e37)))
+
+    start = time.perf_counter()
+    scene = rtcore_scene.EmbreeScene(robust=True)
+    TriangleMesh(scene, tris)
+    # embreex commits lazily on the first run; trace one ray to time the build.
+    scene.run(origins[:1], dirs[:1], dists=tmax[:1].copy(), query="INTERSECT")
+    build = time.perf_counter() - start
+    print(f"mesh {args.mesh}: {len(tris)} triangles; Embree build (robust) {build * 1e3:.1f} ms")
+
+    n = len(rays)
+    bounds = np.linspace(0, n, args.threads + 1).astype(int)
+    prim = np.empty(n, dtype=np.int32)
+    tfar = np.empty(n, dtype=np.float32)
+
+    def work(lo, hi, out):
+        out[lo] = scene.run(origins[lo:hi], dirs[lo:hi], dists=tmax[lo:hi].copy(), output=1)
+
+    rates = []
+    for _ in range(args.repeat):
+        results = {}
+        threads = [
+            threading.Thread(target=work, args=(bounds[i], bounds[i + 1], results))
+            for i in range(args.threads)
+        ]
+        t0 = time.perf_counter()
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        rates.append(n / (time.perf_counter() - t0))
+        for i in range(args.threads):
+            lo, hi = bounds[i], bounds[i + 1]
+            r = results[lo]
+            prim[lo:hi] = r["primID"]
+            tfar[lo:hi] = r["tfar"]
+    hit = prim >= 0
+    print(
+        f"rays {args.rays}: {n} rays, {int(hit.sum())} hit ({100.0 * hit.mean():.1f} %), "
+        f"{args.threads} threads, closest hit"
+    )
+    print(
+        f"median {statistics.median(rates) / 1e6:.2f} Mrays/s over {args.repeat} runs "
+        f"(runs: {' '.join(f'{r / 1e6:.2f}' for r in rates)})"
+    )
+    if args.hits:
+        out = np.empty(n, dtype=[("prim", "<i4"), ("t", "<f4")])
+        out["prim"] = np.where(hit, prim, -1)
+        out["t"] = np.where(hit, tfar, np.float32(np.inf))
+        out.tofile(args.hits)
+        print(f"hits written to {args.hits}")
+
+
+if __name__ == "__main__":
+    main()
