@@ -4,6 +4,7 @@ mod bench;
 mod info;
 mod mode;
 mod render;
+mod trace;
 
 use clap::{Parser, Subcommand};
 
@@ -23,6 +24,10 @@ enum Command {
     Info(info::InfoArgs),
     /// Render one scene in several modes (cpu, hybrid) with the same seed and compare speed.
     Bench(bench::BenchArgs),
+    /// Trace a binary ray file against a mesh with the CPU tracer; report rays per second.
+    Trace(trace::TraceArgs),
+    /// Write a benchmark ray file (coherent camera rays or incoherent random rays) for a mesh.
+    Rays(trace::RaysArgs),
 }
 
 fn main() {
@@ -31,6 +36,8 @@ fn main() {
         Command::Render(a) => render::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Trace(a) => trace::run_trace(&a),
+        Command::Rays(a) => trace::run_rays(&a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -14,6 +14,7 @@ pub mod integrator;
 pub mod interaction;
 pub mod light;
 pub mod plan;
+pub mod rayfile;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
