@@ -8,6 +8,7 @@
 
 pub mod accel;
 pub mod bsdf;
+pub mod chi2;
 pub mod geometry;
 pub mod rng;
 pub mod sampling;

@@ -88,7 +88,9 @@ impl AliasTable {
     /// or any weight is negative or not finite.
     pub fn new(weights: &[f32]) -> Option<AliasTable> {
         let total: f64 = weights.iter().map(|&w| w as f64).sum();
-        if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0)) || !(total > 0.0) {
+        if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0))
+            || total.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+        {
             return None;
         }
         let n = weights.len();

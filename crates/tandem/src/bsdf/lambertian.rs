@@ -39,7 +39,7 @@ impl Lambertian {
     /// Cosine-weighted direction on the side of `wo`.
     #[inline]
     pub fn sample(&self, wo: Vec3, u: Vec2, _mode: TransportMode) -> Option<BsdfSample> {
-        if wo.z == 0.0 {
+        if !(wo.z.abs() > 0.0) {
             return None;
         }
         let mut wi = cosine_hemisphere(u);
@@ -55,6 +55,7 @@ impl Lambertian {
             f: self.albedo * FRAC_1_PI,
             pdf,
             is_delta: false,
+            eta: 1.0,
         })
     }
 }

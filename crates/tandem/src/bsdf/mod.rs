@@ -11,13 +11,25 @@
 //! the two. [`SurfaceScatter`] adds the world-space side: geometric versus shading normal and
 //! Veach's adjoint correction (Veach 1997, §5.3).
 
+// Negated comparisons such as `!(x > 0.0)` are deliberate here: they are true for NaN, which
+// is how every routine rejects degenerate input without a separate `is_nan` test.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+mod dielectric;
+mod fresnel;
 mod lambertian;
+mod mirror;
 
 use glam::{Vec2, Vec3};
 
 use crate::sampling::Frame;
 
+pub use dielectric::Dielectric;
+pub use fresnel::{
+    fresnel_conductor, fresnel_conductor_rgb, fresnel_dielectric, reflect, reflect_z, refract,
+};
 pub use lambertian::Lambertian;
+pub use mirror::Mirror;
 
 /// What the path carries: radiance from lights (eye paths) or importance from the camera
 /// (light paths).
@@ -40,6 +52,9 @@ pub struct BsdfSample {
     pub pdf: f32,
     /// Whether the sample came from a Dirac delta lobe.
     pub is_delta: bool,
+    /// Relative index of refraction η(side of `wi`) / η(side of `wo`) crossed by the sample:
+    /// 1 for reflection, `eta` of the dielectric when refracting from outside into it.
+    pub eta: f32,
 }
 
 impl BsdfSample {
@@ -54,31 +69,116 @@ impl BsdfSample {
     }
 }
 
-/// A BSDF at one surface point.
+/// What kinds of lobe a BSDF has, for the render plan and the integrators.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BsdfFlags {
+    /// Has a lobe with a finite density (can be evaluated, so light sampling helps).
+    pub non_delta: bool,
+    /// Has a Dirac delta lobe (only [`Bsdf::sample`] reaches it).
+    pub delta: bool,
+    /// Can transmit (scatter to the other side of the surface).
+    pub transmission: bool,
+}
+
+/// A BSDF at one surface point. Each variant lives in its own module; see its docs for the
+/// model, its parameters and their units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Bsdf {
     /// Ideal diffuse reflection.
     Lambertian(Lambertian),
+    /// Perfect specular reflection (delta).
+    Mirror(Mirror),
+    /// Smooth dielectric: Fresnel-weighted delta reflection and refraction.
+    Dielectric(Dielectric),
+}
+
+/// Clamps each channel to `[0, 1]`; non-finite channels become 0.
+#[inline]
+pub(crate) fn clamp_unit(v: Vec3) -> Vec3 {
+    let c = |x: f32| {
+        if x.is_finite() {
+            x.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    Vec3::new(c(v.x), c(v.y), c(v.z))
+}
+
+/// A usable relative index of refraction: positive and finite, else 1.
+#[inline]
+pub(crate) fn sanitize_eta(eta: f32) -> f32 {
+    if eta.is_finite() && eta > 1e-3 {
+        eta.min(1e3)
+    } else {
+        1.0
+    }
+}
+
+#[inline]
+fn finite_or_zero(v: Vec3) -> Vec3 {
+    if v.is_finite() {
+        v
+    } else {
+        Vec3::ZERO
+    }
 }
 
 impl Bsdf {
-    /// The BSDF value `f(wo, wi)` (no cosine), local frame.
+    /// A Lambertian reflector (albedo clamped to `[0, 1]`). For a texture, look the albedo
+    /// up at the hit's uv ([`crate::texture::Texture::sample`]) and build the BSDF per hit:
+    /// construction is a few copies.
+    #[inline]
+    pub fn lambertian(albedo: Vec3) -> Bsdf {
+        Bsdf::Lambertian(Lambertian {
+            albedo: clamp_unit(albedo),
+        })
+    }
+
+    /// A perfect mirror with the given reflectance.
+    #[inline]
+    pub fn mirror(reflectance: Vec3) -> Bsdf {
+        Bsdf::Mirror(Mirror::new(reflectance))
+    }
+
+    /// A clear smooth dielectric with relative index `eta` (inside / outside).
+    #[inline]
+    pub fn dielectric(eta: f32) -> Bsdf {
+        Bsdf::Dielectric(Dielectric::new(eta))
+    }
+
+    /// The BSDF value `f(wo, wi)` (no cosine), local frame, per steradian. Zero for delta
+    /// lobes; never NaN or infinite.
     #[inline]
     pub fn eval(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> Vec3 {
-        match self {
+        let f = match self {
             Bsdf::Lambertian(b) => b.eval(wo, wi, mode),
-        }
+            Bsdf::Mirror(b) => b.eval(wo, wi, mode),
+            Bsdf::Dielectric(b) => b.eval(wo, wi, mode),
+        };
+        finite_or_zero(f)
     }
 
-    /// Density per unit solid angle with which [`Bsdf::sample`] returns `wi` given `wo`.
+    /// Density per unit solid angle with which [`Bsdf::sample`] returns `wi` given `wo`
+    /// (zero for delta lobes); never NaN or infinite.
     #[inline]
     pub fn pdf(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> f32 {
-        match self {
+        let p = match self {
             Bsdf::Lambertian(b) => b.pdf(wo, wi, mode),
+            Bsdf::Mirror(b) => b.pdf(wo, wi, mode),
+            Bsdf::Dielectric(b) => b.pdf(wo, wi, mode),
+        };
+        if p.is_finite() && p > 0.0 {
+            p
+        } else {
+            0.0
         }
     }
 
-    /// Samples `wi` given `wo`, from a lobe-choice number `u_lobe` and a 2D number `u`.
+    /// Samples `wi` given `wo`, from a lobe-choice number `u_lobe ∈ [0, 1)` and a 2D number
+    /// `u ∈ [0, 1)²`. `None` when no direction could be made (the density of those events is
+    /// missing from [`Bsdf::pdf`], so estimators stay unbiased). A returned sample always has a
+    /// finite unit `wi`, finite non-negative `f` and a finite positive `pdf`.
     #[inline]
     pub fn sample(
         &self,
@@ -87,17 +187,42 @@ impl Bsdf {
         u: Vec2,
         mode: TransportMode,
     ) -> Option<BsdfSample> {
-        let _ = u_lobe;
-        match self {
+        let s = match self {
             Bsdf::Lambertian(b) => b.sample(wo, u, mode),
+            Bsdf::Mirror(b) => b.sample(wo, u, mode),
+            Bsdf::Dielectric(b) => b.sample(wo, u_lobe, u, mode),
+        }?;
+        if s.pdf > 0.0 && s.pdf.is_finite() && s.wi.is_finite() && s.f.is_finite() {
+            Some(s)
+        } else {
+            None
         }
     }
 
     /// Whether every lobe is a Dirac delta (so light sampling cannot help).
     #[inline]
     pub fn is_delta(&self) -> bool {
+        let f = self.flags();
+        f.delta && !f.non_delta
+    }
+
+    /// The kinds of lobe this BSDF has.
+    #[inline]
+    pub fn flags(&self) -> BsdfFlags {
         match self {
-            Bsdf::Lambertian(_) => false,
+            Bsdf::Lambertian(_) => BsdfFlags {
+                non_delta: true,
+                ..Default::default()
+            },
+            Bsdf::Mirror(_) => BsdfFlags {
+                delta: true,
+                ..Default::default()
+            },
+            Bsdf::Dielectric(_) => BsdfFlags {
+                delta: true,
+                transmission: true,
+                ..Default::default()
+            },
         }
     }
 }
@@ -119,19 +244,43 @@ pub struct SurfaceScatter {
 }
 
 impl SurfaceScatter {
+    /// Places `bsdf` at a point with shading normal `ns` and geometric normal `ng` (neither
+    /// needs to be normalised). A shading normal that is zero, not finite or perpendicular to
+    /// `ng` falls back to `ng`; when `ng` itself is unusable the result scatters nothing
+    /// (`eval_cos` is zero and `sample` is `None`) rather than producing NaN.
+    pub fn new(bsdf: Bsdf, ns: Vec3, ng: Vec3) -> SurfaceScatter {
+        let ng = ng.normalize_or_zero();
+        let mut n = ns.normalize_or_zero();
+        if !n.is_finite() || n == Vec3::ZERO || n.dot(ng).abs() < 1e-6 {
+            n = ng;
+        }
+        if !ng.is_finite() || ng == Vec3::ZERO {
+            return SurfaceScatter {
+                bsdf,
+                frame: Frame::from_normal(Vec3::Z),
+                ng: Vec3::ZERO,
+            };
+        }
+        SurfaceScatter {
+            bsdf,
+            frame: Frame::from_normal(n),
+            ng,
+        }
+    }
+
     /// `f(wo, wi) |cos θi|` for world-space unit directions, including the adjoint correction
     /// for importance transport. Zero where the geometric and shading normals disagree on the
-    /// side of either direction (light leaks).
+    /// side of either direction (light leaks). Never NaN or infinite.
     #[inline]
     pub fn eval_cos(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> Vec3 {
         let wo_l = self.frame.to_local(wo);
         let wi_l = self.frame.to_local(wi);
         let (go, gi) = (wo.dot(self.ng), wi.dot(self.ng));
-        if go * wo_l.z <= 0.0 || gi * wi_l.z <= 0.0 {
+        if !(go * wo_l.z > 0.0) || !(gi * wi_l.z > 0.0) {
             return Vec3::ZERO;
         }
         let f = self.bsdf.eval(wo_l, wi_l, mode);
-        f * wi_l.z.abs() * self.adjoint_correction(wo_l.z, wi_l.z, go, gi, mode)
+        finite_or_zero(f * wi_l.z.abs() * self.adjoint_correction(wo_l.z, wi_l.z, go, gi, mode))
     }
 
     /// Density per unit solid angle of sampling world-space `wi` given `wo`.
@@ -142,7 +291,8 @@ impl SurfaceScatter {
     }
 
     /// Samples a world-space direction; returns it, the weight `f |cos| / pdf` (with the
-    /// adjoint correction) and the sample itself.
+    /// adjoint correction) and the sample itself (local frame). `None` when the sample is
+    /// lost, including when it would cross the geometric surface on the wrong side.
     #[inline]
     pub fn sample(
         &self,
@@ -155,21 +305,26 @@ impl SurfaceScatter {
         let s = self.bsdf.sample(wo_l, u_lobe, u, mode)?;
         let wi = self.frame.to_world(s.wi);
         let (go, gi) = (wo.dot(self.ng), wi.dot(self.ng));
-        if go * wo_l.z <= 0.0 || gi * s.wi.z <= 0.0 || !(s.pdf > 0.0) {
+        if !(go * wo_l.z > 0.0) || !(gi * s.wi.z > 0.0) || !(s.pdf > 0.0) || !wi.is_finite() {
             return None;
         }
         let weight = s.weight() * self.adjoint_correction(wo_l.z, s.wi.z, go, gi, mode);
+        if !weight.is_finite() {
+            return None;
+        }
         Some((wi, weight, s))
     }
 
+    /// Veach's `|wo·ns| |wi·ng| / (|wo·ng| |wi·ns|)` for importance, 1 for radiance.
     #[inline]
     fn adjoint_correction(&self, so: f32, si: f32, go: f32, gi: f32, mode: TransportMode) -> f32 {
         match mode {
             TransportMode::Radiance => 1.0,
             TransportMode::Importance => {
                 let den = go.abs() * si.abs();
-                if den > 0.0 {
-                    (so.abs() * gi.abs()) / den
+                let c = (so.abs() * gi.abs()) / den;
+                if den > 0.0 && c.is_finite() {
+                    c
                 } else {
                     0.0
                 }
