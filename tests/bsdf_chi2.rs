@@ -53,6 +53,13 @@ fn all_cases() -> Vec<Case> {
     v
 }
 
+/// A seed fixed by the case name (FNV-1a), so adding cases does not reshuffle the others.
+fn seed_of(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 fn run(family: &str) {
     let cases = all_cases();
     let n_tests = cases.len();
@@ -69,7 +76,7 @@ fn run(family: &str) {
             n_phi: 61,
             n_tests,
             chart: c.chart,
-            seed: 1000 + i as u64,
+            seed: seed_of(&c.name),
             ..Chi2Config::new(&c.name)
         };
         let r = bsdf_chi2(&cfg, &c.bsdf, c.wo, c.mode, c.tol);
