@@ -150,3 +150,202 @@ fn total_internal_reflection_beyond_critical_angle() {
     // Just below the critical angle, some light escapes.
     assert!(fresnel_dielectric(-dir_deg(critical - 0.5).z, 1.5) < 1.0);
 }
+
+fn random_dir(k: SampleKey, dim: u32) -> Vec3 {
+    tandem::sampling::uniform_sphere(k.uniform2(dim))
+}
+
+fn rel(a: f32, b: f32) -> f32 {
+    let m = a.abs().max(b.abs());
+    if m < 1e-20 {
+        0.0
+    } else {
+        (a - b).abs() / m
+    }
+}
+
+#[test]
+fn reciprocity() {
+    let reflectors = [
+        Bsdf::lambertian(Vec3::splat(0.7)),
+        Bsdf::blinn_phong(Vec3::splat(0.3), Vec3::splat(0.6), 50.0),
+        Bsdf::blinn_phong(Vec3::ZERO, Vec3::ONE, 1e4),
+        Bsdf::rough_conductor(0.2, Vec3::new(0.2, 0.9, 1.1), Vec3::new(3.9, 2.4, 2.2)),
+        Bsdf::rough_dielectric(1.5, 0.3),
+    ];
+    let dielectric = Bsdf::rough_dielectric(1.5, 0.3);
+    let mut checked_t = 0;
+    for i in 0..200_000 {
+        let k = SampleKey::new(21, i, 0);
+        let (wo, wi) = (random_dir(k, 0), random_dir(k, 2));
+        if wo.z * wi.z > 0.0 {
+            // Reflection is symmetric, in both modes.
+            for b in &reflectors {
+                for mode in [R, I] {
+                    let (a, c) = (b.eval(wo, wi, mode), b.eval(wi, wo, mode));
+                    for ch in 0..3 {
+                        assert!(rel(a[ch], c[ch]) < 1e-3, "{b:?}: {a:?} vs {c:?}");
+                    }
+                }
+            }
+        } else {
+            // Refraction: the radiance BSDF is the adjoint of the importance BSDF,
+            // f_rad(wo, wi) = f_imp(wi, wo), and f_rad = f_imp / η'².
+            let a = dielectric.eval(wo, wi, R).x;
+            let c = dielectric.eval(wi, wo, I).x;
+            // Near the critical angle 1 − F is tiny and both sides round differently: an
+            // absolute floor well below typical values (≈ 0.1 … 10) keeps the check tight.
+            assert!(
+                (a - c).abs() <= 2e-3 * a.max(c) + 1e-5,
+                "wo {wo:?} wi {wi:?}: {a} vs {c}"
+            );
+            let etap = if wo.z > 0.0 { 1.5f32 } else { 1.0 / 1.5 };
+            let imp = dielectric.eval(wo, wi, I).x;
+            assert!(rel(a * etap * etap, imp) < 1e-5);
+            if a > 0.0 {
+                checked_t += 1;
+            }
+        }
+    }
+    assert!(checked_t > 10_000);
+}
+
+#[test]
+fn rough_conductor_converges_to_mirror() {
+    let eta = Vec3::new(0.2, 0.9, 1.1);
+    let k = Vec3::new(3.9, 2.4, 2.2);
+    let b = Bsdf::rough_conductor(1e-4, eta, k);
+    for th in [0.0f32, 30.0, 60.0, 80.0] {
+        let wo = dir_deg(th);
+        let mirror = Vec3::new(-wo.x, -wo.y, wo.z);
+        let fr = tandem::bsdf::fresnel_conductor_rgb(wo.z, eta, k);
+        let n = 20_000;
+        let (mut sum, mut near) = (Vec3::ZERO, 0);
+        for i in 0..n {
+            let key = SampleKey::new(8, i, 0);
+            if let Some(s) = b.sample(wo, key.uniform(0), key.uniform2(1), R) {
+                sum += s.weight();
+                // GGX tails: P(θm > t) = 1 / (1 + tan² t / α²), 4e-4 at t = 5e-3.
+                if s.wi.angle_between(mirror) < 1e-2 {
+                    near += 1;
+                }
+            }
+        }
+        let mean = sum / n as f32;
+        // Albedo → F(θo) (shadowing → 1 as α → 0) and directions → the mirror direction.
+        assert!(
+            (mean - fr).abs().max_element() < 2e-3,
+            "θ {th}: {mean:?} vs {fr:?}"
+        );
+        assert!(
+            near as f32 > 0.99 * n as f32,
+            "θ {th}: only {near} near the mirror"
+        );
+    }
+}
+
+#[test]
+fn rough_dielectric_converges_to_smooth() {
+    let eta = 1.5;
+    let b = Bsdf::rough_dielectric(eta, 1e-4);
+    for th in [0.0f32, 30.0, 60.0, 80.0] {
+        for wo in [dir_deg(th), -dir_deg(th)] {
+            let f = fresnel_dielectric(wo.z, eta);
+            let eta_p = if wo.z > 0.0 { eta } else { 1.0 / eta };
+            let n_side = if wo.z > 0.0 { Vec3::Z } else { -Vec3::Z };
+            let refracted = tandem::bsdf::refract(wo, n_side, eta_p);
+            let n = 50_000u32;
+            let (mut refl, mut near, mut w_sum) = (0u32, 0u32, 0.0f64);
+            for i in 0..n {
+                let key = SampleKey::new(9, i, 0);
+                let Some(s) = b.sample(wo, key.uniform(0), key.uniform2(1), R) else {
+                    continue;
+                };
+                w_sum += s.weight().x as f64;
+                let target = if s.wi.z * wo.z > 0.0 {
+                    refl += 1;
+                    Vec3::new(-wo.x, -wo.y, wo.z)
+                } else {
+                    refracted.expect("transmission under total internal reflection")
+                };
+                if s.wi.angle_between(target) < 2e-3 {
+                    near += 1;
+                }
+            }
+            let frac = refl as f64 / n as f64;
+            let sigma = (f as f64 * (1.0 - f as f64) / n as f64).sqrt();
+            assert!(
+                (frac - f as f64).abs() < 5.0 * sigma + 2e-3,
+                "θ {th} cos {}: reflected {frac}, F {f}",
+                wo.z
+            );
+            assert!(
+                near as f64 > 0.99 * n as f64,
+                "θ {th}: {near} near the delta directions"
+            );
+            // Mean weight → F + (1 − F)/η'² (radiance), as for the smooth dielectric.
+            let expect = f as f64 + (1.0 - f as f64) / (eta_p * eta_p) as f64;
+            assert!(
+                (w_sum / n as f64 - expect).abs() < 5e-3,
+                "θ {th} cos {}: mean weight {} vs {expect}",
+                wo.z,
+                w_sum / n as f64
+            );
+        }
+    }
+}
+
+#[test]
+fn rough_dielectric_total_internal_reflection() {
+    // From inside at 70°, 28.2° beyond the critical angle: only microfacets tilted by more
+    // than that can transmit, a fraction below 1 / (1 + tan² 28.2° / α²) of the normals
+    // (GGX; 3.5e-4 at α = 0.01, 3.5e-6 at α = 1e-3).
+    for (alpha, n) in [(0.01f32, 200_000u32), (1e-3, 200_000)] {
+        let b = Bsdf::rough_dielectric(1.5, alpha);
+        let wo = -dir_deg(70.0);
+        let delta = 70f32.to_radians() - (1.0f32 / 1.5).asin();
+        let bound = 1.0 / (1.0 + (delta.tan() / alpha).powi(2));
+        let mut transmitted = 0;
+        for i in 0..n {
+            let key = SampleKey::new(10, i, 0);
+            if let Some(s) = b.sample(wo, key.uniform(0), key.uniform2(1), R) {
+                if s.wi.z > 0.0 {
+                    transmitted += 1;
+                }
+            }
+        }
+        let frac = transmitted as f32 / n as f32;
+        assert!(
+            frac <= 3.0 * bound + 5.0 / n as f32,
+            "α {alpha}: transmitted {frac} > bound {bound}"
+        );
+    }
+}
+
+#[test]
+fn sample_pdf_eval_agree_for_random_directions() {
+    let bs = [
+        Bsdf::lambertian(Vec3::splat(0.7)),
+        Bsdf::blinn_phong(Vec3::splat(0.3), Vec3::splat(0.6), 300.0),
+        Bsdf::rough_conductor_reflectance(0.05, Vec3::splat(0.8)),
+        Bsdf::rough_dielectric(1.5, 0.05),
+        Bsdf::rough_dielectric(1.0 / 1.33, 0.5),
+    ];
+    for b in bs {
+        for i in 0..50_000 {
+            let k = SampleKey::new(31, i, 0);
+            let wo = random_dir(k, 0);
+            for mode in [R, I] {
+                let Some(s) = b.sample(wo, k.uniform(2), k.uniform2(3), mode) else {
+                    continue;
+                };
+                let p = b.pdf(wo, s.wi, mode);
+                let f = b.eval(wo, s.wi, mode);
+                assert!(rel(p, s.pdf) < 1e-3, "{b:?}: pdf {p} vs {}", s.pdf);
+                assert!(rel(f.x, s.f.x) < 1e-3, "{b:?}: f {f:?} vs {:?}", s.f);
+                let w = f * s.wi.z.abs() / p;
+                assert!(rel(w.x, s.weight().x) < 2e-3);
+            }
+        }
+    }
+}

@@ -457,13 +457,50 @@ where
     };
     let expected: Vec<f64> = (0..cells)
         .into_par_iter()
-        .map(|k| {
-            let (ix, iy) = (k / np, k % np);
+        .map(|cell| {
+            let (ix, iy) = (cell / np, cell % np);
             let (x0, x1) = (ix as f64 / nt as f64, (ix + 1) as f64 / nt as f64);
             let (y0, y1) = (iy as f64 / np as f64, (iy + 1) as f64 / np as f64);
-            let whole = gl_rect(&integrand, x0, x1, y0, y1);
-            let tol = (1e-4 * whole).max(1e-3 / n);
-            n * adaptive(&integrand, x0, x1, y0, y1, whole, tol, 6)
+            // Start from 3 × 3 pieces per cell, so that narrow features (a lobe squeezed
+            // against the horizon) are seen by some node before adaptivity decides.
+            let k = 3;
+            let mut e = 0.0;
+            for a in 0..k {
+                for b in 0..k {
+                    let (u0, u1) = (
+                        x0 + (x1 - x0) * a as f64 / k as f64,
+                        x0 + (x1 - x0) * (a + 1) as f64 / k as f64,
+                    );
+                    let (v0, v1) = (
+                        y0 + (y1 - y0) * b as f64 / k as f64,
+                        y0 + (y1 - y0) * (b + 1) as f64 / k as f64,
+                    );
+                    let whole = gl_rect(&integrand, u0, u1, v0, v1);
+                    let tol = (1e-4 * whole).max(1e-4 / n);
+                    e += n * adaptive(&integrand, u0, u1, v0, v1, whole, tol, 6);
+                }
+            }
+            if e <= n * 1e-12 && acc.hist[cell] > 0 {
+                // Samples where the quadrature saw no density: look again on a dense grid, so
+                // a sliver of support narrower than the quadrature's nodes is not missed.
+                let m = 64;
+                let mut sum = 0.0;
+                for a in 0..m {
+                    for b in 0..m {
+                        let (u0, u1) = (
+                            x0 + (x1 - x0) * a as f64 / m as f64,
+                            x0 + (x1 - x0) * (a + 1) as f64 / m as f64,
+                        );
+                        let (v0, v1) = (
+                            y0 + (y1 - y0) * b as f64 / m as f64,
+                            y0 + (y1 - y0) * (b + 1) as f64 / m as f64,
+                        );
+                        sum += gl_rect(&integrand, u0, u1, v0, v1);
+                    }
+                }
+                e = n * sum;
+            }
+            e
         })
         .collect();
 
@@ -546,16 +583,39 @@ fn rel_diff(a: f32, b: f32) -> f32 {
     }
 }
 
+/// Which side of the surface a BSDF test histograms, relative to `wo`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lobes {
+    /// Every direction.
+    Both,
+    /// Only directions on the side of `wo` (reflection); others count as lost samples.
+    Reflection,
+    /// Only directions on the other side (transmission).
+    Transmission,
+}
+
+impl Lobes {
+    fn keeps(self, wo: Vec3, wi: Vec3) -> bool {
+        match self {
+            Lobes::Both => true,
+            Lobes::Reflection => wo.z * wi.z > 0.0,
+            Lobes::Transmission => wo.z * wi.z < 0.0,
+        }
+    }
+}
+
 /// [`chi2_test`] on a BSDF's [`Bsdf::sample`] for the local direction `wo`, with the
 /// per-sample checks every BSDF must pass: no delta samples (test those by their choice
 /// frequencies instead), `sample`'s pdf equal to [`Bsdf::pdf`] and its value equal to
 /// [`Bsdf::eval`] for the same direction (within the relative tolerance `tol`), and the weight
-/// equal to `eval · |cos θi| / pdf`.
+/// equal to `eval · |cos θi| / pdf`. `lobes` restricts the histogram to one side (for two
+/// narrow lobes that one focused chart cannot resolve at once).
 pub fn bsdf_chi2(
     cfg: &Chi2Config,
     bsdf: &Bsdf,
     wo: Vec3,
     mode: TransportMode,
+    lobes: Lobes,
     tol: f32,
 ) -> Chi2Report {
     chi2_test(
@@ -566,6 +626,9 @@ pub fn bsdf_chi2(
             };
             if s.is_delta {
                 return Err("delta sample in a histogram test".into());
+            }
+            if !lobes.keeps(wo, s.wi) {
+                return Ok(None);
             }
             let pdf = bsdf.pdf(wo, s.wi, mode);
             if rel_diff(pdf, s.pdf) > tol {
@@ -596,7 +659,13 @@ pub fn bsdf_chi2(
                 weight: w,
             }))
         },
-        |wi| bsdf.pdf(wo, wi, mode),
+        |wi| {
+            if lobes.keeps(wo, wi) {
+                bsdf.pdf(wo, wi, mode)
+            } else {
+                0.0
+            }
+        },
     )
 }
 

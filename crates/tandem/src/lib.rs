@@ -14,4 +14,5 @@ pub mod rng;
 pub mod sampling;
 pub mod scene;
 pub mod testdata;
+pub mod texture;
 pub mod tracer;

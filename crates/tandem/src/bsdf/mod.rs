@@ -15,21 +15,29 @@
 // is how every routine rejects degenerate input without a separate `is_nan` test.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod blinn;
 mod dielectric;
 mod fresnel;
 mod lambertian;
+pub mod microfacet;
 mod mirror;
+mod rough_conductor;
+mod rough_dielectric;
 
 use glam::{Vec2, Vec3};
 
 use crate::sampling::Frame;
 
+pub use blinn::{BlinnPhong, MAX_BLINN_EXPONENT};
 pub use dielectric::Dielectric;
 pub use fresnel::{
     fresnel_conductor, fresnel_conductor_rgb, fresnel_dielectric, reflect, reflect_z, refract,
 };
 pub use lambertian::Lambertian;
+pub use microfacet::{alpha_from_blinn_exponent, Ggx};
 pub use mirror::Mirror;
+pub use rough_conductor::RoughConductor;
+pub use rough_dielectric::RoughDielectric;
 
 /// What the path carries: radiance from lights (eye paths) or importance from the camera
 /// (light paths).
@@ -90,6 +98,12 @@ pub enum Bsdf {
     Mirror(Mirror),
     /// Smooth dielectric: Fresnel-weighted delta reflection and refraction.
     Dielectric(Dielectric),
+    /// Normalised Blinn–Phong microfacet gloss over a Lambertian base (MTL `Kd`, `Ks`, `Ns`).
+    BlinnPhong(BlinnPhong),
+    /// GGX rough conductor (metal).
+    RoughConductor(RoughConductor),
+    /// GGX rough dielectric (frosted glass), reflection and refraction.
+    RoughDielectric(RoughDielectric),
 }
 
 /// Clamps each channel to `[0, 1]`; non-finite channels become 0.
@@ -147,6 +161,39 @@ impl Bsdf {
         Bsdf::Dielectric(Dielectric::new(eta))
     }
 
+    /// Blinn–Phong gloss (`specular`, exponent `exponent`) over a Lambertian base
+    /// (`diffuse`); see [`BlinnPhong::new`] for the clamping. `diffuse = 0` gives the glossy
+    /// reflector alone.
+    #[inline]
+    pub fn blinn_phong(diffuse: Vec3, specular: Vec3, exponent: f32) -> Bsdf {
+        Bsdf::BlinnPhong(BlinnPhong::new(diffuse, specular, exponent))
+    }
+
+    /// A GGX rough conductor with roughness `alpha` and complex index `eta + i k` per channel.
+    #[inline]
+    pub fn rough_conductor(alpha: f32, eta: Vec3, k: Vec3) -> Bsdf {
+        Bsdf::RoughConductor(RoughConductor::new(alpha, eta, k))
+    }
+
+    /// A GGX rough conductor with the given normal-incidence reflectance (e.g. MTL `Ks`).
+    #[inline]
+    pub fn rough_conductor_reflectance(alpha: f32, reflectance: Vec3) -> Bsdf {
+        Bsdf::RoughConductor(RoughConductor::from_reflectance(alpha, reflectance))
+    }
+
+    /// A GGX rough dielectric with relative index `eta` and roughness `alpha`. With `eta = 1`
+    /// there is no interface to scatter from, so this returns the smooth
+    /// [`Bsdf::Dielectric`], which passes light straight through.
+    #[inline]
+    pub fn rough_dielectric(eta: f32, alpha: f32) -> Bsdf {
+        let d = RoughDielectric::new(eta, alpha);
+        if d.eta == 1.0 {
+            Bsdf::dielectric(1.0)
+        } else {
+            Bsdf::RoughDielectric(d)
+        }
+    }
+
     /// The BSDF value `f(wo, wi)` (no cosine), local frame, per steradian. Zero for delta
     /// lobes; never NaN or infinite.
     #[inline]
@@ -155,6 +202,9 @@ impl Bsdf {
             Bsdf::Lambertian(b) => b.eval(wo, wi, mode),
             Bsdf::Mirror(b) => b.eval(wo, wi, mode),
             Bsdf::Dielectric(b) => b.eval(wo, wi, mode),
+            Bsdf::BlinnPhong(b) => b.eval(wo, wi, mode),
+            Bsdf::RoughConductor(b) => b.eval(wo, wi, mode),
+            Bsdf::RoughDielectric(b) => b.eval(wo, wi, mode),
         };
         finite_or_zero(f)
     }
@@ -167,6 +217,9 @@ impl Bsdf {
             Bsdf::Lambertian(b) => b.pdf(wo, wi, mode),
             Bsdf::Mirror(b) => b.pdf(wo, wi, mode),
             Bsdf::Dielectric(b) => b.pdf(wo, wi, mode),
+            Bsdf::BlinnPhong(b) => b.pdf(wo, wi, mode),
+            Bsdf::RoughConductor(b) => b.pdf(wo, wi, mode),
+            Bsdf::RoughDielectric(b) => b.pdf(wo, wi, mode),
         };
         if p.is_finite() && p > 0.0 {
             p
@@ -191,6 +244,9 @@ impl Bsdf {
             Bsdf::Lambertian(b) => b.sample(wo, u, mode),
             Bsdf::Mirror(b) => b.sample(wo, u, mode),
             Bsdf::Dielectric(b) => b.sample(wo, u_lobe, u, mode),
+            Bsdf::BlinnPhong(b) => b.sample(wo, u_lobe, u, mode),
+            Bsdf::RoughConductor(b) => b.sample(wo, u, mode),
+            Bsdf::RoughDielectric(b) => b.sample(wo, u_lobe, u, mode),
         }?;
         if s.pdf > 0.0 && s.pdf.is_finite() && s.wi.is_finite() && s.f.is_finite() {
             Some(s)
@@ -210,7 +266,7 @@ impl Bsdf {
     #[inline]
     pub fn flags(&self) -> BsdfFlags {
         match self {
-            Bsdf::Lambertian(_) => BsdfFlags {
+            Bsdf::Lambertian(_) | Bsdf::BlinnPhong(_) | Bsdf::RoughConductor(_) => BsdfFlags {
                 non_delta: true,
                 ..Default::default()
             },
@@ -220,6 +276,11 @@ impl Bsdf {
             },
             Bsdf::Dielectric(_) => BsdfFlags {
                 delta: true,
+                transmission: true,
+                ..Default::default()
+            },
+            Bsdf::RoughDielectric(_) => BsdfFlags {
+                non_delta: true,
                 transmission: true,
                 ..Default::default()
             },
