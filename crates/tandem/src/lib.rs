@@ -8,6 +8,7 @@
 
 pub mod accel;
 pub mod bsdf;
+pub mod chi2;
 pub mod film;
 pub mod geometry;
 pub mod integrator;
@@ -19,4 +20,5 @@ pub mod rng;
 pub mod sampling;
 pub mod scene;
 pub mod testdata;
+pub mod texture;
 pub mod tracer;
