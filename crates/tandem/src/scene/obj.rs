@@ -437,6 +437,9 @@ fn normalise_mtl_colours(path: &Path, text: &str) -> Result<String, SceneError> 
                      supported)"
                 )));
             }
+            if numbers.iter().any(|v| !v.is_finite()) {
+                return Err(error(format!("`{keyword}` values must be finite")));
+            }
             match numbers.len() {
                 1 => {
                     let v = numbers[0];
@@ -994,5 +997,10 @@ mod tests {
         assert!(e.to_string().contains("spectral"), "{e}");
         let e = normalise_mtl_colours(p, "newmtl a\nKe\n").unwrap_err();
         assert!(e.to_string().contains("found 0"), "{e}");
+        let e = normalise_mtl_colours(p, "newmtl a\n\nKd 1 nan 0 # x\n").unwrap_err();
+        assert!(
+            e.to_string().contains("x.mtl:3:") && e.to_string().contains("finite"),
+            "{e}"
+        );
     }
 }
