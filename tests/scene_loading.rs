@@ -686,3 +686,33 @@ fn crlf_line_endings_and_trailing_comments_are_read() {
     // An emitter: no default light.
     assert!(scene.environment.is_none());
 }
+
+#[test]
+fn triangles_keep_the_file_order_across_groups_and_materials() {
+    let obj = "mtllib m.mtl\n\
+               v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 0.5 0\n\
+               g first\nusemtl b\nf 1 2 3\n\
+               g second\nusemtl a\nf 1 3 4\n\
+               usemtl b\nf 1 2 3 4 5\n";
+    let mtl = "newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n";
+    let dir = write_files("order", &[("o.obj", obj), ("m.mtl", mtl)]);
+    let scene = scene::load(&dir.join("o.obj")).unwrap();
+    let v = |x: f32, y: f32| Vec3::new(x, y, 0.0);
+    let (p1, p2, p3, p4, p5) = (v(0., 0.), v(1., 0.), v(1., 1.), v(0., 1.), v(-1., 0.5));
+    // The pentagon is fanned from its first vertex.
+    let expected = [
+        [p1, p2, p3],
+        [p1, p3, p4],
+        [p1, p2, p3],
+        [p1, p3, p4],
+        [p1, p4, p5],
+    ];
+    assert_eq!(scene.mesh.positions, expected);
+    let names: Vec<&str> = scene
+        .mesh
+        .material
+        .iter()
+        .map(|&m| scene.materials[m as usize].name.as_str())
+        .collect();
+    assert_eq!(names, ["b", "a", "b", "b", "b"]);
+}
