@@ -665,8 +665,9 @@ fn convert_material(
             ),
         );
     }
-    let ignored: Vec<&str> = m
-        .unknown_param
+    // `params.other` is sorted, so the warning is the same from run to run.
+    let ignored: Vec<&str> = params
+        .other
         .keys()
         .map(String::as_str)
         .filter(|k| *k != "Tf" || !transmissive)
