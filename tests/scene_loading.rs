@@ -7,8 +7,24 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::Vec3;
 use tandem::scene::{self, Environment, SceneError, SurfaceModel};
 
-/// A fresh, empty folder under the system temp dir, unique to this test process and call.
-fn temp_dir(tag: &str) -> PathBuf {
+/// A fresh, empty folder under the system temp dir, unique to this test process and call, and
+/// removed again when dropped.
+struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn temp_dir(tag: &str) -> TempDir {
     static N: AtomicUsize = AtomicUsize::new(0);
     let dir = std::env::temp_dir().join(format!(
         "tandem-scene-{tag}-{}-{}",
@@ -17,11 +33,11 @@ fn temp_dir(tag: &str) -> PathBuf {
     ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    TempDir(dir)
 }
 
 /// Writes `files` (name, text) into a fresh temp folder and returns the folder.
-fn write_files(tag: &str, files: &[(&str, &str)]) -> PathBuf {
+fn write_files(tag: &str, files: &[(&str, &str)]) -> TempDir {
     let dir = temp_dir(tag);
     for (name, text) in files {
         std::fs::write(dir.join(name), text).unwrap();
@@ -422,7 +438,7 @@ fn unknown_usemtl_warns_and_uses_the_default() {
 }
 
 /// A scene file around a one-triangle OBJ, with `extra` appended.
-fn scene_with(tag: &str, extra: &str) -> PathBuf {
+fn scene_with(tag: &str, extra: &str) -> TempDir {
     let toml = format!("[[model]]\npath = \"tri.obj\"\n{extra}");
     write_files(tag, &[("tri.obj", TRIANGLE), ("s.toml", &toml)])
 }
