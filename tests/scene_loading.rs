@@ -7,8 +7,24 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::Vec3;
 use tandem::scene::{self, Environment, SceneError, SurfaceModel};
 
-/// A fresh, empty folder under the system temp dir, unique to this test process and call.
-fn temp_dir(tag: &str) -> PathBuf {
+/// A fresh, empty folder under the system temp dir, unique to this test process and call, and
+/// removed again when dropped.
+struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn temp_dir(tag: &str) -> TempDir {
     static N: AtomicUsize = AtomicUsize::new(0);
     let dir = std::env::temp_dir().join(format!(
         "tandem-scene-{tag}-{}-{}",
@@ -17,11 +33,11 @@ fn temp_dir(tag: &str) -> PathBuf {
     ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    TempDir(dir)
 }
 
 /// Writes `files` (name, text) into a fresh temp folder and returns the folder.
-fn write_files(tag: &str, files: &[(&str, &str)]) -> PathBuf {
+fn write_files(tag: &str, files: &[(&str, &str)]) -> TempDir {
     let dir = temp_dir(tag);
     for (name, text) in files {
         std::fs::write(dir.join(name), text).unwrap();
@@ -422,7 +438,7 @@ fn unknown_usemtl_warns_and_uses_the_default() {
 }
 
 /// A scene file around a one-triangle OBJ, with `extra` appended.
-fn scene_with(tag: &str, extra: &str) -> PathBuf {
+fn scene_with(tag: &str, extra: &str) -> TempDir {
     let toml = format!("[[model]]\npath = \"tri.obj\"\n{extra}");
     write_files(tag, &[("tri.obj", TRIANGLE), ("s.toml", &toml)])
 }
@@ -685,4 +701,34 @@ fn crlf_line_endings_and_trailing_comments_are_read() {
     );
     // An emitter: no default light.
     assert!(scene.environment.is_none());
+}
+
+#[test]
+fn triangles_keep_the_file_order_across_groups_and_materials() {
+    let obj = "mtllib m.mtl\n\
+               v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 0.5 0\n\
+               g first\nusemtl b\nf 1 2 3\n\
+               g second\nusemtl a\nf 1 3 4\n\
+               usemtl b\nf 1 2 3 4 5\n";
+    let mtl = "newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n";
+    let dir = write_files("order", &[("o.obj", obj), ("m.mtl", mtl)]);
+    let scene = scene::load(&dir.join("o.obj")).unwrap();
+    let v = |x: f32, y: f32| Vec3::new(x, y, 0.0);
+    let (p1, p2, p3, p4, p5) = (v(0., 0.), v(1., 0.), v(1., 1.), v(0., 1.), v(-1., 0.5));
+    // The pentagon is fanned from its first vertex.
+    let expected = [
+        [p1, p2, p3],
+        [p1, p3, p4],
+        [p1, p2, p3],
+        [p1, p3, p4],
+        [p1, p4, p5],
+    ];
+    assert_eq!(scene.mesh.positions, expected);
+    let names: Vec<&str> = scene
+        .mesh
+        .material
+        .iter()
+        .map(|&m| scene.materials[m as usize].name.as_str())
+        .collect();
+    assert_eq!(names, ["b", "a", "b", "b", "b"]);
 }

@@ -437,6 +437,9 @@ fn normalise_mtl_colours(path: &Path, text: &str) -> Result<String, SceneError> 
                      supported)"
                 )));
             }
+            if numbers.iter().any(|v| !v.is_finite()) {
+                return Err(error(format!("`{keyword}` values must be finite")));
+            }
             match numbers.len() {
                 1 => {
                     let v = numbers[0];
@@ -662,8 +665,9 @@ fn convert_material(
             ),
         );
     }
-    let ignored: Vec<&str> = m
-        .unknown_param
+    // `params.other` is sorted, so the warning is the same from run to run.
+    let ignored: Vec<&str> = params
+        .other
         .keys()
         .map(String::as_str)
         .filter(|k| *k != "Tf" || !transmissive)
@@ -994,5 +998,10 @@ mod tests {
         assert!(e.to_string().contains("spectral"), "{e}");
         let e = normalise_mtl_colours(p, "newmtl a\nKe\n").unwrap_err();
         assert!(e.to_string().contains("found 0"), "{e}");
+        let e = normalise_mtl_colours(p, "newmtl a\n\nKd 1 nan 0 # x\n").unwrap_err();
+        assert!(
+            e.to_string().contains("x.mtl:3:") && e.to_string().contains("finite"),
+            "{e}"
+        );
     }
 }
