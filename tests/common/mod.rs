@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use glam::Vec3;
-use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene, SurfaceModel};
+use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene};
 
 /// Triangles of an icosphere of radius `r` around `c`, subdivided `levels` times, wound so the
 /// geometric normal points outward (or inward when `inward`).

@@ -79,27 +79,16 @@ fn shade_share(s: &RenderStats) -> f64 {
 
 /// Runs `tandem bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
-    let mut scene = tandem::scene::load(&args.scene)?;
-    let s = &mut scene.settings;
-    if let Some(v) = args.spp {
-        s.spp = v;
-    }
-    if let Some(v) = args.width {
-        s.width = v;
-    }
-    if let Some(v) = args.height {
-        s.height = v;
-    }
-    if let Some(v) = args.max_depth {
-        s.max_depth = v;
-    }
-    if let Some(v) = args.rr_depth {
-        s.rr_depth = (v > 0).then_some(v);
-    }
-    if args.time.is_some() && args.spp.is_none() {
-        s.spp = u32::MAX / 2;
-    }
-    crate::render::validate_settings(s)?;
+    let overrides = crate::render::Overrides {
+        spp: args.spp,
+        time: args.time,
+        seed: None,
+        width: args.width,
+        height: args.height,
+        max_depth: args.max_depth,
+        rr_depth: args.rr_depth,
+    };
+    let scene = crate::render::load_scene(&args.scene, &overrides)?;
     let settings = scene.settings.clone();
     let shading = ShadingScene::new(&scene);
     let bvh = std::sync::Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));

@@ -84,37 +84,18 @@ fn default_out(scene: &Path) -> PathBuf {
 /// Runs `tandem render`.
 pub fn run(args: RenderArgs) -> Result<()> {
     let t_load = Instant::now();
-    let mut scene = tandem::scene::load(&args.scene)?;
+    let overrides = Overrides {
+        spp: args.spp,
+        time: args.time,
+        seed: args.seed,
+        width: args.width,
+        height: args.height,
+        max_depth: args.max_depth,
+        rr_depth: args.rr_depth,
+    };
+    let scene = load_scene(&args.scene, &overrides)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
-    }
-    let s = &mut scene.settings;
-    if let Some(v) = args.spp {
-        s.spp = v;
-    }
-    if let Some(v) = args.seed {
-        s.seed = v;
-    }
-    if let Some(v) = args.width {
-        s.width = v;
-    }
-    if let Some(v) = args.height {
-        s.height = v;
-    }
-    if let Some(v) = args.max_depth {
-        s.max_depth = v;
-    }
-    if let Some(v) = args.rr_depth {
-        s.rr_depth = (v > 0).then_some(v);
-    }
-    if args.time.is_some() && args.spp.is_none() {
-        s.spp = u32::MAX / 2;
-    }
-    validate_settings(s)?;
-    if let Some(t) = args.time {
-        if !(t > 0.0 && t.is_finite()) {
-            bail!("--time must be a positive number of seconds, got {t}");
-        }
     }
     let load_time = t_load.elapsed();
 
@@ -211,22 +192,57 @@ pub fn run(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-/// Checks settings that came from the scene or the command line.
-pub fn validate_settings(s: &tandem::scene::RenderSettings) -> Result<()> {
-    if s.width == 0 || s.height == 0 || s.width > 16384 || s.height > 16384 {
-        bail!(
-            "image size {}×{} is out of range (each side 1 to 16384 pixels)",
-            s.width,
-            s.height
-        );
+/// Command-line overrides of the scene's render settings.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    /// Samples per pixel.
+    pub spp: Option<u32>,
+    /// Time limit in seconds (without `spp`: render until the time is up).
+    pub time: Option<f64>,
+    /// Seed.
+    pub seed: Option<u64>,
+    /// Image width.
+    pub width: Option<u32>,
+    /// Image height.
+    pub height: Option<u32>,
+    /// Maximum path length in segments.
+    pub max_depth: Option<u32>,
+    /// Russian roulette start depth; 0 disables it.
+    pub rr_depth: Option<u32>,
+}
+
+/// Loads a scene with command-line overrides applied before the automatic camera is placed,
+/// and validated like the scene file's own settings.
+pub fn load_scene(path: &Path, o: &Overrides) -> Result<tandem::scene::Scene> {
+    if let Some(t) = o.time {
+        if !(t > 0.0 && t.is_finite()) {
+            bail!("--time must be a positive number of seconds, got {t}");
+        }
     }
-    if s.spp == 0 {
-        bail!("samples per pixel must be at least 1");
-    }
-    if s.max_depth == 0 {
-        bail!("max_depth must be at least 1 (1 = emitters seen directly)");
-    }
-    Ok(())
+    let scene = tandem::scene::load_with(path, |s| {
+        if let Some(v) = o.spp {
+            s.spp = v;
+        } else if o.time.is_some() {
+            // Time-limited: as many samples as the time allows.
+            s.spp = tandem::scene::RenderSettings::MAX_SPP;
+        }
+        if let Some(v) = o.seed {
+            s.seed = v;
+        }
+        if let Some(v) = o.width {
+            s.width = v;
+        }
+        if let Some(v) = o.height {
+            s.height = v;
+        }
+        if let Some(v) = o.max_depth {
+            s.max_depth = v;
+        }
+        if let Some(v) = o.rr_depth {
+            s.rr_depth = (v > 0).then_some(v);
+        }
+    })?;
+    Ok(scene)
 }
 
 #[allow(clippy::too_many_arguments)]
