@@ -349,3 +349,41 @@ fn sample_pdf_eval_agree_for_random_directions() {
         }
     }
 }
+
+#[test]
+fn shading_normal_adjoint_makes_light_and_eye_paths_agree() {
+    // Veach 1997, §5.3: with shading normals, the importance-mode scattering seen by a light
+    // tracer must be the adjoint of the radiance-mode one seen by a path tracer, so that both
+    // estimate the same measurement: eval_cos(wo, wi, Importance) |wo·ng| equals
+    // eval_cos(wi, wo, Radiance) |wi·ng| (the geometric cosines are those of the area measure).
+    use tandem::bsdf::SurfaceScatter;
+    let bs = [
+        Bsdf::lambertian(Vec3::splat(0.7)),
+        Bsdf::blinn_phong(Vec3::splat(0.3), Vec3::splat(0.6), 20.0),
+        Bsdf::rough_conductor_reflectance(0.3, Vec3::splat(0.8)),
+        Bsdf::rough_dielectric(1.5, 0.3),
+    ];
+    let mut nonzero = 0;
+    for i in 0..100_000 {
+        let k = SampleKey::new(41, i, 0);
+        let ng = random_dir(k, 0);
+        let ns = (ng + 0.6 * random_dir(k, 2)).normalize();
+        if ns.dot(ng) < 0.2 {
+            continue;
+        }
+        let (wo, wi) = (random_dir(k, 4), random_dir(k, 6));
+        let b = bs[i as usize % bs.len()];
+        let sc = SurfaceScatter::new(b, ns, ng);
+        let light = sc.eval_cos(wo, wi, I) * wo.dot(ng).abs();
+        let eye = sc.eval_cos(wi, wo, R) * wi.dot(ng).abs();
+        let m = light.x.max(eye.x);
+        assert!(
+            (light.x - eye.x).abs() <= 2e-3 * m + 1e-6,
+            "{b:?} ns {ns:?} ng {ng:?} wo {wo:?} wi {wi:?}: {light:?} vs {eye:?}"
+        );
+        if m > 0.0 {
+            nonzero += 1;
+        }
+    }
+    assert!(nonzero > 10_000);
+}

@@ -3,6 +3,10 @@
 //! median of several runs.
 //!
 //! Run: `cargo bench -p tandem --bench bsdf` (add `-- N` to set the runs, default 7).
+//!
+//! On a shared, oversubscribed machine wall-clock time includes the time the thread was
+//! descheduled; where Linux offers `/proc/thread-self/schedstat` (nanoseconds this thread
+//! actually ran) the table reports that instead, and says which clock it used.
 
 use glam::{Vec2, Vec3};
 use std::hint::black_box;
@@ -11,7 +15,39 @@ use tandem::bsdf::{Bsdf, TransportMode};
 use tandem::rng::SampleKey;
 use tandem::sampling::uniform_sphere;
 
-const N: usize = 1 << 20;
+/// Distinct inputs (kept small so they stay in L1/L2: this measures the BSDF, not memory).
+const INPUTS: usize = 4096;
+/// Passes over the inputs per timed run.
+const PASSES: usize = 128;
+const N: usize = INPUTS * PASSES;
+
+/// Nanoseconds this thread has run on a CPU, if the kernel reports it.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// A clock: thread CPU time where available, else wall time.
+struct Clock {
+    wall: Instant,
+    cpu: Option<u64>,
+}
+
+impl Clock {
+    fn start() -> Clock {
+        Clock {
+            cpu: thread_cpu_ns(),
+            wall: Instant::now(),
+        }
+    }
+    /// Elapsed nanoseconds.
+    fn ns(&self) -> f64 {
+        match (self.cpu, thread_cpu_ns()) {
+            (Some(a), Some(b)) => (b - a) as f64,
+            _ => self.wall.elapsed().as_secs_f64() * 1e9,
+        }
+    }
+}
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -41,7 +77,7 @@ fn main() {
         ),
     ];
     // Inputs drawn once: upper-hemisphere wo (the common case), random wi, random numbers.
-    let inputs: Vec<(Vec3, Vec3, f32, Vec2)> = (0..N)
+    let inputs: Vec<(Vec3, Vec3, f32, Vec2)> = (0..INPUTS)
         .map(|i| {
             let k = SampleKey::new(1, i as u32, 0);
             let mut wo = uniform_sphere(k.uniform2(0));
@@ -51,29 +87,39 @@ fn main() {
         })
         .collect();
     let mode = TransportMode::Radiance;
+    let clock = if thread_cpu_ns().is_some() {
+        "thread CPU time (schedstat)"
+    } else {
+        "wall time"
+    };
+    println!("{runs} runs of {N} calls each, median, {clock}");
     println!("| BSDF | sample (ns) | eval + pdf (ns) |");
     println!("|---|---:|---:|");
     for (name, b) in cases {
         let mut ts = Vec::new();
         let mut te = Vec::new();
         for _ in 0..runs {
-            let t = Instant::now();
+            let t = Clock::start();
             let mut acc = 0.0f32;
-            for &(wo, _, ul, u) in &inputs {
-                if let Some(s) = black_box(&b).sample(black_box(wo), ul, u, mode) {
-                    acc += s.pdf;
+            for _ in 0..PASSES {
+                for &(wo, _, ul, u) in &inputs {
+                    if let Some(s) = black_box(&b).sample(black_box(wo), ul, u, mode) {
+                        acc += s.pdf;
+                    }
                 }
             }
             black_box(acc);
-            ts.push(t.elapsed().as_secs_f64() * 1e9 / N as f64);
-            let t = Instant::now();
+            ts.push(t.ns() / N as f64);
+            let t = Clock::start();
             let mut acc = 0.0f32;
-            for &(wo, wi, _, _) in &inputs {
-                let bb = black_box(&b);
-                acc += bb.eval(black_box(wo), wi, mode).x + bb.pdf(wo, wi, mode);
+            for _ in 0..PASSES {
+                for &(wo, wi, _, _) in &inputs {
+                    let bb = black_box(&b);
+                    acc += bb.eval(black_box(wo), wi, mode).x + bb.pdf(wo, wi, mode);
+                }
             }
             black_box(acc);
-            te.push(t.elapsed().as_secs_f64() * 1e9 / N as f64);
+            te.push(t.ns() / N as f64);
         }
         println!("| {name} | {:.1} | {:.1} |", median(ts), median(te));
     }
