@@ -20,7 +20,12 @@ use tandem::scene::Camera;
 use tandem::tracer::CpuTracer;
 
 fn vec3(v: &serde_json::Value) -> Vec3 {
-    let a: Vec<f32> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect();
+    let a: Vec<f32> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap() as f32)
+        .collect();
     Vec3::new(a[0], a[1], a[2])
 }
 
@@ -42,14 +47,17 @@ fn z_critical(alpha: f64) -> f64 {
 fn erfc(x: f64) -> f64 {
     let z = x.abs();
     let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t * (-z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-        .exp();
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
     if x >= 0.0 {
         r
     } else {
@@ -62,7 +70,8 @@ fn cornell_box_agrees_with_mitsuba() {
     let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
         return;
     };
-    let ref_path = tandem::testdata::repo_root().join("tests/reference/cornell-original-mitsuba.json");
+    let ref_path =
+        tandem::testdata::repo_root().join("tests/reference/cornell-original-mitsuba.json");
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&ref_path).expect("reference JSON")).unwrap();
     let cam = &reference["camera"];
@@ -77,7 +86,10 @@ fn cornell_box_agrees_with_mitsuba() {
         cam["fov_y_degrees"].as_f64().unwrap() as f32,
     )
     .unwrap();
-    let (w, h) = (cam["width"].as_u64().unwrap() as u32, cam["height"].as_u64().unwrap() as u32);
+    let (w, h) = (
+        cam["width"].as_u64().unwrap() as u32,
+        cam["height"].as_u64().unwrap() as u32,
+    );
     scene.settings.width = w;
     scene.settings.height = h;
     scene.settings.max_depth = 8;
@@ -94,7 +106,14 @@ fn cornell_box_agrees_with_mitsuba() {
         let mut settings = scene.settings.clone();
         settings.seed = 1000 + seed;
         let film = Film::new(w, h);
-        let stats = render(&shading, &settings, &tracer, &film, &RenderOptions::default(), &RenderControl::default());
+        let stats = render(
+            &shading,
+            &settings,
+            &tracer,
+            &film,
+            &RenderOptions::default(),
+            &RenderControl::default(),
+        );
         assert_eq!(stats.totals.nonfinite, 0);
         for (i, p) in film.image().into_iter().enumerate() {
             sum[i] += p;
@@ -112,14 +131,19 @@ fn cornell_box_agrees_with_mitsuba() {
 
     let blocks = &reference["blocks"];
     let grid = blocks["grid"].as_array().unwrap()[0].as_u64().unwrap() as usize;
-    let bp = blocks["block_pixels"].as_array().unwrap()[0].as_u64().unwrap() as usize;
+    let bp = blocks["block_pixels"].as_array().unwrap()[0]
+        .as_u64()
+        .unwrap() as usize;
     let ref_means = blocks["mean_rgb"].as_array().unwrap();
     let ref_se = blocks["stderr_rgb"].as_array().unwrap();
     let tests = grid * grid * 3 + 3;
     let z_max = z_critical(1.0 - (1.0 - 0.01f64).powf(1.0 / tests as f64));
     let mut worst = (0.0f64, String::new());
     let mut check = |name: String, ours: f64, ours_se: f64, theirs: f64, theirs_se: f64| {
-        let z = (ours - theirs) / (ours_se * ours_se + theirs_se * theirs_se).sqrt().max(1e-12);
+        let z = (ours - theirs)
+            / (ours_se * ours_se + theirs_se * theirs_se)
+                .sqrt()
+                .max(1e-12);
         if z.abs() > worst.0 {
             worst = (z.abs(), format!("{name}: tandem {ours:.6} ± {ours_se:.6}, mitsuba {theirs:.6} ± {theirs_se:.6}, z = {z:.2}"));
         }
@@ -139,7 +163,13 @@ fn cornell_box_agrees_with_mitsuba() {
             let rm = vec3(&ref_means[b]);
             let rs = vec3(&ref_se[b]);
             for c in 0..3 {
-                check(format!("block ({bx}, {by}) channel {c}"), m[c] as f64, se[c] as f64, rm[c] as f64, rs[c] as f64);
+                check(
+                    format!("block ({bx}, {by}) channel {c}"),
+                    m[c] as f64,
+                    se[c] as f64,
+                    rm[c] as f64,
+                    rs[c] as f64,
+                );
             }
         }
     }
@@ -149,10 +179,23 @@ fn cornell_box_agrees_with_mitsuba() {
     let rm = vec3(&reference["image_mean_rgb"]);
     let rs = vec3(&reference["image_mean_rgb_stderr"]);
     for c in 0..3 {
-        check(format!("image mean channel {c}"), img_mean[c] as f64, img_se[c] as f64, rm[c] as f64, rs[c] as f64);
+        check(
+            format!("image mean channel {c}"),
+            img_mean[c] as f64,
+            img_se[c] as f64,
+            rm[c] as f64,
+            rs[c] as f64,
+        );
         // Beyond the statistics: the image means agree within 1 %.
-        assert!(((img_mean[c] / rm[c]) - 1.0).abs() < 0.01, "image mean {img_mean} vs {rm}");
+        assert!(
+            ((img_mean[c] / rm[c]) - 1.0).abs() < 0.01,
+            "image mean {img_mean} vs {rm}"
+        );
     }
     eprintln!("largest deviation: {} (bound {z_max:.2})", worst.1);
-    assert!(worst.0 < z_max, "Tandem disagrees with Mitsuba: {} (bound {z_max:.2})", worst.1);
+    assert!(
+        worst.0 < z_max,
+        "Tandem disagrees with Mitsuba: {} (bound {z_max:.2})",
+        worst.1
+    );
 }

@@ -76,31 +76,49 @@ pub fn make_tracer(mode: Mode, gpu: &GpuArgs, bvh: Arc<Bvh>) -> Result<(ActiveTr
         }
     };
     match mode {
-        Mode::Cpu => Ok((ActiveTracer::Cpu(CpuTracer::shared(bvh)), "mode cpu: CPU BVH traversal".into())),
+        Mode::Cpu => Ok((
+            ActiveTracer::Cpu(CpuTracer::shared(bvh)),
+            "mode cpu: CPU BVH traversal".into(),
+        )),
         Mode::Hybrid => match GpuTracer::new(Arc::clone(&bvh), options(true)) {
             Ok(t) => {
                 let info = t.adapter_info();
-                let note = format!("mode hybrid: GPU adapter {} ({:?}, {:?})", info.name, info.device_type, info.backend);
+                let note = format!(
+                    "mode hybrid: GPU adapter {} ({:?}, {:?})",
+                    info.name, info.device_type, info.backend
+                );
                 Ok((ActiveTracer::Gpu(t), note))
             }
             Err(e) => bail!("--mode hybrid needs a usable GPU adapter: {e}"),
         },
         Mode::Auto => {
             let adapters = tandem_gpu::adapters();
-            let hardware: Vec<_> = adapters.iter().filter(|a| !tandem_gpu::is_software(a)).collect();
+            let hardware: Vec<_> = adapters
+                .iter()
+                .filter(|a| !tandem_gpu::is_software(a))
+                .collect();
             if hardware.is_empty() {
-                let names: Vec<String> = adapters.iter().map(|a| format!("{} ({:?})", a.name, a.device_type)).collect();
+                let names: Vec<String> = adapters
+                    .iter()
+                    .map(|a| format!("{} ({:?})", a.name, a.device_type))
+                    .collect();
                 let why = if names.is_empty() {
                     "no GPU adapter found".to_string()
                 } else {
                     format!("only software adapters found: {}", names.join(", "))
                 };
-                return Ok((ActiveTracer::Cpu(CpuTracer::shared(bvh)), format!("mode auto chose cpu: {why}")));
+                return Ok((
+                    ActiveTracer::Cpu(CpuTracer::shared(bvh)),
+                    format!("mode auto chose cpu: {why}"),
+                ));
             }
             match GpuTracer::new(Arc::clone(&bvh), options(false)) {
                 Ok(t) => {
                     let info = t.adapter_info();
-                    let note = format!("mode auto chose hybrid: hardware adapter {} ({:?})", info.name, info.device_type);
+                    let note = format!(
+                        "mode auto chose hybrid: hardware adapter {} ({:?})",
+                        info.name, info.device_type
+                    );
                     Ok((ActiveTracer::Gpu(t), note))
                 }
                 Err(e) => Ok((

@@ -188,7 +188,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
     film.write_png(&png, args.exposure)?;
     let out_time = t_out.elapsed();
 
-    print_summary(&scene, &stats, &tracer, load_time, bvh_time, out_time, &out, &png);
+    print_summary(
+        &scene, &stats, &tracer, load_time, bvh_time, out_time, &out, &png,
+    );
     Ok(())
 }
 
