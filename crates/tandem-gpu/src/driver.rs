@@ -2,9 +2,11 @@
 //!
 //! One thread owns the wgpu device. Worker queues send it [`Job`]s (a batch and the channel to
 //! answer on); it splits each into chunks of at most `batch_size` rays, and for each chunk takes a
-//! free slot and, with that slot's own buffers:
+//! free slot (packing in the pieces of every job waiting, up to `batch_size` rays) and, with that
+//! slot's own buffers:
 //!
-//! 1. writes the rays and a [`Params`] record (`queue.write_buffer`),
+//! 1. writes the rays (closest-hit rays first, then occlusion rays) and a [`Params`] record
+//!    (`queue.write_buffer`),
 //! 2. dispatches the closest-hit and the occlusion kernel in one compute pass,
 //! 3. copies the results into the slot's read-back buffer, asks for the mapping at submit
 //!    (`map_buffer_on_submit`) and submits.
@@ -444,13 +446,13 @@ impl Context {
     }
 }
 
-/// A job being split into chunks and answered.
+/// A job being split into pieces and answered.
 struct Active {
     job: Job,
     /// Closest and shadow rays already handed to slots.
     next_closest: usize,
     next_shadow: usize,
-    /// Chunks submitted and not yet read back.
+    /// Pieces submitted and not yet read back.
     outstanding: usize,
 }
 
@@ -461,13 +463,20 @@ impl Active {
     }
 }
 
-/// A submitted chunk.
-struct Chunk {
-    /// Index of its job in `active`, counted from the first job ever (see `retired`).
+/// The part of one job that one submission carries.
+struct Piece {
+    /// Sequence number of the job (jobs ever received, counting from 0).
     job: u64,
-    slot: usize,
     closest: std::ops::Range<usize>,
     shadow: std::ops::Range<usize>,
+}
+
+/// A submission in flight.
+struct Chunk {
+    slot: usize,
+    /// Closest and shadow rays it carries in all (closest first in the slot's buffers).
+    closest: usize,
+    shadow: usize,
     index: wgpu::SubmissionIndex,
     submitted: Instant,
 }
@@ -476,121 +485,154 @@ struct Driver {
     ctx: Context,
     shared: Arc<Shared>,
     active: VecDeque<Active>,
-    /// Number of jobs retired from the front of `active` so far.
+    /// Sequence number of `active[0]` (jobs retired so far).
     retired: u64,
+    /// Sequence number of the first job not yet fully handed to slots.
+    split: u64,
     free: Vec<usize>,
+    /// The pieces each slot carries; reused.
+    pieces: Vec<Vec<Piece>>,
     in_flight: VecDeque<Chunk>,
     /// When the device last became idle (for merged busy time).
     busy_until: Instant,
+    open: bool,
 }
 
 /// The driver thread's body: serves jobs until every sender is gone and all work is answered.
+///
+/// Jobs waiting when a slot frees up are packed into it together (pieces of several workers'
+/// batches in one submission), so many small batches still make full dispatches.
 pub(crate) fn run(ctx: Context, shared: Arc<Shared>, jobs: Receiver<Job>) {
     let free = (0..ctx.slots.len()).rev().collect();
+    let pieces = (0..ctx.slots.len()).map(|_| Vec::new()).collect();
     let mut d = Driver {
         ctx,
         shared,
         active: VecDeque::new(),
         retired: 0,
+        split: 0,
         free,
+        pieces,
         in_flight: VecDeque::new(),
         busy_until: Instant::now(),
+        open: true,
     };
-    let mut open = true;
     loop {
         if d.shared.failed.load(Ordering::SeqCst) {
             d.fall_back(&jobs);
             return;
         }
+        // Take in everything already waiting, without blocking.
+        while d.open {
+            match jobs.try_recv() {
+                Ok(job) => d.push(job),
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => d.open = false,
+            }
+        }
+        let unsplit = d.split < d.retired + d.active.len() as u64;
+        if !unsplit && d.in_flight.is_empty() {
+            // Idle: block for the next job (never spin), or stop when all senders are gone.
+            if !d.open {
+                return;
+            }
+            match jobs.recv() {
+                Ok(job) => d.push(job),
+                Err(_) => d.open = false,
+            }
+            continue;
+        }
         // Keep every free slot busy while work is waiting.
-        while let Some(&slot) = d.free.last() {
-            let has_work = d.active.back().is_some_and(|a| !a.split_done());
-            if !has_work {
-                if !open {
-                    break;
-                }
-                let next = if d.in_flight.is_empty() {
-                    jobs.recv().ok()
-                } else {
-                    match jobs.try_recv() {
-                        Ok(j) => Some(j),
-                        Err(TryRecvError::Empty) => break,
-                        Err(TryRecvError::Disconnected) => None,
-                    }
-                };
-                match next {
-                    Some(mut job) => {
-                        job.batch.hits.resize(job.batch.closest.len(), Hit::MISS);
-                        job.batch.occluded.resize(job.batch.shadow.len(), 0);
-                        d.active.push_back(Active {
-                            job,
-                            next_closest: 0,
-                            next_shadow: 0,
-                            outstanding: 0,
-                        });
-                        d.retire();
-                        continue;
-                    }
-                    None => {
-                        open = false;
-                        break;
-                    }
-                }
-            }
-            d.free.pop();
+        while d.split < d.retired + d.active.len() as u64 {
+            let Some(slot) = d.free.pop() else { break };
             d.submit(slot);
-            if d.shared.failed.load(Ordering::SeqCst) {
-                break;
-            }
         }
         if d.shared.failed.load(Ordering::SeqCst) {
             continue;
         }
-        if d.in_flight.is_empty() {
-            if !open && d.active.is_empty() {
-                return;
-            }
-            continue;
+        if !d.in_flight.is_empty() {
+            d.complete_oldest();
         }
-        d.complete_oldest();
     }
 }
 
 impl Driver {
-    /// Submits the next chunk of the newest job into `slot`.
+    /// Accepts a job: sizes its answers and queues it.
+    fn push(&mut self, mut job: Job) {
+        job.batch.hits.resize(job.batch.closest.len(), Hit::MISS);
+        job.batch.occluded.resize(job.batch.shadow.len(), 0);
+        self.active.push_back(Active {
+            job,
+            next_closest: 0,
+            next_shadow: 0,
+            outstanding: 0,
+        });
+        self.advance_split();
+        self.retire();
+    }
+
+    /// Moves `split` past jobs with nothing left to hand out (empty batches included).
+    fn advance_split(&mut self) {
+        while let Some(a) = self.active.get((self.split - self.retired) as usize) {
+            if !a.split_done() {
+                break;
+            }
+            self.split += 1;
+        }
+    }
+
+    /// Fills `slot` with as much waiting work as fits and submits it.
     fn submit(&mut self, slot: usize) {
         let cap = self.ctx.capacity;
-        let job_id = self.retired + self.active.len() as u64 - 1;
-        let a = self.active.back_mut().expect("a job with work");
-        let b = &a.job.batch;
-        let c0 = a.next_closest;
-        let nc = (b.closest.len() - c0).min(cap);
-        let s0 = a.next_shadow;
-        let ns = (b.shadow.len() - s0).min(cap - nc);
-        a.next_closest += nc;
-        a.next_shadow += ns;
-        a.outstanding += 1;
+        let mut pieces = std::mem::take(&mut self.pieces[slot]);
+        pieces.clear();
+        let (mut nc, mut ns) = (0, 0);
+        while nc + ns < cap {
+            let Some(a) = self.active.get_mut((self.split - self.retired) as usize) else {
+                break;
+            };
+            let b = &a.job.batch;
+            let room = cap - nc - ns;
+            let c = (b.closest.len() - a.next_closest).min(room);
+            let s = (b.shadow.len() - a.next_shadow).min(room - c);
+            pieces.push(Piece {
+                job: self.split,
+                closest: a.next_closest..a.next_closest + c,
+                shadow: a.next_shadow..a.next_shadow + s,
+            });
+            a.next_closest += c;
+            a.next_shadow += s;
+            a.outstanding += 1;
+            nc += c;
+            ns += s;
+            self.advance_split();
+        }
 
         let ctx = &self.ctx;
-        let s = &ctx.slots[slot];
+        let sl = &ctx.slots[slot];
         let q = &ctx.queue;
-        if nc > 0 {
-            q.write_buffer(&s.rays, 0, bytemuck::cast_slice(&b.closest[c0..c0 + nc]));
+        let (mut oc, mut os) = (0, nc);
+        for p in &pieces {
+            let b = &self.active[(p.job - self.retired) as usize].job.batch;
+            if !p.closest.is_empty() {
+                let rays = &b.closest[p.closest.clone()];
+                q.write_buffer(&sl.rays, (oc * 32) as u64, bytemuck::cast_slice(rays));
+                oc += rays.len();
+            }
+            if !p.shadow.is_empty() {
+                let rays = &b.shadow[p.shadow.clone()];
+                q.write_buffer(&sl.rays, (os * 32) as u64, bytemuck::cast_slice(rays));
+                os += rays.len();
+            }
         }
-        if ns > 0 {
-            q.write_buffer(
-                &s.rays,
-                (nc * 32) as u64,
-                bytemuck::cast_slice(&b.shadow[s0..s0 + ns]),
-            );
-        }
+        self.pieces[slot] = pieces;
         let params = Params {
             closest_count: nc as u32,
             shadow_count: ns as u32,
             node_count: ctx.node_count,
             pad: 0,
         };
-        q.write_buffer(&s.params, 0, bytemuck::bytes_of(&params));
+        q.write_buffer(&sl.params, 0, bytemuck::bytes_of(&params));
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -598,7 +640,7 @@ impl Driver {
             });
         {
             let timestamp_writes =
-                s.queries
+                sl.queries
                     .as_ref()
                     .map(|(set, _)| wgpu::ComputePassTimestampWrites {
                         query_set: set,
@@ -610,7 +652,7 @@ impl Driver {
                 timestamp_writes,
             });
             pass.set_bind_group(0, &ctx.scene, &[]);
-            pass.set_bind_group(1, &s.bind, &[]);
+            pass.set_bind_group(1, &sl.bind, &[]);
             if nc > 0 {
                 let (x, y) = ctx.grid(nc);
                 pass.set_pipeline(&ctx.closest);
@@ -624,16 +666,16 @@ impl Driver {
         }
         let result_bytes = (nc * 16 + ns * 4) as u64;
         if result_bytes > 0 {
-            enc.copy_buffer_to_buffer(&s.results, 0, &s.readback, 0, result_bytes);
+            enc.copy_buffer_to_buffer(&sl.results, 0, &sl.readback, 0, result_bytes);
         }
         let ts_offset = (cap * 16) as u64;
-        if let Some((set, resolve)) = &s.queries {
+        if let Some((set, resolve)) = &sl.queries {
             enc.resolve_query_set(set, 0..2, resolve, 0);
-            enc.copy_buffer_to_buffer(resolve, 0, &s.readback, ts_offset, 16);
+            enc.copy_buffer_to_buffer(resolve, 0, &sl.readback, ts_offset, 16);
         }
-        let flag = s.mapped.clone();
+        let flag = sl.mapped.clone();
         flag.store(0, Ordering::SeqCst);
-        enc.map_buffer_on_submit(&s.readback, wgpu::MapMode::Read, .., move |r| {
+        enc.map_buffer_on_submit(&sl.readback, wgpu::MapMode::Read, .., move |r| {
             flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::SeqCst);
         });
         let now = Instant::now();
@@ -650,16 +692,15 @@ impl Driver {
             Ordering::Relaxed,
         );
         self.in_flight.push_back(Chunk {
-            job: job_id,
             slot,
-            closest: c0..c0 + nc,
-            shadow: s0..s0 + ns,
+            closest: nc,
+            shadow: ns,
             index,
             submitted: now,
         });
     }
 
-    /// Blocks until the oldest submission is done, copies its results into its batch and frees
+    /// Blocks until the oldest submission is done, copies its results into its batches and frees
     /// its slot.
     fn complete_oldest(&mut self) {
         let chunk = self.in_flight.pop_front().expect("a chunk in flight");
@@ -682,28 +723,35 @@ impl Driver {
             self.shared.fail(format!("waiting for a submission: {e}"));
             return;
         }
-        let s = &self.ctx.slots[chunk.slot];
-        if s.mapped.load(Ordering::SeqCst) != 1 {
+        let sl = &self.ctx.slots[chunk.slot];
+        if sl.mapped.load(Ordering::SeqCst) != 1 {
             self.shared
                 .fail("the read-back buffer could not be mapped".into());
             return;
         }
-        let a = &mut self.active[(chunk.job - self.retired) as usize];
-        let nc = chunk.closest.len();
-        let ns = chunk.shadow.len();
         let copy_start = Instant::now();
         {
-            let Ok(view) = s.readback.get_mapped_range(..) else {
+            let Ok(view) = sl.readback.get_mapped_range(..) else {
                 self.shared
                     .fail("the read-back buffer's range could not be read".into());
                 return;
             };
             let bytes: &[u8] = &view;
-            let hits: &[Hit] = bytemuck::cast_slice(&bytes[..nc * 16]);
-            a.job.batch.hits[chunk.closest.clone()].copy_from_slice(hits);
-            let occ: &[u32] = bytemuck::cast_slice(&bytes[nc * 16..nc * 16 + ns * 4]);
-            a.job.batch.occluded[chunk.shadow.clone()].copy_from_slice(occ);
-            if s.queries.is_some() {
+            let hits: &[Hit] = bytemuck::cast_slice(&bytes[..chunk.closest * 16]);
+            let occ: &[u32] = bytemuck::cast_slice(
+                &bytes[chunk.closest * 16..chunk.closest * 16 + chunk.shadow * 4],
+            );
+            let (mut oc, mut os) = (0, 0);
+            for p in &self.pieces[chunk.slot] {
+                let a = &mut self.active[(p.job - self.retired) as usize];
+                let (nc, ns) = (p.closest.len(), p.shadow.len());
+                a.job.batch.hits[p.closest.clone()].copy_from_slice(&hits[oc..oc + nc]);
+                a.job.batch.occluded[p.shadow.clone()].copy_from_slice(&occ[os..os + ns]);
+                a.outstanding -= 1;
+                oc += nc;
+                os += ns;
+            }
+            if sl.queries.is_some() {
                 let off = self.ctx.capacity * 16;
                 let ts: &[u64] = bytemuck::cast_slice(&bytes[off..off + 16]);
                 let ticks = ts[1].saturating_sub(ts[0]);
@@ -713,13 +761,14 @@ impl Driver {
                 );
             }
         }
-        s.readback.unmap();
+        sl.readback.unmap();
         c.copy_ns
             .fetch_add(copy_start.elapsed().as_nanos() as u64, Ordering::Relaxed);
-        let ts_bytes = if s.queries.is_some() { 16 } else { 0 };
-        c.bytes_down
-            .fetch_add((nc * 16 + ns * 4 + ts_bytes) as u64, Ordering::Relaxed);
-        a.outstanding -= 1;
+        let ts_bytes = if sl.queries.is_some() { 16 } else { 0 };
+        c.bytes_down.fetch_add(
+            (chunk.closest * 16 + chunk.shadow * 4 + ts_bytes) as u64,
+            Ordering::Relaxed,
+        );
         self.free.push(chunk.slot);
         self.retire();
     }
