@@ -259,3 +259,49 @@ fn device_loss_falls_back_to_the_cpu() {
     let (c, s) = random_rays(&tris, 1000, 7);
     report(&agree(&bvh, &g, &tris, c, s), "after device loss", 1e-4);
 }
+
+/// A slot larger than the device's binding limit is refused with the limit named, not a panic.
+#[test]
+fn too_large_batch_is_refused() {
+    let tris = small_scene();
+    let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
+    // Probe for an adapter with a small slot first.
+    let Some(g) = gpu(&bvh, GpuOptions::default()) else {
+        return;
+    };
+    drop(g);
+    let options = GpuOptions {
+        adapter: std::env::var("TANDEM_GPU_ADAPTER").ok(),
+        allow_software: true,
+        // 2^40 rays: 32 TiB of rays, beyond any device's binding and buffer limits.
+        batch_size: 1 << 40,
+        ..Default::default()
+    };
+    match GpuTracer::new(bvh, options) {
+        Err(e @ GpuError::TooLarge { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("max_storage_buffer_binding_size"), "{msg}");
+            eprintln!("refused as expected: {msg}");
+        }
+        Err(e) => panic!("expected TooLarge, got {e}"),
+        Ok(_) => panic!("a 2^40-ray slot was accepted"),
+    }
+}
+
+/// An empty scene: every ray misses and nothing is occluded.
+#[test]
+fn empty_scene_misses() {
+    let bvh = Arc::new(Bvh::build(&[], BvhKind::Cwbvh));
+    let Some(g) = gpu(&bvh, GpuOptions::default()) else {
+        return;
+    };
+    let (c, s) = random_rays(&small_scene(), 1000, 3);
+    let mut b = RayBatch {
+        closest: c,
+        shadow: s,
+        ..Default::default()
+    };
+    g.trace(&mut b);
+    assert!(b.hits.iter().all(|h| *h == Hit::MISS));
+    assert!(b.occluded.iter().all(|&o| o == 0));
+}

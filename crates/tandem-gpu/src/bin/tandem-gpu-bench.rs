@@ -11,7 +11,7 @@
 //! SCENE is an OBJ path, `sphere:N` (a UV sphere of about N triangles with a bumpy radius) or
 //! `soup:N` (N random small triangles in a unit cube). Options: `--adapter NAME`, `--software`
 //! (allow lavapipe), `--rays N`, `--batch N`, `--slots N`, `--reps N`, `--workers N`,
-//! `--batches A,B,..`, `--slot-list A,B,..`. Exit status 1 when `agree` finds a disagreement or a
+//! `--batches A,B,..`, `--slot-list A,B,..`, `--wave N`. Exit status 1 when `agree` finds a disagreement or a
 //! required adapter is missing.
 
 use std::path::Path;
@@ -34,6 +34,8 @@ struct Args {
     workers: usize,
     batches: Vec<usize>,
     slot_list: Vec<usize>,
+    /// Rays per worker batch in `sweep` (default: the slot size).
+    wave: Option<usize>,
 }
 
 fn parse() -> Result<Args, String> {
@@ -50,6 +52,7 @@ fn parse() -> Result<Args, String> {
         workers: 1,
         batches: vec![1 << 12, 1 << 14, 1 << 16, 1 << 18, 1 << 20],
         slot_list: vec![1, 2, 3, 4],
+        wave: None,
     };
     let list = |s: String| -> Result<Vec<usize>, String> {
         s.split(',')
@@ -69,6 +72,7 @@ fn parse() -> Result<Args, String> {
             "--workers" => a.workers = num(val()?)?,
             "--batches" => a.batches = list(val()?)?,
             "--slot-list" => a.slot_list = list(val()?)?,
+            "--wave" => a.wave = Some(num(val()?)?),
             s if s.starts_with("--") => return Err(format!("unknown option {s}")),
             s => a.scenes.push(s.to_string()),
         }
@@ -298,17 +302,17 @@ fn latency(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
-/// Pipeline throughput: `workers` threads each keep two batches of `batch` rays in flight through
-/// their own queue until `rays` rays are traced; the slot size equals the batch size.
+/// Pipeline throughput: `workers` threads each keep two batches of `wave` rays (default: the slot
+/// size) in flight through their own queue until `rays` rays are traced.
 fn sweep(a: &Args) -> Result<(), String> {
     let scene = a.scenes.first().ok_or("sweep needs a scene")?;
     let tris = load(scene)?;
     let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
     let rays = random_rays(&tris, a.rays, 11);
     println!(
-        "| batch | slots | workers | Mrays/s | busy % | driver wait % | copy-out ms | bytes up/ray | bytes down/ray |"
+        "| slot rays | slots | workers | wave rays | Mrays/s | busy % | driver wait % | copy-out ms | bytes up/ray | bytes down/ray | rays/submission |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for &batch in &a.batches {
         for &slots in &a.slot_list {
             let options = GpuOptions {
@@ -333,7 +337,7 @@ fn sweep(a: &Args) -> Result<(), String> {
                         let per = rays.len() / a.workers;
                         let mine = &rays[k * per..(k + 1) * per];
                         let mut spare: Vec<RayBatch> = Vec::new();
-                        for (tag, chunk) in mine.chunks(batch).enumerate() {
+                        for (tag, chunk) in mine.chunks(a.wave.unwrap_or(batch)).enumerate() {
                             let mut b = spare.pop().unwrap_or_default();
                             b.clear();
                             b.closest.extend_from_slice(chunk);
@@ -353,14 +357,16 @@ fn sweep(a: &Args) -> Result<(), String> {
             let n = (st.closest_rays + st.shadow_rays - before.closest_rays - before.shadow_rays)
                 as f64;
             println!(
-                "| {batch} | {slots} | {} | {:.2} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} |",
+                "| {batch} | {slots} | {} | {} | {:.2} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.0} |",
                 a.workers,
+                a.wave.unwrap_or(batch),
                 n / wall.as_secs_f64() / 1e6,
                 100.0 * (st.busy - before.busy).as_secs_f64() / wall.as_secs_f64(),
                 100.0 * (st.wait - before.wait).as_secs_f64() / wall.as_secs_f64(),
                 (st.copy_out - before.copy_out).as_secs_f64() * 1e3,
                 (st.bytes_up - before.bytes_up) as f64 / n,
                 (st.bytes_down - before.bytes_down) as f64 / n,
+                n / (st.submissions - before.submissions).max(1) as f64,
             );
         }
     }
