@@ -305,3 +305,23 @@ fn empty_scene_misses() {
     assert!(b.hits.iter().all(|h| *h == Hit::MISS));
     assert!(b.occluded.iter().all(|&o| o == 0));
 }
+
+/// Without `allow_software`, a machine with only lavapipe refuses rather than tracing slowly.
+#[test]
+fn software_adapter_needs_permission() {
+    let all = tandem_gpu::adapters();
+    if all.is_empty() || tandem_gpu::hardware_adapter_available() {
+        eprintln!("SKIPPED: needs a machine with only software adapters");
+        return;
+    }
+    let bvh = Arc::new(Bvh::build(&small_scene(), BvhKind::Cwbvh));
+    match GpuTracer::new(bvh, GpuOptions::default()) {
+        Err(GpuError::SoftwareOnly { name, .. }) => eprintln!("refused {name} as expected"),
+        Err(e) => panic!("expected SoftwareOnly, got {e}"),
+        Ok(g) => panic!(
+            "software adapter accepted without allow_software: {}",
+            g.name()
+        ),
+    }
+    assert!(!tandem_gpu::Mode::Auto.uses_gpu(&GpuOptions::default()));
+}

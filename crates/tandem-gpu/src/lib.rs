@@ -214,6 +214,49 @@ pub fn hardware_adapter_available() -> bool {
     adapters().iter().any(|a| !is_software(a))
 }
 
+/// Which tracer a render uses: what `--mode cpu|hybrid|auto` selects.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Mode {
+    /// The CPU BVH only.
+    Cpu,
+    /// The GPU tracer; failing to set it up is an error.
+    Hybrid,
+    /// The GPU tracer when a hardware adapter (matching `--adapter`, if given) exists, else CPU.
+    #[default]
+    Auto,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Mode, String> {
+        match s {
+            "cpu" => Ok(Mode::Cpu),
+            "hybrid" => Ok(Mode::Hybrid),
+            "auto" => Ok(Mode::Auto),
+            _ => Err(format!("unknown mode {s:?}: expected cpu, hybrid or auto")),
+        }
+    }
+}
+
+impl Mode {
+    /// Whether this mode traces on the GPU with `options` on this machine. `Auto` asks for a
+    /// hardware adapter whose name contains `options.adapter` (any, if `None`); software adapters
+    /// count only with `allow_software`.
+    pub fn uses_gpu(self, options: &GpuOptions) -> bool {
+        match self {
+            Mode::Cpu => false,
+            Mode::Hybrid => true,
+            Mode::Auto => adapters().iter().any(|a| {
+                (options.allow_software || !is_software(a))
+                    && options
+                        .adapter
+                        .as_ref()
+                        .is_none_or(|w| a.name.to_lowercase().contains(&w.to_lowercase()))
+            }),
+        }
+    }
+}
+
 /// The GPU tracer: a driver thread owning a wgpu device with the scene uploaded.
 pub struct GpuTracer {
     shared: Arc<Shared>,
@@ -418,5 +461,41 @@ impl TraceQueue for GpuQueue<'_> {
 
     fn in_flight(&self) -> usize {
         self.in_flight
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn modes_parse() {
+        assert_eq!("cpu".parse::<Mode>(), Ok(Mode::Cpu));
+        assert_eq!("hybrid".parse::<Mode>(), Ok(Mode::Hybrid));
+        assert_eq!("auto".parse::<Mode>(), Ok(Mode::Auto));
+        assert!("gpu".parse::<Mode>().is_err());
+        assert!(!Mode::Cpu.uses_gpu(&GpuOptions::default()));
+        assert!(Mode::Hybrid.uses_gpu(&GpuOptions::default()));
+    }
+
+    #[test]
+    fn bad_options_are_errors() {
+        let bvh = Arc::new(Bvh::build(&[], tandem::accel::BvhKind::Cwbvh));
+        let zero_batch = GpuOptions {
+            batch_size: 0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            GpuTracer::new(bvh.clone(), zero_batch),
+            Err(GpuError::Options(_))
+        ));
+        let zero_slots = GpuOptions {
+            slots: 0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            GpuTracer::new(bvh, zero_slots),
+            Err(GpuError::Options(_))
+        ));
     }
 }
