@@ -152,7 +152,27 @@ fn intersect_triangle(o: vec3<f32>, tmin: f32, tmax: f32, pre: Watertight, tri: 
     if !is_finite(t) || !(t > tmin && t < tmax) {
         return vec4<f32>(0.0);
     }
+    // The same conservative bound as the CPU (pbrt-v4's IntersectTriangle, geometry/triangle.rs
+    // `t_error_bound`): a hit whose t is not provably positive is rejected.
+    let max_zt = max(abs(az), max(abs(bz), abs(cz)));
+    let max_xt = max(abs(ax), max(abs(bx), abs(cx)));
+    let max_yt = max(abs(ay), max(abs(by), abs(cy)));
+    let delta_z = gamma(3.0) * max_zt;
+    let delta_x = gamma(5.0) * (max_xt + max_zt);
+    let delta_y = gamma(5.0) * (max_yt + max_zt);
+    let delta_e = 2.0 * (gamma(2.0) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = max(abs(e0), max(abs(e1), abs(e2)));
+    let delta_t = 3.0 * (gamma(3.0) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * abs(inv_det);
+    if t <= delta_t {
+        return vec4<f32>(0.0);
+    }
     return vec4<f32>(t, e1 * inv_det, e2 * inv_det, 1.0);
+}
+
+// γ(n) = n ε / (1 − n ε) with ε = 2⁻²⁴, the bound on relative error after n roundings.
+fn gamma(n: f32) -> f32 {
+    let e = 5.9604645e-8;
+    return (n * e) / (1.0 - n * e);
 }
 
 fn is_finite(x: f32) -> bool {

@@ -130,10 +130,9 @@ fn cornell_box_agrees_with_mitsuba() {
         .collect();
 
     let blocks = &reference["blocks"];
-    let grid = blocks["grid"].as_array().unwrap()[0].as_u64().unwrap() as usize;
-    let bp = blocks["block_pixels"].as_array().unwrap()[0]
-        .as_u64()
-        .unwrap() as usize;
+    let grid = blocks["grid"].as_u64().unwrap() as usize;
+    let bp = blocks["block_pixels"].as_u64().unwrap() as usize;
+    assert_eq!(grid * bp, w as usize);
     let ref_means = blocks["mean_rgb"].as_array().unwrap();
     let ref_se = blocks["stderr_rgb"].as_array().unwrap();
     let tests = grid * grid * 3 + 3;
@@ -159,9 +158,8 @@ fn cornell_box_agrees_with_mitsuba() {
             }
             let cnt = (bp * bp) as f32;
             let (m, se) = (m / cnt, Vec3::new(v.x.sqrt(), v.y.sqrt(), v.z.sqrt()) / cnt);
-            let b = by * grid + bx;
-            let rm = vec3(&ref_means[b]);
-            let rs = vec3(&ref_se[b]);
+            let rm = vec3(&ref_means[by][bx]);
+            let rs = vec3(&ref_se[by][bx]);
             for c in 0..3 {
                 check(
                     format!("block ({bx}, {by}) channel {c}"),

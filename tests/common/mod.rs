@@ -99,13 +99,7 @@ pub fn single_material_scene(
 
 /// Lambertian material.
 pub fn diffuse(name: &str, albedo: f32, emission: f32) -> Material {
-    Material {
-        name: name.to_string(),
-        surface: SurfaceModel::Lambertian {
-            albedo: Vec3::splat(albedo),
-        },
-        emission: Vec3::splat(emission),
-    }
+    Material::lambertian(name, Vec3::splat(albedo)).with_emission(Vec3::splat(emission))
 }
 
 /// Mean and standard error of the mean of per-pixel estimates (each pixel an independent
