@@ -101,6 +101,7 @@ def main():
         out[lo] = scene.run(origins[lo:hi], dirs[lo:hi], dists=tmax[lo:hi].copy(), output=1)
 
     rates = []
+    cpu_rates = []
     for _ in range(args.repeat):
         results = {}
         threads = [
@@ -108,11 +109,13 @@ def main():
             for i in range(args.threads)
         ]
         t0 = time.perf_counter()
+        c0 = time.process_time()
         for th in threads:
             th.start()
         for th in threads:
             th.join()
         rates.append(n / (time.perf_counter() - t0))
+        cpu_rates.append(n / max(time.process_time() - c0, 1e-9))
         for i in range(args.threads):
             lo, hi = bounds[i], bounds[i + 1]
             r = results[lo]
@@ -126,6 +129,10 @@ def main():
     print(
         f"median {statistics.median(rates) / 1e6:.2f} Mrays/s over {args.repeat} runs "
         f"(runs: {' '.join(f'{r / 1e6:.2f}' for r in rates)})"
+    )
+    print(
+        f"median {statistics.median(cpu_rates) / 1e6:.2f} Mrays per CPU-second "
+        "(all threads' CPU time; less sensitive to a busy machine)"
     )
     if args.hits:
         out = np.empty(n, dtype=[("prim", "<i4"), ("t", "<f4")])

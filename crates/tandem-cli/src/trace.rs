@@ -100,7 +100,9 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
     let mut hits = vec![Hit::MISS; rays.len()];
     let mut occluded = vec![0u32; rays.len()];
     let mut rates = Vec::with_capacity(args.repeat);
+    let mut cpu_rates = Vec::with_capacity(args.repeat);
     for _ in 0..args.repeat {
+        let cpu0 = process_cpu_seconds();
         let start = Instant::now();
         pool.install(|| {
             if args.occlusion {
@@ -115,6 +117,9 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
         });
         let secs = start.elapsed().as_secs_f64();
         rates.push(rays.len() as f64 / secs);
+        if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+            cpu_rates.push(rays.len() as f64 / (b - a).max(1e-9));
+        }
     }
     let mut sorted = rates.clone();
     sorted.sort_by(f64::total_cmp);
@@ -147,6 +152,14 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(" ")
     );
+    if cpu_rates.len() == rates.len() {
+        let mut c = cpu_rates.clone();
+        c.sort_by(f64::total_cmp);
+        println!(
+            "median {:.2} Mrays per CPU-second (all threads' CPU time; less sensitive to a busy machine)",
+            c[c.len() / 2] / 1e6
+        );
+    }
     if let Some(path) = &args.hits {
         if args.occlusion {
             bail!("--hits is written for closest-hit queries only");
@@ -243,4 +256,16 @@ pub fn run_rays(args: &RaysArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// CPU time used so far by all threads of this process, in seconds (Linux: the sum of
+/// `/proc/self/task/*/schedstat`, nanoseconds); `None` where that is not available.
+fn process_cpu_seconds() -> Option<f64> {
+    let mut total = 0u64;
+    for entry in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = entry.ok()?.path().join("schedstat");
+        let text = std::fs::read_to_string(path).ok()?;
+        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total as f64 * 1e-9)
 }

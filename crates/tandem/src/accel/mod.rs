@@ -5,7 +5,7 @@
 //! one binary build come three traversable layouts, chosen by [`BvhKind`]:
 //!
 //! - [`BvhKind::Wide8`] (the default): Tandem's own 8-wide BVH with exact float boxes in
-//!   structure-of-arrays form and leaves of up to four triangles packed for SIMD, tested with the
+//!   structure-of-arrays form and leaves of up to eight triangles packed for SIMD, tested with the
 //!   watertight test; see [`wide`].
 //! - [`BvhKind::Cwbvh`]: obvhs's compressed wide BVH8 traversed by obvhs.
 //! - [`BvhKind::Bvh2`]: obvhs's binary BVH (collapsed leaves) traversed by obvhs.
@@ -38,7 +38,7 @@ pub enum BvhKind {
     Bvh2,
     /// Compressed wide BVH8 (obvhs `CwBvh`, 80-byte nodes), traversed by obvhs.
     Cwbvh,
-    /// Tandem's 8-wide BVH with float boxes and 4-triangle SIMD leaves ([`wide::Wide8`]).
+    /// Tandem's 8-wide BVH with float boxes and 8-triangle SIMD leaves ([`wide::Wide8`]).
     #[default]
     Wide8,
 }

@@ -5,7 +5,7 @@
 //! wide node takes the binary children of a node and keeps opening the one of largest surface
 //! area until it has eight. Boxes are stored as structure of arrays (`lo_x[8]`, `hi_x[8]`, …) so
 //! one node test is a few 8-lane vector operations (AVX2 on x86-64-v3); leaves are packets of
-//! four triangles, vertices in structure of arrays, tested four at once with the watertight
+//! eight triangles, vertices in structure of arrays, tested eight at once with the watertight
 //! test of Woop, Benthin and Wald. The box test is conservative (the far distance is widened by
 //! `1 + 2γ(3)`, Ize 2013), so the traversal never loses a hit the triangle test would report.
 //!
@@ -23,10 +23,10 @@ use obvhs::bvh2::Bvh2;
 use crate::geometry::triangle::{t_error_bound, WatertightRay};
 use crate::geometry::{Hit, Ray};
 
-/// Triangles per leaf packet.
-pub const P: usize = 4;
+/// Triangles per leaf packet (8 measured faster than 4 on the bunny: fewer, larger leaves).
+pub const P: usize = 8;
 /// Largest leaf, in triangles (one or more packets).
-pub const LEAF_MAX: usize = 4;
+pub const LEAF_MAX: usize = 8;
 /// Node width.
 const W: usize = 8;
 /// A child reference: an inner node index, or `LEAF_BIT | first_packet << 2 | (packets - 1)`.
@@ -46,7 +46,7 @@ struct Node {
     child: [u32; W],
 }
 
-/// Four triangles, vertices as structure of arrays: `v[vertex][axis][lane]`.
+/// [`P`] triangles, vertices as structure of arrays: `v[vertex][axis][lane]`.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 struct Packet {
