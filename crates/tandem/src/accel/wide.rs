@@ -35,6 +35,8 @@ const EMPTY: u32 = u32::MAX;
 /// Cost of a leaf packet test relative to a binary node step in the SAH used for leaf choice.
 const COST_PACKET: f32 = 1.0;
 const COST_NODE: f32 = 0.5;
+/// Extra cost per triangle of a leaf (0: a packet costs the same however full it is).
+const COST_TRIANGLE: f32 = 0.0;
 
 /// One 8-wide node: child boxes (structure of arrays) and child references.
 #[derive(Clone, Copy, Debug)]
@@ -217,7 +219,120 @@ struct PacketHits {
 }
 
 impl Packet {
-    /// The watertight test on all four lanes, within `(tmin, tmax)`.
+    /// The watertight test on all lanes, within `(tmin, tmax)`.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[inline(always)]
+    fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
+        use std::arch::x86_64::*;
+        const _: () = assert!(P == 8, "the AVX2 packet test is written for 8 lanes");
+        let [kx, ky, kz] = r.wt.k;
+        // SAFETY: `avx2` is enabled at compile time (this function only exists then); every
+        // load and store covers one whole `[f32; 8]` row.
+        unsafe {
+            let ld = |v: usize, a: usize| _mm256_loadu_ps(self.v[v][a].as_ptr());
+            let (ox, oy, oz) = (
+                _mm256_set1_ps(r.o[kx]),
+                _mm256_set1_ps(r.o[ky]),
+                _mm256_set1_ps(r.o[kz]),
+            );
+            let (sx, sy, sz) = (
+                _mm256_set1_ps(r.wt.s.x),
+                _mm256_set1_ps(r.wt.s.y),
+                _mm256_set1_ps(r.wt.s.z),
+            );
+            let shear = |v: usize| {
+                let az = _mm256_sub_ps(ld(v, kz), oz);
+                let x = _mm256_sub_ps(_mm256_sub_ps(ld(v, kx), ox), _mm256_mul_ps(sx, az));
+                let y = _mm256_sub_ps(_mm256_sub_ps(ld(v, ky), oy), _mm256_mul_ps(sy, az));
+                (x, y, az)
+            };
+            let (ax, ay, aaz) = shear(0);
+            let (bx, by, baz) = shear(1);
+            let (cx, cy, caz) = shear(2);
+            let e0 = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+            let e1 = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+            let e2 = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+            let zero = _mm256_setzero_ps();
+            let any = |c: [__m256; 3]| _mm256_or_ps(_mm256_or_ps(c[0], c[1]), c[2]);
+            let is_zero = any([
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(e0, zero),
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(e1, zero),
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(e2, zero),
+            ]);
+            let neg = any([
+                _mm256_cmp_ps::<_CMP_LT_OQ>(e0, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(e1, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(e2, zero),
+            ]);
+            let pos = any([
+                _mm256_cmp_ps::<_CMP_GT_OQ>(e0, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(e1, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(e2, zero),
+            ]);
+            let scalar = _mm256_movemask_ps(is_zero) as u32;
+            let outside = _mm256_movemask_ps(_mm256_and_ps(neg, pos)) as u32;
+            let cand = !outside & !scalar & 0xff;
+            let mut h = PacketHits {
+                mask: 0,
+                t: [0.0; P],
+                e: [[0.0; P]; 3],
+                inv_det: [0.0; P],
+                x: [[0.0; P]; 3],
+                y: [[0.0; P]; 3],
+                z: [[0.0; P]; 3],
+                scalar,
+            };
+            if cand == 0 {
+                return h;
+            }
+            let det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+            let (az, bz, cz) = (
+                _mm256_mul_ps(sz, aaz),
+                _mm256_mul_ps(sz, baz),
+                _mm256_mul_ps(sz, caz),
+            );
+            let ts = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(e0, az), _mm256_mul_ps(e1, bz)),
+                _mm256_mul_ps(e2, cz),
+            );
+            let id = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+            let t = _mm256_mul_ps(ts, id);
+            let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+            let ok = _mm256_and_ps(
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
+                ),
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(r.tmin)),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+                ),
+            );
+            h.mask = _mm256_movemask_ps(ok) as u32 & cand;
+            if h.mask == 0 {
+                return h;
+            }
+            let st = |dst: &mut [f32; P], v: __m256| _mm256_storeu_ps(dst.as_mut_ptr(), v);
+            st(&mut h.t, t);
+            st(&mut h.inv_det, id);
+            st(&mut h.e[0], e0);
+            st(&mut h.e[1], e1);
+            st(&mut h.e[2], e2);
+            st(&mut h.x[0], ax);
+            st(&mut h.x[1], bx);
+            st(&mut h.x[2], cx);
+            st(&mut h.y[0], ay);
+            st(&mut h.y[1], by);
+            st(&mut h.y[2], cy);
+            st(&mut h.z[0], az);
+            st(&mut h.z[1], bz);
+            st(&mut h.z[2], cz);
+            h
+        }
+    }
+
+    /// Portable form of the AVX2 packet test above (same operations, same results).
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     #[inline(always)]
     fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
         let [kx, ky, kz] = r.wt.k;
@@ -320,19 +435,21 @@ impl Wide8 {
         let mut cost = vec![0f32; n];
         let mut leaf = vec![false; n];
         let area = |i: usize| bvh2.nodes[i].aabb().half_area().max(0.0);
+        let (ca, cb, cn) = (COST_PACKET, COST_TRIANGLE, COST_NODE);
+        let leaf_cost = |n: u32| ca * (n as usize).div_ceil(P) as f32 + cb * n as f32;
         for &i in order.iter().rev() {
             let i = i as usize;
             let node = &bvh2.nodes[i];
             if node.is_leaf() {
                 count[i] = node.prim_count;
-                cost[i] = area(i) * COST_PACKET * (node.prim_count as usize).div_ceil(P) as f32;
+                cost[i] = area(i) * leaf_cost(node.prim_count);
                 leaf[i] = node.prim_count as usize <= LEAF_MAX;
                 continue;
             }
             let (l, r) = (node.first_index as usize, node.first_index as usize + 1);
             count[i] = count[l] + count[r];
-            let split = area(i) * COST_NODE + cost[l] + cost[r];
-            let as_leaf = area(i) * COST_PACKET * (count[i] as usize).div_ceil(P) as f32;
+            let split = area(i) * cn + cost[l] + cost[r];
+            let as_leaf = area(i) * leaf_cost(count[i]);
             if (count[i] as usize) <= LEAF_MAX && as_leaf <= split {
                 leaf[i] = true;
                 cost[i] = as_leaf;
@@ -424,6 +541,40 @@ impl Wide8 {
         LEAF_BIT | (first << 2) | (n - 1)
     }
 
+    /// Asks the cache for the nodes or leaf packets of the children in `mask`, so their loads
+    /// overlap the work on the nearest one.
+    #[inline(always)]
+    fn prefetch_children(&self, node: &Node, mask: u32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let mut m = mask;
+            while m != 0 {
+                let c = node.child[m.trailing_zeros() as usize];
+                m &= m - 1;
+                let (ptr, bytes) = if c & LEAF_BIT != 0 {
+                    let first = ((c & !LEAF_BIT) >> 2) as usize;
+                    (
+                        self.packets[first..].as_ptr() as *const i8,
+                        std::mem::size_of::<Packet>(),
+                    )
+                } else {
+                    (
+                        self.nodes[c as usize..].as_ptr() as *const i8,
+                        std::mem::size_of::<Node>(),
+                    )
+                };
+                for off in (0..bytes).step_by(64) {
+                    // SAFETY: prefetching has no architectural effect; the address lies in
+                    // the slice (or one past a 64-byte step inside the same object).
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr.wrapping_add(off)) };
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (node, mask);
+    }
+
     /// Number of wide nodes.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
@@ -497,6 +648,7 @@ impl Wide8 {
                         continue;
                     }
                     // Push the hit children far to near; continue with the nearest.
+                    self.prefetch_children(node, mask);
                     let base = sp;
                     let mut m = mask;
                     while m != 0 {
