@@ -246,9 +246,9 @@ impl Packet {
                 let y = _mm256_sub_ps(_mm256_sub_ps(ld(v, ky), oy), _mm256_mul_ps(sy, az));
                 (x, y, az)
             };
-            let (ax, ay, aaz) = shear(0);
-            let (bx, by, baz) = shear(1);
-            let (cx, cy, caz) = shear(2);
+            let (ax, ay, a_dz) = shear(0);
+            let (bx, by, b_dz) = shear(1);
+            let (cx, cy, c_dz) = shear(2);
             let e0 = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
             let e1 = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
             let e2 = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
@@ -287,9 +287,9 @@ impl Packet {
             }
             let det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
             let (az, bz, cz) = (
-                _mm256_mul_ps(sz, aaz),
-                _mm256_mul_ps(sz, baz),
-                _mm256_mul_ps(sz, caz),
+                _mm256_mul_ps(sz, a_dz),
+                _mm256_mul_ps(sz, b_dz),
+                _mm256_mul_ps(sz, c_dz),
             );
             let ts = _mm256_add_ps(
                 _mm256_add_ps(_mm256_mul_ps(e0, az), _mm256_mul_ps(e1, bz)),
