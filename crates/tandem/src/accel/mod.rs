@@ -17,6 +17,7 @@
 //! (zero area) or have non-finite vertices are left out of the hierarchy, so they are never hit;
 //! rays with a non-finite origin or direction, a zero direction or a NaN bound miss everything.
 
+mod huge;
 pub mod wide;
 
 use std::time::{Duration, Instant};

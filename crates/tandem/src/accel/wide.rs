@@ -20,6 +20,7 @@
 use glam::Vec3;
 use obvhs::bvh2::Bvh2;
 
+use super::huge::HugeSlice;
 use crate::geometry::triangle::{t_error_bound, WatertightRay};
 use crate::geometry::{Hit, Ray};
 
@@ -59,12 +60,31 @@ struct Packet {
 
 /// The 8-wide BVH. Built by [`crate::accel::Bvh`]; see the module docs.
 pub struct Wide8 {
-    nodes: Vec<Node>,
-    packets: Vec<Packet>,
+    nodes: HugeSlice<Node>,
+    packets: HugeSlice<Packet>,
     /// Reference to the root (an inner node, or a leaf when the tree is one leaf).
     root: u32,
     /// Deepest path in nodes, bounding the traversal stack.
     depth: usize,
+}
+
+/// The arrays of a [`Wide8`] while it is built.
+struct Builder {
+    nodes: Vec<Node>,
+    packets: Vec<Packet>,
+    root: u32,
+    depth: usize,
+}
+
+impl Builder {
+    fn finish(self) -> Wide8 {
+        Wide8 {
+            nodes: HugeSlice::from_slice(&self.nodes),
+            packets: HugeSlice::from_slice(&self.packets),
+            root: self.root,
+            depth: self.depth,
+        }
+    }
 }
 
 /// Per-ray constants of the traversal.
@@ -458,7 +478,7 @@ impl Wide8 {
             }
         }
 
-        let mut w = Wide8 {
+        let mut w = Builder {
             nodes: Vec::with_capacity(n / 4 + 1),
             packets: Vec::with_capacity(count[0] as usize / 2 + 1),
             root: 0,
@@ -468,7 +488,7 @@ impl Wide8 {
         if leaf[0] {
             collect_prims(bvh2, 0, &mut prims);
             w.root = w.push_leaf(&prims, triangles, valid);
-            return w;
+            return w.finish();
         }
         w.nodes.push(empty_node());
         // (binary node, wide node index, depth) still to fill.
@@ -511,9 +531,11 @@ impl Wide8 {
             }
             w.nodes[wi] = out;
         }
-        w
+        w.finish()
     }
+}
 
+impl Builder {
     /// Packs `prims` (indices into `valid`) into packets and returns the leaf reference.
     fn push_leaf(&mut self, prims: &[u32], triangles: &[[Vec3; 3]], valid: &[u32]) -> u32 {
         let first = self.packets.len() as u32;
@@ -540,7 +562,9 @@ impl Wide8 {
         debug_assert!((1..=4).contains(&n));
         LEAF_BIT | (first << 2) | (n - 1)
     }
+}
 
+impl Wide8 {
     /// Asks the cache for the nodes or leaf packets of the children in `mask`, so their loads
     /// overlap the work on the nearest one.
     #[inline(always)]
