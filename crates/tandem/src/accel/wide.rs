@@ -784,6 +784,9 @@ impl Wide8 {
                 let node = &self.nodes[cur as usize];
                 let (mut mask, _) = node.intersect(r, tmax);
                 if mask != 0 {
+                    if mask & (mask - 1) != 0 {
+                        self.prefetch_children(node, mask);
+                    }
                     cur = node.child[mask.trailing_zeros() as usize];
                     mask &= mask - 1;
                     while mask != 0 {
