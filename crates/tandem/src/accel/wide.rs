@@ -5,7 +5,7 @@
 //! wide node takes the binary children of a node and keeps opening the one of largest surface
 //! area until it has eight. Boxes are stored as structure of arrays (`lo_x[8]`, `hi_x[8]`, …) so
 //! one node test is a few 8-lane vector operations (AVX2 on x86-64-v3); leaves are packets of
-//! four triangles, vertices in structure of arrays, tested four at once with the watertight
+//! eight triangles, vertices in structure of arrays, tested eight at once with the watertight
 //! test of Woop, Benthin and Wald. The box test is conservative (the far distance is widened by
 //! `1 + 2γ(3)`, Ize 2013), so the traversal never loses a hit the triangle test would report.
 //!
@@ -20,13 +20,14 @@
 use glam::Vec3;
 use obvhs::bvh2::Bvh2;
 
+use super::huge::HugeSlice;
 use crate::geometry::triangle::{t_error_bound, WatertightRay};
 use crate::geometry::{Hit, Ray};
 
-/// Triangles per leaf packet.
-pub const P: usize = 4;
+/// Triangles per leaf packet (8 measured faster than 4 on the bunny: fewer, larger leaves).
+pub const P: usize = 8;
 /// Largest leaf, in triangles (one or more packets).
-pub const LEAF_MAX: usize = 4;
+pub const LEAF_MAX: usize = 8;
 /// Node width.
 const W: usize = 8;
 /// A child reference: an inner node index, or `LEAF_BIT | first_packet << 2 | (packets - 1)`.
@@ -35,6 +36,8 @@ const EMPTY: u32 = u32::MAX;
 /// Cost of a leaf packet test relative to a binary node step in the SAH used for leaf choice.
 const COST_PACKET: f32 = 1.0;
 const COST_NODE: f32 = 0.5;
+/// Extra cost per triangle of a leaf (0: a packet costs the same however full it is).
+const COST_TRIANGLE: f32 = 0.0;
 
 /// One 8-wide node: child boxes (structure of arrays) and child references.
 #[derive(Clone, Copy, Debug)]
@@ -46,7 +49,7 @@ struct Node {
     child: [u32; W],
 }
 
-/// Four triangles, vertices as structure of arrays: `v[vertex][axis][lane]`.
+/// [`P`] triangles, vertices as structure of arrays: `v[vertex][axis][lane]`.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 struct Packet {
@@ -57,12 +60,31 @@ struct Packet {
 
 /// The 8-wide BVH. Built by [`crate::accel::Bvh`]; see the module docs.
 pub struct Wide8 {
-    nodes: Vec<Node>,
-    packets: Vec<Packet>,
+    nodes: HugeSlice<Node>,
+    packets: HugeSlice<Packet>,
     /// Reference to the root (an inner node, or a leaf when the tree is one leaf).
     root: u32,
     /// Deepest path in nodes, bounding the traversal stack.
     depth: usize,
+}
+
+/// The arrays of a [`Wide8`] while it is built.
+struct Builder {
+    nodes: Vec<Node>,
+    packets: Vec<Packet>,
+    root: u32,
+    depth: usize,
+}
+
+impl Builder {
+    fn finish(self) -> Wide8 {
+        Wide8 {
+            nodes: HugeSlice::from_slice(&self.nodes),
+            packets: HugeSlice::from_slice(&self.packets),
+            root: self.root,
+            depth: self.depth,
+        }
+    }
 }
 
 /// Per-ray constants of the traversal.
@@ -217,7 +239,120 @@ struct PacketHits {
 }
 
 impl Packet {
-    /// The watertight test on all four lanes, within `(tmin, tmax)`.
+    /// The watertight test on all lanes, within `(tmin, tmax)`.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[inline(always)]
+    fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
+        use std::arch::x86_64::*;
+        const _: () = assert!(P == 8, "the AVX2 packet test is written for 8 lanes");
+        let [kx, ky, kz] = r.wt.k;
+        // SAFETY: `avx2` is enabled at compile time (this function only exists then); every
+        // load and store covers one whole `[f32; 8]` row.
+        unsafe {
+            let ld = |v: usize, a: usize| _mm256_loadu_ps(self.v[v][a].as_ptr());
+            let (ox, oy, oz) = (
+                _mm256_set1_ps(r.o[kx]),
+                _mm256_set1_ps(r.o[ky]),
+                _mm256_set1_ps(r.o[kz]),
+            );
+            let (sx, sy, sz) = (
+                _mm256_set1_ps(r.wt.s.x),
+                _mm256_set1_ps(r.wt.s.y),
+                _mm256_set1_ps(r.wt.s.z),
+            );
+            let shear = |v: usize| {
+                let az = _mm256_sub_ps(ld(v, kz), oz);
+                let x = _mm256_sub_ps(_mm256_sub_ps(ld(v, kx), ox), _mm256_mul_ps(sx, az));
+                let y = _mm256_sub_ps(_mm256_sub_ps(ld(v, ky), oy), _mm256_mul_ps(sy, az));
+                (x, y, az)
+            };
+            let (ax, ay, a_dz) = shear(0);
+            let (bx, by, b_dz) = shear(1);
+            let (cx, cy, c_dz) = shear(2);
+            let e0 = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+            let e1 = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+            let e2 = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+            let zero = _mm256_setzero_ps();
+            let any = |c: [__m256; 3]| _mm256_or_ps(_mm256_or_ps(c[0], c[1]), c[2]);
+            let is_zero = any([
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(e0, zero),
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(e1, zero),
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(e2, zero),
+            ]);
+            let neg = any([
+                _mm256_cmp_ps::<_CMP_LT_OQ>(e0, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(e1, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(e2, zero),
+            ]);
+            let pos = any([
+                _mm256_cmp_ps::<_CMP_GT_OQ>(e0, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(e1, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(e2, zero),
+            ]);
+            let scalar = _mm256_movemask_ps(is_zero) as u32;
+            let outside = _mm256_movemask_ps(_mm256_and_ps(neg, pos)) as u32;
+            let cand = !outside & !scalar & 0xff;
+            let mut h = PacketHits {
+                mask: 0,
+                t: [0.0; P],
+                e: [[0.0; P]; 3],
+                inv_det: [0.0; P],
+                x: [[0.0; P]; 3],
+                y: [[0.0; P]; 3],
+                z: [[0.0; P]; 3],
+                scalar,
+            };
+            if cand == 0 {
+                return h;
+            }
+            let det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+            let (az, bz, cz) = (
+                _mm256_mul_ps(sz, a_dz),
+                _mm256_mul_ps(sz, b_dz),
+                _mm256_mul_ps(sz, c_dz),
+            );
+            let ts = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(e0, az), _mm256_mul_ps(e1, bz)),
+                _mm256_mul_ps(e2, cz),
+            );
+            let id = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+            let t = _mm256_mul_ps(ts, id);
+            let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+            let ok = _mm256_and_ps(
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
+                ),
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(r.tmin)),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+                ),
+            );
+            h.mask = _mm256_movemask_ps(ok) as u32 & cand;
+            if h.mask == 0 {
+                return h;
+            }
+            let st = |dst: &mut [f32; P], v: __m256| _mm256_storeu_ps(dst.as_mut_ptr(), v);
+            st(&mut h.t, t);
+            st(&mut h.inv_det, id);
+            st(&mut h.e[0], e0);
+            st(&mut h.e[1], e1);
+            st(&mut h.e[2], e2);
+            st(&mut h.x[0], ax);
+            st(&mut h.x[1], bx);
+            st(&mut h.x[2], cx);
+            st(&mut h.y[0], ay);
+            st(&mut h.y[1], by);
+            st(&mut h.y[2], cy);
+            st(&mut h.z[0], az);
+            st(&mut h.z[1], bz);
+            st(&mut h.z[2], cz);
+            h
+        }
+    }
+
+    /// Portable form of the AVX2 packet test above (same operations, same results).
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     #[inline(always)]
     fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
         let [kx, ky, kz] = r.wt.k;
@@ -320,19 +455,21 @@ impl Wide8 {
         let mut cost = vec![0f32; n];
         let mut leaf = vec![false; n];
         let area = |i: usize| bvh2.nodes[i].aabb().half_area().max(0.0);
+        let (ca, cb, cn) = (COST_PACKET, COST_TRIANGLE, COST_NODE);
+        let leaf_cost = |n: u32| ca * (n as usize).div_ceil(P) as f32 + cb * n as f32;
         for &i in order.iter().rev() {
             let i = i as usize;
             let node = &bvh2.nodes[i];
             if node.is_leaf() {
                 count[i] = node.prim_count;
-                cost[i] = area(i) * COST_PACKET * (node.prim_count as usize).div_ceil(P) as f32;
+                cost[i] = area(i) * leaf_cost(node.prim_count);
                 leaf[i] = node.prim_count as usize <= LEAF_MAX;
                 continue;
             }
             let (l, r) = (node.first_index as usize, node.first_index as usize + 1);
             count[i] = count[l] + count[r];
-            let split = area(i) * COST_NODE + cost[l] + cost[r];
-            let as_leaf = area(i) * COST_PACKET * (count[i] as usize).div_ceil(P) as f32;
+            let split = area(i) * cn + cost[l] + cost[r];
+            let as_leaf = area(i) * leaf_cost(count[i]);
             if (count[i] as usize) <= LEAF_MAX && as_leaf <= split {
                 leaf[i] = true;
                 cost[i] = as_leaf;
@@ -341,7 +478,7 @@ impl Wide8 {
             }
         }
 
-        let mut w = Wide8 {
+        let mut w = Builder {
             nodes: Vec::with_capacity(n / 4 + 1),
             packets: Vec::with_capacity(count[0] as usize / 2 + 1),
             root: 0,
@@ -351,7 +488,7 @@ impl Wide8 {
         if leaf[0] {
             collect_prims(bvh2, 0, &mut prims);
             w.root = w.push_leaf(&prims, triangles, valid);
-            return w;
+            return w.finish();
         }
         w.nodes.push(empty_node());
         // (binary node, wide node index, depth) still to fill.
@@ -394,9 +531,11 @@ impl Wide8 {
             }
             w.nodes[wi] = out;
         }
-        w
+        w.finish()
     }
+}
 
+impl Builder {
     /// Packs `prims` (indices into `valid`) into packets and returns the leaf reference.
     fn push_leaf(&mut self, prims: &[u32], triangles: &[[Vec3; 3]], valid: &[u32]) -> u32 {
         let first = self.packets.len() as u32;
@@ -422,6 +561,42 @@ impl Wide8 {
         }
         debug_assert!((1..=4).contains(&n));
         LEAF_BIT | (first << 2) | (n - 1)
+    }
+}
+
+impl Wide8 {
+    /// Asks the cache for the nodes or leaf packets of the children in `mask`, so their loads
+    /// overlap the work on the nearest one.
+    #[inline(always)]
+    fn prefetch_children(&self, node: &Node, mask: u32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let mut m = mask;
+            while m != 0 {
+                let c = node.child[m.trailing_zeros() as usize];
+                m &= m - 1;
+                let (ptr, bytes) = if c & LEAF_BIT != 0 {
+                    let first = ((c & !LEAF_BIT) >> 2) as usize;
+                    (
+                        self.packets[first..].as_ptr() as *const i8,
+                        std::mem::size_of::<Packet>(),
+                    )
+                } else {
+                    (
+                        self.nodes[c as usize..].as_ptr() as *const i8,
+                        std::mem::size_of::<Node>(),
+                    )
+                };
+                for off in (0..bytes).step_by(64) {
+                    // SAFETY: prefetching has no architectural effect; the address lies in
+                    // the slice (or one past a 64-byte step inside the same object).
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr.wrapping_add(off)) };
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (node, mask);
     }
 
     /// Number of wide nodes.
@@ -497,6 +672,7 @@ impl Wide8 {
                         continue;
                     }
                     // Push the hit children far to near; continue with the nearest.
+                    self.prefetch_children(node, mask);
                     let base = sp;
                     let mut m = mask;
                     while m != 0 {
@@ -608,6 +784,9 @@ impl Wide8 {
                 let node = &self.nodes[cur as usize];
                 let (mut mask, _) = node.intersect(r, tmax);
                 if mask != 0 {
+                    if mask & (mask - 1) != 0 {
+                        self.prefetch_children(node, mask);
+                    }
                     cur = node.child[mask.trailing_zeros() as usize];
                     mask &= mask - 1;
                     while mask != 0 {
