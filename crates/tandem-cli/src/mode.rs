@@ -35,7 +35,7 @@ pub enum ActiveTracer {
     /// CPU traversal.
     Cpu(CpuTracer),
     /// The GPU driver thread.
-    Gpu(GpuTracer),
+    Gpu(Box<GpuTracer>),
 }
 
 impl ActiveTracer {
@@ -43,7 +43,7 @@ impl ActiveTracer {
     pub fn as_tracer(&self) -> &dyn Tracer {
         match self {
             ActiveTracer::Cpu(t) => t,
-            ActiveTracer::Gpu(t) => t,
+            ActiveTracer::Gpu(t) => t.as_ref(),
         }
     }
 
@@ -87,7 +87,7 @@ pub fn make_tracer(mode: Mode, gpu: &GpuArgs, bvh: Arc<Bvh>) -> Result<(ActiveTr
                     "mode hybrid: GPU adapter {} ({:?}, {:?})",
                     info.name, info.device_type, info.backend
                 );
-                Ok((ActiveTracer::Gpu(t), note))
+                Ok((ActiveTracer::Gpu(Box::new(t)), note))
             }
             Err(e) => bail!("--mode hybrid needs a usable GPU adapter: {e}"),
         },
@@ -119,7 +119,7 @@ pub fn make_tracer(mode: Mode, gpu: &GpuArgs, bvh: Arc<Bvh>) -> Result<(ActiveTr
                         "mode auto chose hybrid: hardware adapter {} ({:?})",
                         info.name, info.device_type
                     );
-                    Ok((ActiveTracer::Gpu(t), note))
+                    Ok((ActiveTracer::Gpu(Box::new(t)), note))
                 }
                 Err(e) => Ok((
                     ActiveTracer::Cpu(CpuTracer::shared(bvh)),

@@ -166,7 +166,7 @@ impl WorkQueue {
         let pass = i / self.tiles;
         let t = (i % self.tiles) as u32;
         let (tx, ty) = (t % self.tiles_x, t / self.tiles_x);
-        let s0 = (pass as u64 * self.per_pass as u64).min(u32::MAX as u64) as u32;
+        let s0 = (pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
         let s1 = s0.saturating_add(self.per_pass).min(self.spp);
         let x0 = tx * self.tile;
         let y0 = ty * self.tile;

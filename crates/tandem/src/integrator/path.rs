@@ -11,6 +11,9 @@
 //! the power heuristic against light sampling. Path length counts segments, as Mitsuba's
 //! `max_depth` does: `max_depth = 1` sees emitters directly and nothing else.
 
+// `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use glam::Vec3;
 
 use super::{SampleSource, WorkerStats};

@@ -6,6 +6,9 @@
 //! [`LightSet::pdf_environment`] return the same density for a direction found by BSDF sampling,
 //! which is what multiple importance sampling needs.
 
+// `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 

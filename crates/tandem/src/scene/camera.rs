@@ -37,7 +37,8 @@ impl Camera {
         let forward = (target - position).try_normalize()?;
         let right = forward.cross(up).try_normalize()?;
         let up = right.cross(forward);
-        if !(fov_y_degrees > 0.0 && fov_y_degrees < 180.0 && position.is_finite()) {
+        let fov_ok = fov_y_degrees > 0.0 && fov_y_degrees < 180.0;
+        if !fov_ok || !position.is_finite() {
             return None;
         }
         Some(Camera {
