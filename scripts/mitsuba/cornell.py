@@ -387,28 +387,34 @@ def cmd_bench(args):
         "runs": {},
     }
     for spp in args.spp:
-        firsts, seconds = [], []
+        firsts, seconds, cpus = [], [], []
         for rep in range(args.repeats):
-            times = []
+            times, cpu = [], []
             for i in range(2):  # the first call traces and compiles (or loads the cached kernel)
+                c0 = time.process_time()  # CPU time of all of this process's threads
                 t0 = time.perf_counter()
                 img = mi.render(scene, spp=spp, seed=1000 * rep + i)
                 np.array(img)  # force evaluation
                 times.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
             firsts.append(times[0])
             seconds.append(times[1])
+            cpus.append(cpu[1])
             print(
                 f"spp={spp} rep={rep}: first {times[0]:.3f} s, second {times[1]:.3f} s "
-                f"-> {w * h * spp / times[1] / 1e6:.2f} M samples/s",
+                f"(cpu {cpu[1]:.3f} s) -> {w * h * spp / times[1] / 1e6:.2f} M samples/s wall, "
+                f"{w * h * spp / cpu[1] / 1e6:.2f} M samples per CPU-second",
                 flush=True,
             )
         med = statistics.median(seconds)
         res["runs"][str(spp)] = {
             "first_call_seconds": firsts,
             "second_call_seconds": seconds,
+            "second_call_cpu_seconds": cpus,
             "median_second_call_seconds": med,
             "samples_per_second_median": w * h * spp / med,
             "samples_per_second_first_call_median": w * h * spp / statistics.median(firsts),
+            "samples_per_cpu_second_median": w * h * spp / statistics.median(cpus),
         }
     res["uptime_after"] = os.popen("uptime").read().strip()
     print(json.dumps(res, indent=1))
@@ -421,8 +427,30 @@ def cmd_bench(args):
 def cmd_merge_bench(args):
     with open(args.ref) as f:
         ref = json.load(f)
-    with open(args.bench) as f:
-        ref["samples_per_second"] = json.load(f)
+    benches = []
+    for b in args.bench:
+        with open(b) as f:
+            benches.append(json.load(f))
+    summary = []
+    for b in benches:
+        for spp, r in b["runs"].items():
+            line = (
+                f"{b['uptime_before'].split('load average:')[-1].strip()} load; {spp} spp: "
+                f"{r['samples_per_second_median'] / 1e6:.2f} M samples/s (median of "
+                f"{len(r['second_call_seconds'])} second calls)"
+            )
+            if "samples_per_cpu_second_median" in r:
+                line += f", {r['samples_per_cpu_second_median'] / 1e6:.2f} M per CPU-second"
+            summary.append(line)
+    ref["samples_per_second"] = {
+        "summary": summary,
+        "note": (
+            "wall-clock samples/s = 256*256*spp / seconds of the second mi.render call in the "
+            "process (the first traces and compiles); the machine (2 cores) was shared with "
+            "other builds, the load averages before each run are given"
+        ),
+        "benches": benches,
+    }
     with open(args.ref, "w") as f:
         json.dump(ref, f, indent=1)
         f.write("\n")
@@ -462,7 +490,7 @@ def main():
 
     p = sub.add_parser("merge-bench", help="embed a bench JSON into a reference JSON")
     p.add_argument("ref")
-    p.add_argument("bench")
+    p.add_argument("bench", nargs="+")
     p.set_defaults(fn=cmd_merge_bench)
 
     args = ap.parse_args()
