@@ -38,6 +38,10 @@ def read_exr(path):
 
         mi.set_variant("scalar_rgb")
         bmp = mi.Bitmap(path)
+        names = [f.name for f in bmp.struct_()]
+        pf = mi.Bitmap.PixelFormat
+        if bmp.pixel_format() not in (pf.RGB, pf.RGBA, pf.Y, pf.YA):
+            raise ValueError(f"channels {names}: expected R, G, B (and A) or Y")
         arr = np.array(bmp, dtype=np.float64)
         if arr.ndim == 2:
             arr = arr[..., None]
