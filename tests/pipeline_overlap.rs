@@ -116,7 +116,10 @@ fn run(waves: usize) -> (RenderStats, Duration, Vec<Vec3>) {
     let shading = ShadingScene::new(&scene);
     let busy = Arc::new(AtomicU64::new(0));
     let tracer = SlowTracer {
-        cpu: Arc::new(CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()))),
+        cpu: Arc::new(CpuTracer::new(Bvh::build(
+            &scene.mesh.positions,
+            BvhKind::default(),
+        ))),
         delay: Duration::from_millis(1),
         busy_ns: Arc::clone(&busy),
     };
@@ -127,8 +130,19 @@ fn run(waves: usize) -> (RenderStats, Duration, Vec<Vec3>) {
         waves_per_worker: waves,
         ..RenderOptions::default()
     };
-    let stats = render(&shading, &scene.settings, &tracer, &film, &options, &RenderControl::default());
-    (stats, Duration::from_nanos(busy.load(Ordering::Relaxed)), film.image())
+    let stats = render(
+        &shading,
+        &scene.settings,
+        &tracer,
+        &film,
+        &options,
+        &RenderControl::default(),
+    );
+    (
+        stats,
+        Duration::from_nanos(busy.load(Ordering::Relaxed)),
+        film.image(),
+    )
 }
 
 #[test]
@@ -154,9 +168,18 @@ fn two_waves_overlap_shading_with_tracing() {
         busy2.as_secs_f64()
     );
     // One wave cannot overlap: wall ≈ shading + tracing.
-    assert!(h1 < 0.3, "one wave overlapped ({h1:.2}), the measurement is broken");
+    assert!(
+        h1 < 0.3,
+        "one wave overlapped ({h1:.2}), the measurement is broken"
+    );
     // Two waves: the worker shades while the tracer works; most of the shading is hidden and
     // the wall time is well under the sum.
-    assert!(h2 > 0.5, "two waves did not overlap: only {h2:.2} of the shorter part was hidden");
-    assert!(two.totals.wait_time < busy2, "the worker waited as long as the tracer worked");
+    assert!(
+        h2 > 0.5,
+        "two waves did not overlap: only {h2:.2} of the shorter part was hidden"
+    );
+    assert!(
+        two.totals.wait_time < busy2,
+        "the worker waited as long as the tracer worked"
+    );
 }

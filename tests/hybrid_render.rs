@@ -1,0 +1,96 @@
+//! A hybrid render (GPU traversal) of the Cornell box equals the CPU-only render of the same
+//! seed, except in pixels whose paths were traced differently, which are counted.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use glam::Vec3;
+use tandem::accel::{Bvh, BvhKind};
+use tandem::film::Film;
+use tandem::integrator::{render, RenderControl, RenderOptions};
+use tandem::interaction::ShadingScene;
+use tandem::scene::Camera;
+use tandem::tracer::{CpuTracer, Tracer};
+use tandem_gpu::{GpuError, GpuOptions, GpuTracer};
+
+#[test]
+fn hybrid_cornell_box_equals_cpu_render() {
+    let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
+        return;
+    };
+    let mut scene = tandem::scene::load(Path::new(&obj)).unwrap();
+    scene.camera = Camera::look_at(
+        Vec3::new(0.0, 1.0, 3.9),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::Y,
+        40.0,
+    )
+    .unwrap();
+    scene.settings.width = 96;
+    scene.settings.height = 96;
+    scene.settings.spp = 8;
+    scene.settings.max_depth = 8;
+    scene.settings.rr_depth = None;
+    let shading = ShadingScene::new(&scene);
+    let bvh = Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let gpu = match GpuTracer::new(
+        Arc::clone(&bvh),
+        GpuOptions {
+            allow_software: true,
+            ..GpuOptions::default()
+        },
+    ) {
+        Ok(g) => g,
+        Err(e @ (GpuError::NoAdapter { .. } | GpuError::SoftwareOnly { .. })) => {
+            let msg = format!("SKIPPED: no GPU adapter ({e})");
+            if std::env::var("TANDEM_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("{msg}; TANDEM_REQUIRE_GPU=1 makes this a failure");
+            }
+            eprintln!("{msg}");
+            return;
+        }
+        Err(e) => panic!("GpuTracer::new failed: {e}"),
+    };
+    let cpu = CpuTracer::shared(Arc::clone(&bvh));
+    let options = RenderOptions {
+        threads: 2,
+        wave_size: 2048,
+        ..RenderOptions::default()
+    };
+    let run = |t: &dyn Tracer| {
+        let film = Film::new(scene.settings.width, scene.settings.height);
+        let stats = render(
+            &shading,
+            &scene.settings,
+            t,
+            &film,
+            &options,
+            &RenderControl::default(),
+        );
+        (film.image(), stats)
+    };
+    let (a, sa) = run(&cpu);
+    let (b, sb) = run(&gpu);
+    assert!(
+        !gpu.fell_back(),
+        "the GPU tracer fell back to the CPU: {:?}",
+        gpu.failure()
+    );
+    assert_eq!(sa.totals.samples, sb.totals.samples);
+    let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+    let mean = |img: &[Vec3]| img.iter().fold(Vec3::ZERO, |s, p| s + *p) / img.len() as f32;
+    eprintln!(
+        "{} of {} pixels differ between CPU-only and hybrid ({} vs {} closest-hit rays); image means {} vs {}",
+        differing,
+        a.len(),
+        sa.totals.closest_rays,
+        sb.totals.closest_rays,
+        mean(&a),
+        mean(&b)
+    );
+    // Same samples, same traversal answers: a pixel can differ only where a ray's answer
+    // differed (ties at shared edges), and those are rare.
+    assert!(differing * 200 <= a.len(), "{differing} pixels differ");
+    let rel = ((mean(&a) - mean(&b)) / mean(&a)).abs().max_element();
+    assert!(rel < 2e-3, "image means differ by {rel}");
+}
