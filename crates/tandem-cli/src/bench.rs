@@ -20,42 +20,21 @@ pub struct BenchArgs {
     /// Modes to compare, comma-separated (cpu, hybrid); the first is the baseline.
     #[arg(long, value_delimiter = ',', default_value = "cpu")]
     pub modes: Vec<String>,
-    /// Samples per pixel of every run (equal samples).
-    #[arg(long)]
-    pub spp: Option<u32>,
-    /// Seconds per run instead of a sample count (equal time).
-    #[arg(long)]
-    pub time: Option<f64>,
     /// Worker threads.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Image width (overrides the scene).
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Image height (overrides the scene).
-    #[arg(long)]
-    pub height: Option<u32>,
-    /// Maximum path length in segments (overrides the scene).
-    #[arg(long)]
-    pub max_depth: Option<u32>,
-    /// Russian roulette start depth, 0 = off (overrides the scene).
-    #[arg(long)]
-    pub rr_depth: Option<u32>,
+    /// Overrides of the scene's render settings (every mode gets the same).
+    #[command(flatten)]
+    pub settings: crate::render::Overrides,
+    /// GPU settings for hybrid mode.
+    #[command(flatten)]
+    pub gpu: GpuArgs,
     /// Runs per mode; the table reports the median.
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
     /// Paths per wave.
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
-    /// GPU adapter for hybrid mode (a substring of its name).
-    #[arg(long)]
-    pub adapter: Option<String>,
-    /// Rays per GPU slot.
-    #[arg(long)]
-    pub gpu_batch: Option<usize>,
-    /// Slots in the GPU ring.
-    #[arg(long)]
-    pub gpu_slots: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -79,30 +58,16 @@ fn shade_share(s: &RenderStats) -> f64 {
 
 /// Runs `tandem bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
-    let overrides = crate::render::Overrides {
-        spp: args.spp,
-        time: args.time,
-        seed: None,
-        width: args.width,
-        height: args.height,
-        max_depth: args.max_depth,
-        rr_depth: args.rr_depth,
-    };
-    let scene = crate::render::load_scene(&args.scene, &overrides)?;
+    let scene = crate::render::load_scene(&args.scene, &args.settings)?;
     let settings = scene.settings.clone();
     let shading = ShadingScene::new(&scene);
     let bvh = std::sync::Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
-    let gpu_args = GpuArgs {
-        adapter: args.adapter.clone(),
-        batch_size: args.gpu_batch,
-        slots: args.gpu_slots,
-    };
     let options = RenderOptions {
         threads: args
             .threads
             .unwrap_or(RenderOptions::default().threads)
             .max(1),
-        time_limit: args.time.map(Duration::from_secs_f64),
+        time_limit: args.settings.time.map(Duration::from_secs_f64),
         wave_size: args.wave_size.max(1),
         ..RenderOptions::default()
     };
@@ -114,7 +79,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "auto" => Mode::Auto,
             other => bail!("unknown mode '{other}' (known: cpu, hybrid, auto)"),
         };
-        let (active, note) = make_tracer(m, &gpu_args, bvh.clone())?;
+        let (active, note) = make_tracer(m, &args.gpu, bvh.clone())?;
         eprintln!("{note}");
         let tracer = active.as_tracer();
         let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
@@ -168,7 +133,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let doc = serde_json::json!({
             "scene": scene.source.display().to_string(),
             "width": settings.width, "height": settings.height,
-            "spp": if args.time.is_some() && args.spp.is_none() { serde_json::Value::Null } else { settings.spp.into() },
+            "spp": if args.settings.time.is_some() && args.settings.spp.is_none() { serde_json::Value::Null } else { settings.spp.into() },
             "max_depth": settings.max_depth,
             "rr_depth": settings.rr_depth,
             "seed": settings.seed,

@@ -20,13 +20,16 @@ pub enum Mode {
 }
 
 /// GPU settings from the command line.
-#[derive(Clone, Debug, Default)]
+#[derive(clap::Args, Clone, Debug, Default)]
 pub struct GpuArgs {
-    /// Adapter name substring.
+    /// GPU adapter to use in hybrid mode (a substring of its name).
+    #[arg(long)]
     pub adapter: Option<String>,
-    /// Rays per GPU slot.
+    /// Rays per GPU slot (default measured, see docs/hybrid.md).
+    #[arg(long = "gpu-batch")]
     pub batch_size: Option<usize>,
     /// Slots in the GPU ring.
+    #[arg(long = "gpu-slots")]
     pub slots: Option<usize>,
 }
 

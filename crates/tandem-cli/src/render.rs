@@ -20,34 +20,18 @@ use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
 pub struct RenderArgs {
     /// Scene file (.toml) or model (.obj).
     pub scene: PathBuf,
-    /// Samples per pixel (overrides the scene file).
-    #[arg(long)]
-    pub spp: Option<u32>,
-    /// Stop after this many seconds and write what was rendered (with --spp: whichever comes
-    /// first; without: render until the time is up).
-    #[arg(long)]
-    pub time: Option<f64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Seed of the random numbers (overrides the scene file).
-    #[arg(long)]
-    pub seed: Option<u64>,
     /// Output EXR path; a PNG preview is written beside it (default: out/SCENE.exr).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Image width in pixels (overrides the scene file).
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Image height in pixels (overrides the scene file).
-    #[arg(long)]
-    pub height: Option<u32>,
-    /// Maximum path length in segments (overrides the scene file).
-    #[arg(long)]
-    pub max_depth: Option<u32>,
-    /// Russian roulette start depth, or 0 to disable it (overrides the scene file).
-    #[arg(long)]
-    pub rr_depth: Option<u32>,
+    /// Overrides of the scene's render settings.
+    #[command(flatten)]
+    pub settings: Overrides,
+    /// GPU settings for hybrid mode.
+    #[command(flatten)]
+    pub gpu: GpuArgs,
     /// Paths per wave.
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
@@ -63,15 +47,6 @@ pub struct RenderArgs {
     /// Where rays are traced: cpu, hybrid (GPU), or auto (hybrid if a hardware GPU exists).
     #[arg(long, value_enum, default_value_t = Mode::Auto)]
     pub mode: Mode,
-    /// GPU adapter to use (a substring of its name), in hybrid mode.
-    #[arg(long)]
-    pub adapter: Option<String>,
-    /// Rays per GPU slot (default measured, see docs/performance.md).
-    #[arg(long)]
-    pub gpu_batch: Option<usize>,
-    /// Slots in the GPU ring.
-    #[arg(long)]
-    pub gpu_slots: Option<usize>,
 }
 
 fn default_out(scene: &Path) -> PathBuf {
@@ -84,16 +59,7 @@ fn default_out(scene: &Path) -> PathBuf {
 /// Runs `tandem render`.
 pub fn run(args: RenderArgs) -> Result<()> {
     let t_load = Instant::now();
-    let overrides = Overrides {
-        spp: args.spp,
-        time: args.time,
-        seed: args.seed,
-        width: args.width,
-        height: args.height,
-        max_depth: args.max_depth,
-        rr_depth: args.rr_depth,
-    };
-    let scene = load_scene(&args.scene, &overrides)?;
+    let scene = load_scene(&args.scene, &args.settings)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
@@ -108,12 +74,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let t_bvh = Instant::now();
     let bvh = Bvh::build(&scene.mesh.positions, BvhKind::default());
     let bvh_time = t_bvh.elapsed();
-    let gpu_args = GpuArgs {
-        adapter: args.adapter.clone(),
-        batch_size: args.gpu_batch,
-        slots: args.gpu_slots,
-    };
-    let (tracer, mode_note) = make_tracer(args.mode, &gpu_args, Arc::new(bvh))?;
+    let (tracer, mode_note) = make_tracer(args.mode, &args.gpu, Arc::new(bvh))?;
     eprintln!("{mode_note}");
     let shading = ShadingScene::new(&scene);
     let settings = scene.settings.clone();
@@ -123,7 +84,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .threads
             .unwrap_or(RenderOptions::default().threads)
             .max(1),
-        time_limit: args.time.map(Duration::from_secs_f64),
+        time_limit: args.settings.time.map(Duration::from_secs_f64),
         wave_size: args.wave_size.max(1),
         waves_per_worker: args.waves.max(1),
         ..RenderOptions::default()
@@ -148,7 +109,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let total = settings.width as u64 * settings.height as u64 * settings.spp as u64;
     let bar = if args.quiet {
         ProgressBar::hidden()
-    } else if args.time.is_some() && args.spp.is_none() {
+    } else if args.settings.time.is_some() && args.settings.spp.is_none() {
         ProgressBar::new_spinner().with_message("rendering until the time is up")
     } else {
         ProgressBar::new(total)
@@ -194,22 +155,30 @@ pub fn run(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-/// Command-line overrides of the scene's render settings.
-#[derive(Clone, Debug, Default)]
+/// Command-line overrides of the scene's render settings (shared by `render` and `bench`).
+#[derive(Args, Clone, Debug, Default)]
 pub struct Overrides {
-    /// Samples per pixel.
+    /// Samples per pixel (overrides the scene file).
+    #[arg(long)]
     pub spp: Option<u32>,
-    /// Time limit in seconds (without `spp`: render until the time is up).
+    /// Stop after this many seconds (with --spp: whichever comes first; without: render until
+    /// the time is up).
+    #[arg(long)]
     pub time: Option<f64>,
-    /// Seed.
+    /// Seed of the random numbers (overrides the scene file).
+    #[arg(long)]
     pub seed: Option<u64>,
-    /// Image width.
+    /// Image width in pixels (overrides the scene file).
+    #[arg(long)]
     pub width: Option<u32>,
-    /// Image height.
+    /// Image height in pixels (overrides the scene file).
+    #[arg(long)]
     pub height: Option<u32>,
-    /// Maximum path length in segments.
+    /// Maximum path length in segments (overrides the scene file).
+    #[arg(long)]
     pub max_depth: Option<u32>,
-    /// Russian roulette start depth; 0 disables it.
+    /// Russian roulette start depth, or 0 to disable it (overrides the scene file).
+    #[arg(long)]
     pub rr_depth: Option<u32>,
 }
 
