@@ -42,16 +42,33 @@ pub fn run(args: InfoArgs) -> Result<()> {
         used[m as usize] += 1;
     }
     for (m, n) in scene.materials.iter().zip(&used) {
-        let SurfaceModel::Lambertian { albedo } = m.surface;
+        let model = match m.surface {
+            SurfaceModel::Lambertian { albedo } => format!("lambertian albedo {albedo}"),
+            SurfaceModel::Mirror { reflectance } => format!("mirror reflectance {reflectance}"),
+            SurfaceModel::Glass { ior } => format!("glass ior {ior}"),
+            SurfaceModel::Glossy {
+                diffuse,
+                specular,
+                exponent,
+            } => {
+                format!("glossy (Blinn) diffuse {diffuse} specular {specular} exponent {exponent}")
+            }
+            SurfaceModel::RoughConductor {
+                reflectance,
+                roughness,
+            } => {
+                format!("rough conductor (GGX) reflectance {reflectance} alpha {roughness}")
+            }
+            SurfaceModel::RoughGlass { ior, roughness } => {
+                format!("rough glass (GGX) ior {ior} alpha {roughness}")
+            }
+        };
         let e = if m.is_emissive() {
             format!(", emits {}", m.emission)
         } else {
             String::new()
         };
-        println!(
-            "    {:<20} lambertian albedo {albedo}{e} ({n} triangles)",
-            m.name
-        );
+        println!("    {:<20} {model}{e} ({n} triangles)", m.name);
     }
     let lights = &shading.lights;
     let power: f32 = lights

@@ -2,12 +2,11 @@
 
 use glam::Vec3;
 
-use crate::bsdf::{Bsdf, Lambertian, SurfaceScatter};
+use crate::bsdf::{Bsdf, SurfaceScatter};
 use crate::geometry::spawn::barycentric_point;
 use crate::geometry::{Hit, Ray};
 use crate::light::LightSet;
 use crate::plan::RenderPlan;
-use crate::sampling::Frame;
 use crate::scene::{Scene, SurfaceModel};
 
 /// A scene prepared for shading: per-material BSDFs and emission, the lights and the plan.
@@ -30,10 +29,22 @@ impl<'a> ShadingScene<'a> {
         let bsdfs = scene
             .materials
             .iter()
-            .map(|m| match &m.surface {
-                SurfaceModel::Lambertian { albedo } => Bsdf::Lambertian(Lambertian {
-                    albedo: albedo.clamp(Vec3::ZERO, Vec3::ONE),
-                }),
+            .map(|m| match m.surface {
+                SurfaceModel::Lambertian { albedo } => Bsdf::lambertian(albedo),
+                SurfaceModel::Mirror { reflectance } => Bsdf::mirror(reflectance),
+                SurfaceModel::Glass { ior } => Bsdf::dielectric(ior),
+                SurfaceModel::Glossy {
+                    diffuse,
+                    specular,
+                    exponent,
+                } => Bsdf::blinn_phong(diffuse, specular, exponent),
+                SurfaceModel::RoughConductor {
+                    reflectance,
+                    roughness,
+                } => Bsdf::rough_conductor_reflectance(roughness, reflectance),
+                SurfaceModel::RoughGlass { ior, roughness } => {
+                    Bsdf::rough_dielectric(ior, roughness)
+                }
             })
             .collect();
         let emission = scene.materials.iter().map(|m| m.emission).collect();
@@ -72,11 +83,7 @@ impl<'a> ShadingScene<'a> {
             p: point,
             p_error: error,
             ng,
-            scatter: SurfaceScatter {
-                bsdf: self.bsdfs[material as usize],
-                frame: Frame::from_normal(ns),
-                ng,
-            },
+            scatter: SurfaceScatter::new(self.bsdfs[material as usize], ns, ng),
             emission: self.emission[material as usize],
         }
     }

@@ -24,6 +24,12 @@ pub struct RenderPlan {
     pub environment: Option<EnvironmentKind>,
     /// Whether any surface is diffuse.
     pub diffuse: bool,
+    /// Whether any surface is glossy (Blinn, GGX).
+    pub glossy: bool,
+    /// Whether any surface is a delta mirror.
+    pub mirror: bool,
+    /// Whether any surface is a dielectric (smooth or rough glass).
+    pub dielectric: bool,
     /// Whether any triangle carries interpolated shading normals.
     pub shading_normals: bool,
     /// Whether any triangle carries texture coordinates.
@@ -61,7 +67,27 @@ impl RenderPlan {
             environment: scene.environment.as_ref().map(|e| match e {
                 Environment::Uniform { .. } => EnvironmentKind::Uniform,
             }),
-            diffuse: used_materials().any(|m| matches!(m.surface, SurfaceModel::Lambertian { .. })),
+            diffuse: used_materials().any(|m| {
+                matches!(
+                    m.surface,
+                    SurfaceModel::Lambertian { .. } | SurfaceModel::Glossy { .. }
+                )
+            }),
+            glossy: used_materials().any(|m| {
+                matches!(
+                    m.surface,
+                    SurfaceModel::Glossy { .. }
+                        | SurfaceModel::RoughConductor { .. }
+                        | SurfaceModel::RoughGlass { .. }
+                )
+            }),
+            mirror: used_materials().any(|m| matches!(m.surface, SurfaceModel::Mirror { .. })),
+            dielectric: used_materials().any(|m| {
+                matches!(
+                    m.surface,
+                    SurfaceModel::Glass { .. } | SurfaceModel::RoughGlass { .. }
+                )
+            }),
             shading_normals: !scene.mesh.normals.is_empty(),
             texture_coordinates: !scene.mesh.uvs.is_empty(),
             thin_lens: false,
@@ -90,11 +116,25 @@ impl fmt::Display for RenderPlan {
             )?,
         }
         let mut kinds = Vec::new();
-        if self.diffuse {
-            kinds.push("diffuse");
+        for (on, name) in [
+            (self.diffuse, "diffuse"),
+            (self.glossy, "glossy"),
+            (self.mirror, "delta mirror"),
+            (self.dielectric, "dielectric"),
+        ] {
+            if on {
+                kinds.push(name);
+            }
         }
         writeln!(f, "  BSDF kinds         {}", kinds.join(", "))?;
-        writeln!(f, "  specular paths     none (no delta surfaces)")?;
+        if self.mirror || self.dielectric {
+            writeln!(
+                f,
+                "  specular paths     yes (delta lobes: no light sampling at those vertices)"
+            )?;
+        } else {
+            writeln!(f, "  specular paths     none (no delta surfaces)")?;
+        }
         writeln!(
             f,
             "  shading normals    {}",

@@ -131,6 +131,11 @@ struct MaterialOverride {
     kind: Option<String>,
     albedo: Option<Rgb>,
     emission: Option<Rgb>,
+    reflectance: Option<Rgb>,
+    specular: Option<Rgb>,
+    exponent: Option<f32>,
+    ior: Option<f32>,
+    roughness: Option<f32>,
 }
 
 /// Loads a scene file (see the module documentation and `docs/scene-format.md`).
@@ -213,11 +218,59 @@ pub fn load_scene_file(
                 names.join(", ")
             )));
         }
+        const KINDS: &str =
+            "\"lambertian\", \"mirror\", \"glass\", \"glossy\", \"conductor\", \"rough_glass\"";
         if let Some(kind) = &o.kind {
-            if kind != "lambertian" {
+            if ![
+                "lambertian",
+                "mirror",
+                "glass",
+                "glossy",
+                "conductor",
+                "rough_glass",
+            ]
+            .contains(&kind.as_str())
+            {
                 return Err(invalid(format!(
-                    "materials.{name}.kind = \"{kind}\" is not supported (supported: \
-                     \"lambertian\")"
+                    "materials.{name}.kind = \"{kind}\" is not supported (supported: {KINDS})"
+                )));
+            }
+        }
+        let unit_rgb = |key: &str, v: Option<Rgb>| -> Result<Option<Vec3>, SceneError> {
+            match v.map(Rgb::to_vec3) {
+                Some(a)
+                    if !(a.is_finite()
+                        && a.cmpge(Vec3::ZERO).all()
+                        && a.cmple(Vec3::ONE).all()) =>
+                {
+                    Err(invalid(format!(
+                        "materials.{name}.{key} = {:?} must be in 0..=1 per channel",
+                        a.to_array()
+                    )))
+                }
+                a => Ok(a),
+            }
+        };
+        let reflectance = unit_rgb("reflectance", o.reflectance)?;
+        let specular = unit_rgb("specular", o.specular)?;
+        if let Some(ior) = o.ior {
+            if !(ior.is_finite() && ior > 0.0 && ior <= 10.0) {
+                return Err(invalid(format!(
+                    "materials.{name}.ior = {ior} must be in (0, 10]"
+                )));
+            }
+        }
+        if let Some(r) = o.roughness {
+            if !(r.is_finite() && (1e-4..=1.0).contains(&r)) {
+                return Err(invalid(format!(
+                    "materials.{name}.roughness = {r} must be in 1e-4..=1 (GGX alpha)"
+                )));
+            }
+        }
+        if let Some(e) = o.exponent {
+            if !(e.is_finite() && (0.0..=1e6).contains(&e)) {
+                return Err(invalid(format!(
+                    "materials.{name}.exponent = {e} must be in 0..=1e6"
                 )));
             }
         }
@@ -243,12 +296,68 @@ pub fn load_scene_file(
         };
         for m in targets {
             let mat = &mut materials[m];
-            if o.kind.is_some() || albedo.is_some() {
-                let SurfaceModel::Lambertian { albedo: old } = mat.surface;
-                mat.surface = SurfaceModel::Lambertian {
-                    albedo: albedo.unwrap_or(old),
-                };
-            }
+            // Parameters the override leaves out keep the material's own (from its MTL).
+            let (old_diffuse, old_specular, old_exponent, old_ior) = match mat.surface {
+                SurfaceModel::Lambertian { albedo } => (albedo, Vec3::ZERO, 1.0, 1.5),
+                SurfaceModel::Glossy {
+                    diffuse,
+                    specular,
+                    exponent,
+                } => (diffuse, specular, exponent, 1.5),
+                SurfaceModel::Mirror { reflectance } => (
+                    Vec3::splat(super::material::DEFAULT_ALBEDO),
+                    reflectance,
+                    1.0,
+                    1.5,
+                ),
+                SurfaceModel::Glass { ior } | SurfaceModel::RoughGlass { ior, .. } => (
+                    Vec3::splat(super::material::DEFAULT_ALBEDO),
+                    Vec3::ZERO,
+                    1.0,
+                    ior,
+                ),
+                SurfaceModel::RoughConductor { reflectance, .. } => (
+                    Vec3::splat(super::material::DEFAULT_ALBEDO),
+                    reflectance,
+                    1.0,
+                    1.5,
+                ),
+            };
+            let kind = o.kind.as_deref().unwrap_or(mat.surface.kind());
+            let roughness = o.roughness.unwrap_or(0.1);
+            let ior = o.ior.unwrap_or(old_ior);
+            let surface = match kind {
+                "lambertian" => SurfaceModel::Lambertian {
+                    albedo: albedo.unwrap_or(old_diffuse),
+                },
+                "mirror" => SurfaceModel::Mirror {
+                    reflectance: reflectance.unwrap_or(if old_specular.max_element() > 0.0 {
+                        old_specular
+                    } else {
+                        Vec3::ONE
+                    }),
+                },
+                "glass" => SurfaceModel::Glass { ior },
+                "glossy" => SurfaceModel::Glossy {
+                    diffuse: albedo.unwrap_or(old_diffuse),
+                    specular: specular.unwrap_or(if old_specular.max_element() > 0.0 {
+                        old_specular
+                    } else {
+                        Vec3::splat(0.04)
+                    }),
+                    exponent: o.exponent.unwrap_or(old_exponent),
+                },
+                "conductor" => SurfaceModel::RoughConductor {
+                    reflectance: reflectance.unwrap_or(if old_specular.max_element() > 0.0 {
+                        old_specular
+                    } else {
+                        Vec3::splat(0.9)
+                    }),
+                    roughness,
+                },
+                _ => SurfaceModel::RoughGlass { ior, roughness },
+            };
+            mat.surface = surface;
             if let Some(e) = emission {
                 mat.emission = e;
             }

@@ -20,6 +20,61 @@ pub enum SurfaceModel {
         /// Diffuse reflectance.
         albedo: Vec3,
     },
+    /// A perfect specular mirror (MTL `illum 3`/`5`, reflectance `Ks`).
+    Mirror {
+        /// Reflectance per channel, 0..1.
+        reflectance: Vec3,
+    },
+    /// Smooth glass: Fresnel reflection and refraction (MTL `illum 4`/`6`/`7`/`9`, `Ni`).
+    Glass {
+        /// Index of refraction of the inside (the side the geometric normal points away from).
+        ior: f32,
+    },
+    /// Normalised Blinn–Phong gloss over a Lambertian base (MTL `Ks` > 0 with `Ns`).
+    Glossy {
+        /// Diffuse reflectance of the base.
+        diffuse: Vec3,
+        /// Specular reflectance of the glossy lobe.
+        specular: Vec3,
+        /// Blinn exponent (`Ns`).
+        exponent: f32,
+    },
+    /// A rough conductor with GGX microfacets (scene files only).
+    RoughConductor {
+        /// Reflectance at normal incidence per channel.
+        reflectance: Vec3,
+        /// GGX α (1e-4 .. 1).
+        roughness: f32,
+    },
+    /// Rough glass with GGX microfacets (scene files only).
+    RoughGlass {
+        /// Index of refraction of the inside.
+        ior: f32,
+        /// GGX α (1e-4 .. 1).
+        roughness: f32,
+    },
+}
+
+impl SurfaceModel {
+    /// Whether every lobe is a Dirac delta (mirror, smooth glass).
+    pub fn is_delta(&self) -> bool {
+        matches!(
+            self,
+            SurfaceModel::Mirror { .. } | SurfaceModel::Glass { .. }
+        )
+    }
+
+    /// The model's name as the scene file writes it (`kind = "..."`).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            SurfaceModel::Lambertian { .. } => "lambertian",
+            SurfaceModel::Mirror { .. } => "mirror",
+            SurfaceModel::Glass { .. } => "glass",
+            SurfaceModel::Glossy { .. } => "glossy",
+            SurfaceModel::RoughConductor { .. } => "conductor",
+            SurfaceModel::RoughGlass { .. } => "rough_glass",
+        }
+    }
 }
 
 /// The statements of one MTL material as written in the file, before any mapping to a

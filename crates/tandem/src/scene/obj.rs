@@ -602,52 +602,72 @@ fn convert_material(
         None => Vec3::ZERO,
     };
 
-    // What a Lambertian cannot represent.
+    // The surface model (docs/scene-format.md, "MTL mapping"), and what it cannot represent.
+    let ks = m
+        .specular
+        .map(rgb)
+        .unwrap_or(Vec3::ZERO)
+        .clamp(Vec3::ZERO, Vec3::ONE);
+    let ior = match m.optical_density {
+        Some(ni) if ni.is_finite() && ni > 0.0 => ni,
+        Some(ni) => {
+            warn(
+                &mut warnings,
+                format!("Ni {ni} is not a valid index of refraction; 1.5 used"),
+            );
+            1.5
+        }
+        None => 1.5,
+    };
+    let illum = m.illumination_model;
+    let transmissive = matches!(illum, Some(4 | 6 | 7 | 9));
     let mut approximated = Vec::new();
-    if let Some(illum) = m.illumination_model {
-        let what = match illum {
-            0..=2 => None,
-            3 => Some("ray-traced reflection"),
-            4 => Some("glass with ray-traced reflection"),
-            5 => Some("Fresnel mirror"),
-            6 => Some("refraction"),
-            7 => Some("Fresnel refraction (glass)"),
-            8 => Some("reflection without ray tracing"),
-            9 => Some("glass without ray tracing"),
-            10 => Some("shadow matte"),
-            _ => Some("an unknown illumination model"),
-        };
-        if let Some(what) = what {
-            approximated.push(format!("illum {illum} ({what})"));
+    let surface = match illum {
+        Some(4 | 6 | 7 | 9) => {
+            if let Some(tf) = m.unknown_param.get("Tf") {
+                approximated.push(format!("Tf {tf} (glass is clear)"));
+            }
+            SurfaceModel::Glass { ior }
         }
-    }
-    if let Some(ks) = m.specular {
-        if rgb(ks).max_element() > 0.0 {
-            let ns = m.shininess.map(|n| format!(", Ns {n}")).unwrap_or_default();
-            approximated.push(format!("specular Ks {} {} {}{ns}", ks[0], ks[1], ks[2]));
+        Some(3 | 5 | 8) => SurfaceModel::Mirror {
+            reflectance: if ks.max_element() > 0.0 {
+                ks
+            } else {
+                Vec3::ONE
+            },
+        },
+        Some(i) if i > 10 => {
+            approximated.push(format!("illum {i} (an unknown illumination model)"));
+            SurfaceModel::Lambertian { albedo }
         }
-    }
+        Some(10) => {
+            approximated.push("illum 10 (shadow matte)".to_string());
+            SurfaceModel::Lambertian { albedo }
+        }
+        _ if ks.max_element() > 0.0 && !matches!(illum, Some(0 | 1)) => SurfaceModel::Glossy {
+            diffuse: albedo,
+            specular: ks,
+            exponent: m
+                .shininess
+                .filter(|n| n.is_finite() && *n >= 0.0)
+                .unwrap_or(1.0),
+        },
+        _ => SurfaceModel::Lambertian { albedo },
+    };
     if let Some(d) = m.dissolve {
-        if d < 1.0 {
-            approximated.push(format!("dissolve d {d} (transparency)"));
-        }
-    }
-    let transmissive = matches!(m.illumination_model, Some(4 | 6 | 7 | 9));
-    if transmissive {
-        if let Some(ni) = m.optical_density {
-            approximated.push(format!("Ni {ni}"));
-        }
-        if let Some(tf) = m.unknown_param.get("Tf") {
-            approximated.push(format!("Tf {tf}"));
+        if d < 1.0 && !transmissive {
+            approximated.push(format!(
+                "dissolve d {d} (transparency; the surface is opaque)"
+            ));
         }
     }
     if !approximated.is_empty() {
         warn(
             &mut warnings,
             format!(
-                "{} approximated by a Lambertian of albedo Kd (mirror, glass and glossy surfaces \
-                 are not supported yet)",
-                approximated.join(", ")
+                "{} approximated by a {} surface",
+                approximated.join(", "),
+                surface.kind()
             ),
         );
     }
@@ -686,7 +706,7 @@ fn convert_material(
     Ok((
         Material {
             name: m.name.clone(),
-            surface: SurfaceModel::Lambertian { albedo },
+            surface,
             emission,
             mtl: Some(Box::new(params)),
         },

@@ -1,0 +1,174 @@
+//! Materials through the whole pipeline: the MTL mapping of the sphere Cornell box, scene-file
+//! overrides, and an analytic furnace made of a delta BSDF.
+
+mod common;
+
+use std::path::Path;
+
+use common::*;
+use glam::Vec3;
+use tandem::accel::{Bvh, BvhKind};
+use tandem::film::Film;
+use tandem::integrator::{render, RenderControl, RenderOptions};
+use tandem::interaction::ShadingScene;
+use tandem::scene::{Camera, Material, RenderSettings, SurfaceModel};
+use tandem::tracer::CpuTracer;
+
+#[test]
+fn sphere_cornell_box_has_a_mirror_and_a_glass_sphere_and_renders_finite() {
+    let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
+        return;
+    };
+    let mut scene = tandem::scene::load(Path::new(&obj)).unwrap();
+    let by_name = |n: &str| {
+        scene
+            .materials
+            .iter()
+            .find(|m| m.name == n)
+            .unwrap()
+            .surface
+            .clone()
+    };
+    assert_eq!(
+        by_name("leftSphere"),
+        SurfaceModel::Mirror {
+            reflectance: Vec3::splat(0.95)
+        }
+    );
+    assert_eq!(by_name("rightSphere"), SurfaceModel::Glass { ior: 2.5 });
+    assert!(matches!(by_name("floor"), SurfaceModel::Lambertian { .. }));
+    scene.settings.width = 48;
+    scene.settings.height = 48;
+    scene.settings.spp = 8;
+    let shading = ShadingScene::new(&scene);
+    assert!(shading.plan.mirror && shading.plan.dielectric);
+    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let film = Film::new(48, 48);
+    let stats = render(
+        &shading,
+        &scene.settings,
+        &tracer,
+        &film,
+        &RenderOptions::default(),
+        &RenderControl::default(),
+    );
+    assert_eq!(
+        stats.totals.nonfinite, 0,
+        "first non-finite sample: {:?}",
+        stats.totals.first_nonfinite
+    );
+    let img = film.image();
+    assert!(img.iter().all(|p| p.is_finite() && p.min_element() >= 0.0));
+    assert!(img.iter().fold(Vec3::ZERO, |a, p| a + *p).max_element() > 0.0);
+}
+
+#[test]
+fn a_closed_emitting_mirror_is_a_furnace_too() {
+    // Inside a closed sphere whose surface is a mirror of reflectance 0.5 emitting 0.5:
+    // L = Le + ρ L = 1 along every ray. Every vertex is delta, so only BSDF sampling finds the
+    // emission, with MIS weight 1.
+    let tris = icosphere(Vec3::ZERO, 1.0, 3, true);
+    let camera = Camera::look_at(
+        Vec3::new(0.1, 0.0, 0.0),
+        Vec3::new(0.3, 0.2, 1.0),
+        Vec3::Y,
+        60.0,
+    )
+    .unwrap();
+    let mirror = Material {
+        surface: SurfaceModel::Mirror {
+            reflectance: Vec3::splat(0.5),
+        },
+        ..Material::lambertian("mirror", Vec3::ZERO).with_emission(Vec3::splat(0.5))
+    };
+    let scene = single_material_scene(
+        tris,
+        mirror,
+        camera,
+        None,
+        RenderSettings {
+            width: 16,
+            height: 16,
+            spp: 4,
+            max_depth: 64,
+            rr_depth: None,
+            ..RenderSettings::default()
+        },
+    );
+    let shading = ShadingScene::new(&scene);
+    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let film = Film::new(16, 16);
+    render(
+        &shading,
+        &scene.settings,
+        &tracer,
+        &film,
+        &RenderOptions::default(),
+        &RenderControl::default(),
+    );
+    // Deterministic: Σ_{k<64} 0.5^k · 0.5 = 1 − 2⁻⁶⁴, no variance at all.
+    for p in film.image() {
+        assert!((p - Vec3::ONE).abs().max_element() < 1e-5, "pixel {p}");
+    }
+}
+
+#[test]
+fn scene_file_overrides_choose_bsdfs_and_reject_bad_values() {
+    let dir = std::env::temp_dir().join(format!("tandem-materials-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("m.obj"),
+        "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("m.mtl"),
+        "newmtl a\nKd 0.5 0.5 0.5\nKs 0.2 0.2 0.2\nNs 50\n",
+    )
+    .unwrap();
+    let write = |body: &str| {
+        let p = dir.join("s.toml");
+        std::fs::write(
+            &p,
+            format!("[[model]]\npath = \"m.obj\"\n[environment]\nradiance = 1\n{body}"),
+        )
+        .unwrap();
+        p
+    };
+    let s = tandem::scene::load(&write("")).unwrap();
+    assert_eq!(
+        s.materials[0].surface,
+        SurfaceModel::Glossy {
+            diffuse: Vec3::splat(0.5),
+            specular: Vec3::splat(0.2),
+            exponent: 50.0
+        }
+    );
+    let s = tandem::scene::load(&write(
+        "[materials.a]\nkind = \"conductor\"\nroughness = 0.2\n",
+    ))
+    .unwrap();
+    assert_eq!(
+        s.materials[0].surface,
+        SurfaceModel::RoughConductor {
+            reflectance: Vec3::splat(0.2),
+            roughness: 0.2
+        }
+    );
+    let s = tandem::scene::load(&write("[materials.a]\nkind = \"glass\"\nior = 1.33\n")).unwrap();
+    assert_eq!(s.materials[0].surface, SurfaceModel::Glass { ior: 1.33 });
+    let e = tandem::scene::load(&write("[materials.a]\nkind = \"velvet\"\n"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("velvet") && e.contains("rough_glass") && e.contains("s.toml"),
+        "{e}"
+    );
+    let e = tandem::scene::load(&write(
+        "[materials.a]\nkind = \"conductor\"\nroughness = 2\n",
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("roughness") && e.contains("1e-4"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
