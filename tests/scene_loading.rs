@@ -92,8 +92,12 @@ fn shared_cornell_box_loads_unchanged() {
         .position(|m| m.name == "light")
         .unwrap();
     assert_eq!(scene.materials[light].emission, Vec3::new(17.0, 12.0, 4.0));
-    let SurfaceModel::Lambertian { albedo } = scene.materials[light].surface;
-    assert_eq!(albedo, Vec3::splat(0.78));
+    assert_eq!(
+        scene.materials[light].surface,
+        SurfaceModel::Lambertian {
+            albedo: Vec3::splat(0.78)
+        }
+    );
     let left = &scene.materials[names.iter().position(|n| *n == "leftWall").unwrap()];
     assert_eq!(
         left.surface,
