@@ -220,24 +220,32 @@ fn shipped_cornell_box_loads() {
 }
 
 #[test]
-fn shared_sphere_box_warns_about_mirror_and_glass() {
+fn shared_sphere_box_maps_mirror_and_glass() {
     let Some(path) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
         return;
     };
     let scene = scene::load(&path).unwrap();
     assert_eq!(scene.mesh.len(), 2188);
-    let approximated: Vec<&String> = scene
-        .warnings
-        .iter()
-        .filter(|w| w.contains("approximated by a Lambertian"))
-        .collect();
     assert!(
-        approximated.iter().any(|w| w.contains("illum 5")),
-        "{:?}",
-        scene.warnings
+        scene
+            .materials
+            .iter()
+            .any(|m| matches!(m.surface, SurfaceModel::Mirror { .. })),
+        "illum 5 maps to a mirror"
     );
     assert!(
-        approximated.iter().any(|w| w.contains("illum 7")),
+        scene
+            .materials
+            .iter()
+            .any(|m| m.surface == SurfaceModel::Glass { ior: 2.5 }),
+        "illum 7 with Ni 2.5 maps to glass"
+    );
+    // Tf cannot be represented (glass is clear): said in a warning naming the material.
+    assert!(
+        scene
+            .warnings
+            .iter()
+            .any(|w| w.contains("rightSphere") && w.contains("Tf")),
         "{:?}",
         scene.warnings
     );
@@ -563,8 +571,13 @@ fn scene_file_errors_name_the_file_and_the_key() {
         ),
         (
             "override-kind",
-            "[materials.default]\nkind = \"glass\"\n",
-            &["materials.default.kind", "lambertian"],
+            "[materials.default]\nkind = \"velvet\"\n",
+            &[
+                "materials.default.kind",
+                "velvet",
+                "lambertian",
+                "rough_glass",
+            ],
         ),
         (
             "env",
