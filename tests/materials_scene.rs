@@ -172,3 +172,80 @@ fn scene_file_overrides_choose_bsdfs_and_reject_bad_values() {
     assert!(e.contains("roughness") && e.contains("1e-4"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn map_kd_textures_give_the_albedo_and_a_missing_image_is_a_warning() {
+    use tandem::bsdf::Bsdf;
+    use tandem::geometry::{Hit, Ray};
+    let dir = std::env::temp_dir().join(format!("tandem-texture-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A 2×1 sRGB image: a red texel and a blue texel.
+    {
+        let f = std::fs::File::create(dir.join("rb.png")).unwrap();
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), 2, 1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().unwrap();
+        w.write_image_data(&[255, 0, 0, 0, 0, 128]).unwrap();
+    }
+    let obj = "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl tex\nf 1/1 2/2 3/3\n";
+    std::fs::write(dir.join("t.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("t.mtl"),
+        "newmtl tex\nKd 0.5 0.5 0.5\nmap_Kd rb.png\n",
+    )
+    .unwrap();
+    let scene = tandem::scene::load(&dir.join("t.obj")).unwrap();
+    let shading = ShadingScene::new(&scene);
+    assert!(shading.plan.textures);
+    let ray = Ray::new(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, f32::INFINITY);
+    let albedo_at = |u: f32, v: f32| match shading
+        .surface(
+            &ray,
+            &Hit {
+                prim: 0,
+                t: 1.0,
+                u,
+                v,
+            },
+        )
+        .scatter
+        .bsdf
+    {
+        Bsdf::Lambertian(l) => l.albedo,
+        other => panic!("expected a Lambertian, got {other:?}"),
+    };
+    // uv = (u, v) on this triangle; u = 0.25 is the centre of texel 0, u = 0.75 of texel 1.
+    let red = albedo_at(0.25, 0.5);
+    let blue = albedo_at(0.75, 0.1);
+    assert!(
+        (red - Vec3::new(1.0, 0.0, 0.0)).abs().max_element() < 1e-6,
+        "{red}"
+    );
+    let b = tandem::texture::srgb_to_linear(128.0 / 255.0);
+    assert!(
+        (blue - Vec3::new(0.0, 0.0, b)).abs().max_element() < 1e-6,
+        "{blue}"
+    );
+
+    // A missing image: a warning naming it, and the material falls back to Kd.
+    std::fs::write(
+        dir.join("t.mtl"),
+        "newmtl tex\nKd 0.5 0.5 0.5\nmap_Kd missing.png\n",
+    )
+    .unwrap();
+    let scene = tandem::scene::load(&dir.join("t.obj")).unwrap();
+    assert!(
+        scene.warnings.iter().any(|w| w.contains("missing.png")),
+        "{:?}",
+        scene.warnings
+    );
+    assert!(scene.materials[0].albedo_texture.is_none());
+    assert_eq!(
+        scene.materials[0].surface,
+        SurfaceModel::Lambertian {
+            albedo: Vec3::splat(0.5)
+        }
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

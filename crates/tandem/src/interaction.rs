@@ -17,6 +17,8 @@ pub struct ShadingScene<'a> {
     pub bsdfs: Vec<Bsdf>,
     /// Emitted radiance per material.
     pub emission: Vec<Vec3>,
+    /// Diffuse-colour texture per material (used only when the mesh has texture coordinates).
+    pub textures: Vec<Option<std::sync::Arc<crate::texture::Texture>>>,
     /// Every light.
     pub lights: LightSet,
     /// Which effects run.
@@ -48,10 +50,20 @@ impl<'a> ShadingScene<'a> {
             })
             .collect();
         let emission = scene.materials.iter().map(|m| m.emission).collect();
+        let textures = scene
+            .materials
+            .iter()
+            .map(|m| {
+                m.albedo_texture
+                    .clone()
+                    .filter(|_| !scene.mesh.uvs.is_empty())
+            })
+            .collect();
         ShadingScene {
             scene,
             bsdfs,
             emission,
+            textures,
             lights: LightSet::new(scene),
             plan: RenderPlan::new(scene),
         }
@@ -78,12 +90,26 @@ impl<'a> ShadingScene<'a> {
             ng
         };
         let material = mesh.material[tri];
+        let mut bsdf = self.bsdfs[material as usize];
+        if self.plan.textures {
+            if let Some(tex) = &self.textures[material as usize] {
+                let t = &mesh.uvs[tri];
+                let uv = (1.0 - hit.u - hit.v) * t[0] + hit.u * t[1] + hit.v * t[2];
+                let c = tex.sample(uv);
+                bsdf = match self.scene.materials[material as usize].surface {
+                    SurfaceModel::Glossy {
+                        specular, exponent, ..
+                    } => Bsdf::blinn_phong(c, specular, exponent),
+                    _ => Bsdf::lambertian(c),
+                };
+            }
+        }
         let _ = ray;
         SurfacePoint {
             p: point,
             p_error: error,
             ng,
-            scatter: SurfaceScatter::new(self.bsdfs[material as usize], ns, ng),
+            scatter: SurfaceScatter::new(bsdf, ns, ng),
             emission: self.emission[material as usize],
         }
     }

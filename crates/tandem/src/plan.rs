@@ -34,6 +34,8 @@ pub struct RenderPlan {
     pub shading_normals: bool,
     /// Whether any triangle carries texture coordinates.
     pub texture_coordinates: bool,
+    /// Whether any used material has a diffuse texture that the mesh's coordinates can address.
+    pub textures: bool,
     /// Whether the camera has a lens (depth of field).
     pub thin_lens: bool,
 }
@@ -90,6 +92,8 @@ impl RenderPlan {
             }),
             shading_normals: !scene.mesh.normals.is_empty(),
             texture_coordinates: !scene.mesh.uvs.is_empty(),
+            textures: !scene.mesh.uvs.is_empty()
+                && used_materials().any(|m| m.albedo_texture.is_some()),
             thin_lens: false,
         }
     }
@@ -147,10 +151,10 @@ impl fmt::Display for RenderPlan {
         writeln!(
             f,
             "  texture coords     {}",
-            if self.texture_coordinates {
-                "present (no textures used yet)"
-            } else {
-                "none"
+            match (self.texture_coordinates, self.textures) {
+                (_, true) => "diffuse textures (map_Kd), bilinear",
+                (true, false) => "coordinates present, no texture used",
+                _ => "none",
             }
         )?;
         write!(f, "  camera             pinhole")

@@ -118,6 +118,9 @@ pub struct Material {
     pub emission: Vec3,
     /// The raw MTL statements this material was made from, when it came from an MTL file.
     pub mtl: Option<Box<MtlParams>>,
+    /// A diffuse-colour texture (`map_Kd`), looked up bilinearly at the hit's interpolated
+    /// texture coordinates; it replaces the diffuse albedo of Lambertian and glossy surfaces.
+    pub albedo_texture: Option<std::sync::Arc<crate::texture::Texture>>,
 }
 
 impl Material {
@@ -135,6 +138,7 @@ impl Material {
             surface: SurfaceModel::Lambertian { albedo },
             emission: Vec3::ZERO,
             mtl: None,
+            albedo_texture: None,
         }
     }
 

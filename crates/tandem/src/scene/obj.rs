@@ -671,17 +671,40 @@ fn convert_material(
             ),
         );
     }
-    if !params.textures.is_empty() {
-        let list: Vec<String> = params
-            .textures
-            .iter()
-            .map(|(k, v)| format!("{k} {v}"))
-            .collect();
+    // map_Kd is used; the other maps are not yet.
+    let mut albedo_texture = None;
+    if let Some(name) = params.textures.get("map_Kd") {
+        if matches!(
+            surface,
+            SurfaceModel::Lambertian { .. } | SurfaceModel::Glossy { .. }
+        ) {
+            let file = mtl_path.parent().unwrap_or(Path::new("")).join(name);
+            match crate::texture::Texture::load(&file, crate::texture::ColorSpace::Srgb) {
+                Ok(t) => albedo_texture = Some(std::sync::Arc::new(t)),
+                Err(e) => warn(
+                    &mut warnings,
+                    format!("map_Kd {name}: {e}; using Kd instead"),
+                ),
+            }
+        } else {
+            warn(
+                &mut warnings,
+                format!("map_Kd {name} ignored on a {} surface", surface.kind()),
+            );
+        }
+    }
+    let unused: Vec<String> = params
+        .textures
+        .iter()
+        .filter(|(k, _)| k.as_str() != "map_Kd")
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
+    if !unused.is_empty() {
         warn(
             &mut warnings,
             format!(
-                "textures are not supported yet; ignored {}",
-                list.join(", ")
+                "textures other than map_Kd are not supported yet; ignored {}",
+                unused.join(", ")
             ),
         );
     }
@@ -709,6 +732,7 @@ fn convert_material(
             surface,
             emission,
             mtl: Some(Box::new(params)),
+            albedo_texture,
         },
         warnings,
     ))
