@@ -17,7 +17,7 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::{FRAC_1_PI, PI};
 
-use super::{fresnel::reflect, BsdfSample, TransportMode};
+use super::{fresnel::reflect, sample_two_sided_reflection, BsdfSample, TransportMode};
 use crate::sampling::{cosine_hemisphere, cosine_hemisphere_pdf};
 
 /// Largest accepted Blinn exponent.
@@ -144,41 +144,24 @@ impl BlinnPhong {
         u: Vec2,
         mode: TransportMode,
     ) -> Option<BsdfSample> {
-        if !(wo.z.abs() > 0.0) {
-            return None;
-        }
-        let flip = wo.z < 0.0;
-        let wo_u = Vec3::new(wo.x, wo.y, wo.z.abs());
         let ps = self.p_specular();
-        let wi_u = if u_lobe < ps {
-            // Invert ∫ D cos θh: 1 − cos θh = −expm1(ln u / (e + 2)), precise for large e.
-            let one_minus = -(u.x.ln() / (self.exponent + 2.0)).exp_m1();
-            let cos_h = 1.0 - one_minus;
-            let sin_h = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
-            let phi = 2.0 * PI * u.y;
-            let h = Vec3::new(sin_h * phi.cos(), sin_h * phi.sin(), cos_h);
-            reflect(wo_u, h)
-        } else {
-            cosine_hemisphere(u)
-        };
-        if !(wi_u.z > 0.0) {
-            return None;
-        }
-        let wi = if flip {
-            Vec3::new(wi_u.x, wi_u.y, -wi_u.z)
-        } else {
-            wi_u
-        };
-        let pdf = self.pdf(wo, wi, mode);
-        if !(pdf > 0.0) {
-            return None;
-        }
-        Some(BsdfSample {
-            wi,
-            f: self.eval(wo, wi, mode),
-            pdf,
-            is_delta: false,
-            eta: 1.0,
-        })
+        sample_two_sided_reflection(
+            wo,
+            |wo_u| {
+                Some(if u_lobe < ps {
+                    // Invert ∫ D cos θh: 1 − cos θh = −expm1(ln u / (e + 2)), precise for large e.
+                    let one_minus = -(u.x.ln() / (self.exponent + 2.0)).exp_m1();
+                    let cos_h = 1.0 - one_minus;
+                    let sin_h = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
+                    let phi = 2.0 * PI * u.y;
+                    let h = Vec3::new(sin_h * phi.cos(), sin_h * phi.sin(), cos_h);
+                    reflect(wo_u, h)
+                } else {
+                    cosine_hemisphere(u)
+                })
+            },
+            |wo, wi| self.eval(wo, wi, mode),
+            |wo, wi| self.pdf(wo, wi, mode),
+        )
     }
 }

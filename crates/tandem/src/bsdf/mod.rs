@@ -393,3 +393,39 @@ impl SurfaceScatter {
         }
     }
 }
+
+/// Sampling shared by the two-sided reflection lobes (Blinn, rough conductor): `wo` is mirrored
+/// to the +z side, `sample_upper` draws a direction there, and the result is mirrored back to the
+/// side of `wo`. `f` and `pdf` come from `eval` and `pdf` so the three always agree.
+#[inline]
+pub(crate) fn sample_two_sided_reflection(
+    wo: Vec3,
+    sample_upper: impl FnOnce(Vec3) -> Option<Vec3>,
+    eval: impl FnOnce(Vec3, Vec3) -> Vec3,
+    pdf: impl FnOnce(Vec3, Vec3) -> f32,
+) -> Option<BsdfSample> {
+    if !(wo.z.abs() > 0.0) {
+        return None;
+    }
+    let flip = wo.z < 0.0;
+    let wi_u = sample_upper(Vec3::new(wo.x, wo.y, wo.z.abs()))?;
+    if !(wi_u.z > 0.0) {
+        return None;
+    }
+    let wi = if flip {
+        Vec3::new(wi_u.x, wi_u.y, -wi_u.z)
+    } else {
+        wi_u
+    };
+    let pdf = pdf(wo, wi);
+    if !(pdf > 0.0) {
+        return None;
+    }
+    Some(BsdfSample {
+        wi,
+        f: eval(wo, wi),
+        pdf,
+        is_delta: false,
+        eta: 1.0,
+    })
+}

@@ -13,7 +13,7 @@ use glam::{Vec2, Vec3};
 use super::{
     fresnel::{fresnel_conductor_rgb, reflect},
     microfacet::Ggx,
-    BsdfSample, TransportMode,
+    sample_two_sided_reflection, BsdfSample, TransportMode,
 };
 
 /// A rough conductor.
@@ -97,31 +97,11 @@ impl RoughConductor {
     /// Reflects `wo` about a visible normal sampled with `u`.
     #[inline]
     pub fn sample(&self, wo: Vec3, u: Vec2, mode: TransportMode) -> Option<BsdfSample> {
-        if !(wo.z.abs() > 0.0) {
-            return None;
-        }
-        let flip = wo.z < 0.0;
-        let wo_u = Vec3::new(wo.x, wo.y, wo.z.abs());
-        let m = self.distribution.sample_visible(wo_u, u)?;
-        let wi_u = reflect(wo_u, m);
-        if !(wi_u.z > 0.0) {
-            return None;
-        }
-        let wi = if flip {
-            Vec3::new(wi_u.x, wi_u.y, -wi_u.z)
-        } else {
-            wi_u
-        };
-        let pdf = self.pdf(wo, wi, mode);
-        if !(pdf > 0.0) {
-            return None;
-        }
-        Some(BsdfSample {
-            wi,
-            f: self.eval(wo, wi, mode),
-            pdf,
-            is_delta: false,
-            eta: 1.0,
-        })
+        sample_two_sided_reflection(
+            wo,
+            |wo_u| Some(reflect(wo_u, self.distribution.sample_visible(wo_u, u)?)),
+            |wo, wi| self.eval(wo, wi, mode),
+            |wo, wi| self.pdf(wo, wi, mode),
+        )
     }
 }
