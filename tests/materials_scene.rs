@@ -176,7 +176,7 @@ fn scene_file_overrides_choose_bsdfs_and_reject_bad_values() {
 #[test]
 fn map_kd_textures_give_the_albedo_and_a_missing_image_is_a_warning() {
     use tandem::bsdf::Bsdf;
-    use tandem::geometry::{Hit, Ray};
+    use tandem::geometry::Hit;
     let dir = std::env::temp_dir().join(format!("tandem-texture-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     // A 2×1 sRGB image: a red texel and a blue texel.
@@ -198,17 +198,13 @@ fn map_kd_textures_give_the_albedo_and_a_missing_image_is_a_warning() {
     let scene = tandem::scene::load(&dir.join("t.obj")).unwrap();
     let shading = ShadingScene::new(&scene);
     assert!(shading.plan.textures);
-    let ray = Ray::new(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, f32::INFINITY);
     let albedo_at = |u: f32, v: f32| match shading
-        .surface(
-            &ray,
-            &Hit {
-                prim: 0,
-                t: 1.0,
-                u,
-                v,
-            },
-        )
+        .surface(&Hit {
+            prim: 0,
+            t: 1.0,
+            u,
+            v,
+        })
         .scatter
         .bsdf
     {

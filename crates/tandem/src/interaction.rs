@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use crate::bsdf::{Bsdf, SurfaceScatter};
 use crate::geometry::spawn::barycentric_point;
-use crate::geometry::{Hit, Ray};
+use crate::geometry::Hit;
 use crate::light::LightSet;
 use crate::plan::RenderPlan;
 use crate::scene::{Scene, SurfaceModel};
@@ -69,9 +69,9 @@ impl<'a> ShadingScene<'a> {
         }
     }
 
-    /// The shading point of `hit` found along `ray`.
+    /// The shading point of `hit`.
     #[inline]
-    pub fn surface(&self, ray: &Ray, hit: &Hit) -> SurfacePoint {
+    pub fn surface(&self, hit: &Hit) -> SurfacePoint {
         let mesh = &self.scene.mesh;
         let tri = hit.prim as usize;
         let p = &mesh.positions[tri];
@@ -104,7 +104,6 @@ impl<'a> ShadingScene<'a> {
                 };
             }
         }
-        let _ = ray;
         SurfacePoint {
             p: point,
             p_error: error,

@@ -142,7 +142,7 @@ impl PathWave {
                 self.finish(ctx, path, source, &mut out, stats);
                 continue;
             }
-            let sp = scene.surface(&ray, &hit);
+            let sp = scene.surface(&hit);
             let wo = -dir;
             let le = sp.emitted(wo);
             if le != Vec3::ZERO {
