@@ -86,20 +86,24 @@ fn spawned_rays_never_reintersect_their_triangle() {
     let (triangles, rays_per) = (1000, 1000);
     let mut failures = Vec::new();
     let mut bvh_checked = 0;
+    let mut packet_failures = 0;
     for ti in 0..triangles {
         let tri = random_triangle(&mut rng);
         let n = normal(&tri);
-        // A BVH over the single triangle, for a tenth of the triangles (builds are not free).
+        // A BVH of every layout over the single triangle, for a tenth of the triangles (builds
+        // are not free), traced ray by ray (tree walks).
         let bvhs: Vec<Bvh> = if ti % 10 == 0 {
             KINDS.iter().map(|&k| Bvh::build(&[tri.p], k)).collect()
         } else {
             Vec::new()
         };
+        let mut rays = Vec::with_capacity(rays_per);
         for _ in 0..rays_per {
             let (b1, b2) = rng.bary();
             let (p, err) = barycentric_point(&tri.p, b1, b2);
             let dir = rng.sphere();
             let ray = spawn_ray(p, err, n, dir);
+            rays.push(ray);
             if let Some(h) = WatertightRay::new(&ray).intersect(&ray, &tri.p) {
                 failures.push((tri, ray, h.t));
             }
@@ -112,6 +116,11 @@ fn spawned_rays_never_reintersect_their_triangle() {
                 );
             }
         }
+        // Every triangle's rays as one batch: a one-triangle scene is traced by ray packets.
+        let packets = Bvh::build(&[tri.p], BvhKind::Wide8);
+        let mut hits = vec![Hit::MISS; rays.len()];
+        packets.intersect_batch(&rays, &mut hits);
+        packet_failures += hits.iter().filter(|h| h.is_hit()).count();
     }
     assert!(bvh_checked > 0);
     assert!(
@@ -120,6 +129,10 @@ fn spawned_rays_never_reintersect_their_triangle() {
         failures.len(),
         triangles * rays_per,
         failures[0]
+    );
+    assert_eq!(
+        packet_failures, 0,
+        "{packet_failures} spawned rays re-hit their triangle through ray packets"
     );
 }
 
@@ -166,10 +179,16 @@ fn shadow_rays_between_surfaces_are_not_blocked_by_their_endpoints() {
                     eprintln!("shadow ray {ray:?} blocked by an endpoint: {by_a:?} {by_b:?}");
                 }
             }
-            // The BVH answers the same as the two triangle tests.
+            // The BVH answers the same as the two triangle tests, for a single ray (tree walk)
+            // and in a batch (ray packets: the scene is small).
+            let mut batch = [0u32];
+            bvh.occluded_batch(&[ray], &mut batch);
             assert_eq!(
-                bvh.occluded(&ray),
-                by_a.is_some() || by_b.is_some(),
+                (bvh.occluded(&ray), batch[0] == 1),
+                (
+                    by_a.is_some() || by_b.is_some(),
+                    by_a.is_some() || by_b.is_some()
+                ),
                 "{ray:?}"
             );
         }
@@ -310,6 +329,7 @@ fn watertight_mesh(name: &str, verts: &[Vec3], faces: &[[u32; 3]], seed: u64) {
         let mut misses = Vec::new();
         let mut brute_misses = 0;
         let mut count = 0;
+        let mut all_rays = Vec::new();
         for &target in &targets {
             let n = target.normalize();
             for k in 0..6 {
@@ -321,6 +341,7 @@ fn watertight_mesh(name: &str, verts: &[Vec3], faces: &[[u32; 3]], seed: u64) {
                     target + (n + rng.vec(0.4)).normalize() * rng.range(0.5, 4.0)
                 };
                 let ray = Ray::new(origin, target - origin, 0.0, f32::INFINITY);
+                all_rays.push(ray);
                 let h = bvh.intersect(&ray);
                 count += 1;
                 if !h.is_hit() || (h.t - 1.0).abs() > 1e-4 || !bvh.occluded(&ray) {
@@ -349,6 +370,23 @@ fn watertight_mesh(name: &str, verts: &[Vec3], faces: &[[u32; 3]], seed: u64) {
                 "{name} {kind:?}: {} of {count} rays through edges and vertices slipped through; first: {:?}",
                 misses.len(),
                 misses[0]
+            );
+            // The same rays in one batch through ray packets over every triangle.
+            let options = BvhOptions {
+                packet_triangles: usize::MAX,
+                ..Default::default()
+            };
+            let packets = Bvh::build_with(&tris, options);
+            let mut hits = vec![Hit::MISS; all_rays.len()];
+            let mut occ = vec![0u32; all_rays.len()];
+            packets.intersect_batch(&all_rays, &mut hits);
+            packets.occluded_batch(&all_rays, &mut occ);
+            let slipped = (0..all_rays.len())
+                .filter(|&i| !hits[i].is_hit() || (hits[i].t - 1.0).abs() > 1e-4 || occ[i] == 0)
+                .count();
+            assert_eq!(
+                slipped, 0,
+                "{name}: {slipped} of {count} packet-traced rays slipped through"
             );
         }
     }
@@ -428,8 +466,20 @@ fn compare_with_brute_force(name: &str, tris: &[[Vec3; 3]], rays: &[Ray], preset
         "{name}: too few hits ({hits}) to test anything"
     );
     for &preset in presets {
-        for kind in KINDS {
-            let bvh = Bvh::build_with(tris, BvhOptions { kind, preset });
+        // Each layout walking its tree, then the packet tracer of small scenes (forced here,
+        // whatever the size).
+        let configs = KINDS
+            .iter()
+            .map(|&kind| (kind, 0))
+            .chain([(BvhKind::Wide8, usize::MAX)]);
+        for (kind, packet_triangles) in configs {
+            let options = BvhOptions {
+                kind,
+                preset,
+                packet_triangles,
+            };
+            let bvh = Bvh::build_with(tris, options);
+            let kind = format!("{kind:?} packets<={packet_triangles}");
             let mut out = vec![Hit::MISS; rays.len()];
             bvh.intersect_batch(rays, &mut out);
             let mut occ = vec![0u32; rays.len()];

@@ -35,6 +35,10 @@ pub struct TraceArgs {
     /// obvhs build preset: fast, medium or slow.
     #[arg(long, default_value = "medium")]
     pub preset: BuildPreset,
+    /// With wide8: scenes of at most this many triangles are traced by packets of eight rays
+    /// against every triangle instead of walking the tree (0: never).
+    #[arg(long, default_value_t = tandem::accel::PACKET_TRIANGLES)]
+    pub packet_triangles: usize,
     /// Trace the rays this many times and report the median.
     #[arg(long, default_value_t = 5)]
     pub repeat: usize,
@@ -85,6 +89,7 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
     let options = BvhOptions {
         kind: args.bvh,
         preset: args.preset,
+        packet_triangles: args.packet_triangles,
     };
     let bvh = pool.install(|| Bvh::build_with(&tris, options));
     println!(

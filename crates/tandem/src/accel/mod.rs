@@ -18,6 +18,7 @@
 //! rays with a non-finite origin or direction, a zero direction or a NaN bound miss everything.
 
 mod huge;
+mod packet;
 pub mod wide;
 
 use std::time::{Duration, Instant};
@@ -96,12 +97,32 @@ impl BuildPreset {
 }
 
 /// Build settings of a [`Bvh`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BvhOptions {
     /// The layout traversed on the CPU.
     pub kind: BvhKind,
     /// The obvhs build preset.
     pub preset: BuildPreset,
+    /// With [`BvhKind::Wide8`], scenes of at most this many hittable triangles answer batches of
+    /// closest-hit queries ([`Bvh::intersect_batch`]) by testing packets of eight rays against
+    /// every triangle instead of walking the tree (the same `t`, `u`, `v`, bit for bit; the
+    /// `accel::packet` module). Occlusion queries always walk the tree, which stops at the first blocker and
+    /// measured faster. 0 turns packets off.
+    pub packet_triangles: usize,
+}
+
+/// Default of [`BvhOptions::packet_triangles`]: the scene size up to which testing every
+/// triangle against ray packets beats the Wide8 tree (see `docs/performance.md`).
+pub const PACKET_TRIANGLES: usize = 48;
+
+impl Default for BvhOptions {
+    fn default() -> Self {
+        BvhOptions {
+            kind: BvhKind::default(),
+            preset: BuildPreset::default(),
+            packet_triangles: PACKET_TRIANGLES,
+        }
+    }
 }
 
 /// The obvhs binary BVH with its triangles in leaf order.
@@ -127,6 +148,9 @@ pub struct Bvh {
     /// For each CWBVH-order triangle, its index in the caller's array.
     original: Vec<u32>,
     layout: Layout,
+    /// Every hittable triangle, for packet tracing of small scenes (see
+    /// [`BvhOptions::packet_triangles`]).
+    packet: Option<packet::PacketScene>,
     options: BvhOptions,
     input_count: usize,
     build_time: Duration,
@@ -195,6 +219,7 @@ impl Bvh {
                 tris: Vec::new(),
                 original: Vec::new(),
                 layout: Layout::Empty,
+                packet: None,
                 options,
                 input_count: triangles.len(),
                 build_time: start.elapsed(),
@@ -252,11 +277,14 @@ impl Bvh {
                 })
             }
         };
+        let packet = (options.kind == BvhKind::Wide8 && valid.len() <= options.packet_triangles)
+            .then(|| packet::PacketScene::new(valid.iter().map(|&i| (triangles[i as usize], i))));
         Bvh {
             cwbvh,
             tris,
             original,
             layout,
+            packet,
             options,
             input_count: triangles.len(),
             build_time: start.elapsed(),
@@ -317,7 +345,9 @@ impl Bvh {
                     + self.tris.len() * 36
                     + self.original.len() * 4
             }
-            Layout::Wide8(w) => w.memory_bytes(),
+            Layout::Wide8(w) => {
+                w.memory_bytes() + self.packet.as_ref().map_or(0, |p| p.memory_bytes())
+            }
         }
     }
 
@@ -394,6 +424,10 @@ impl Bvh {
     /// Closest hits for a batch of rays, in the calling thread. `hits` must be as long as
     /// `rays` (extra entries on either side are left alone).
     pub fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
+        if let Some(p) = &self.packet {
+            p.intersect_batch(rays, &mut hits[..rays.len()]);
+            return;
+        }
         if let Layout::Wide8(w) = &self.layout {
             let mut stack = w.new_stack();
             for (r, h) in rays.iter().zip(hits.iter_mut()) {
@@ -609,6 +643,7 @@ mod tests {
                 BvhOptions {
                     kind,
                     preset: BuildPreset::Slow,
+                    ..Default::default()
                 },
             );
             assert!(bvh.triangle_count() >= tris.len());
