@@ -142,6 +142,13 @@ fn surface_scatter_never_produces_nan_or_infinity() {
             for mode in [TransportMode::Radiance, TransportMode::Importance] {
                 let f = sc.eval_cos(wo, wi, mode);
                 let p = sc.pdf(wo, wi, mode);
+                // The combined query gives exactly the two separate answers.
+                let (fc, pc) = sc.eval_cos_pdf(wo, wi, mode);
+                if fc != f || pc.to_bits() != p.to_bits() {
+                    return Some(format!(
+                        "{b:?} ns {ns:?} ng {ng:?}: eval_cos_pdf {fc:?} {pc} vs {f:?} {p}"
+                    ));
+                }
                 if !(f.is_finite() && f.min_element() >= 0.0 && p.is_finite() && p >= 0.0) {
                     return Some(format!("{b:?} ns {ns:?} ng {ng:?}: eval_cos {f:?} pdf {p}"));
                 }

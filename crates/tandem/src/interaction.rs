@@ -17,6 +17,9 @@ pub struct ShadingScene<'a> {
     pub bsdfs: Vec<Bsdf>,
     /// Emitted radiance per material.
     pub emission: Vec<Vec3>,
+    /// Unit geometric normal per triangle (`(p1 − p0) × (p2 − p0)` normalised; `+z` for a
+    /// degenerate triangle, which is never hit).
+    pub geometric_normals: Vec<Vec3>,
     /// Diffuse-colour texture per material (used only when the mesh has texture coordinates).
     pub textures: Vec<Option<std::sync::Arc<crate::texture::Texture>>>,
     /// Every light.
@@ -59,10 +62,17 @@ impl<'a> ShadingScene<'a> {
                     .filter(|_| !scene.mesh.uvs.is_empty())
             })
             .collect();
+        let geometric_normals = scene
+            .mesh
+            .positions
+            .iter()
+            .map(|p| (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z))
+            .collect();
         ShadingScene {
             scene,
             bsdfs,
             emission,
+            geometric_normals,
             textures,
             lights: LightSet::new(scene),
             plan: RenderPlan::new(scene),
@@ -76,8 +86,8 @@ impl<'a> ShadingScene<'a> {
         let tri = hit.prim as usize;
         let p = &mesh.positions[tri];
         let (point, error) = barycentric_point(p, hit.u, hit.v);
-        let ng = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z);
-        let ns = if self.plan.shading_normals {
+        let ng = self.geometric_normals[tri];
+        let ns = self.plan.shading_normals.then(|| {
             let n = &mesh.normals[tri];
             let w = 1.0 - hit.u - hit.v;
             let ns = (w * n[0] + hit.u * n[1] + hit.v * n[2]).normalize_or(ng);
@@ -86,9 +96,7 @@ impl<'a> ShadingScene<'a> {
             } else {
                 ng
             }
-        } else {
-            ng
-        };
+        });
         let material = mesh.material[tri];
         let mut bsdf = self.bsdfs[material as usize];
         if self.plan.textures {
@@ -108,7 +116,10 @@ impl<'a> ShadingScene<'a> {
             p: point,
             p_error: error,
             ng,
-            scatter: SurfaceScatter::new(bsdf, ns, ng),
+            scatter: match ns {
+                Some(ns) => SurfaceScatter::new(bsdf, ns, ng),
+                None => SurfaceScatter::geometric(bsdf, ng),
+            },
             emission: self.emission[material as usize],
         }
     }

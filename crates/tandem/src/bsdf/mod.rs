@@ -309,6 +309,7 @@ impl SurfaceScatter {
     /// needs to be normalised). A shading normal that is zero, not finite or perpendicular to
     /// `ng` falls back to `ng`; when `ng` itself is unusable the result scatters nothing
     /// (`eval_cos` is zero and `sample` is `None`) rather than producing NaN.
+    #[inline]
     pub fn new(bsdf: Bsdf, ns: Vec3, ng: Vec3) -> SurfaceScatter {
         let ng = ng.normalize_or_zero();
         let mut n = ns.normalize_or_zero();
@@ -327,6 +328,37 @@ impl SurfaceScatter {
             frame: Frame::from_normal(n),
             ng,
         }
+    }
+
+    /// Places `bsdf` at a point without a separate shading normal: `ng` must be the unit
+    /// geometric normal (finite, length 1 up to rounding), which also serves as shading normal.
+    /// The same result as [`SurfaceScatter::new`]`(bsdf, ng, ng)` without re-normalising.
+    #[inline]
+    pub fn geometric(bsdf: Bsdf, ng: Vec3) -> SurfaceScatter {
+        SurfaceScatter {
+            bsdf,
+            frame: Frame::from_normal(ng),
+            ng,
+        }
+    }
+
+    /// `f(wo, wi) |cos θi|` and the density of sampling `wi` given `wo` together, as
+    /// [`SurfaceScatter::eval_cos`] and [`SurfaceScatter::pdf`] give them (next-event estimation
+    /// needs both), with the local directions computed once.
+    #[inline]
+    pub fn eval_cos_pdf(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> (Vec3, f32) {
+        let wo_l = self.frame.to_local(wo);
+        let wi_l = self.frame.to_local(wi);
+        let (go, gi) = (wo.dot(self.ng), wi.dot(self.ng));
+        let pdf = self.bsdf.pdf(wo_l, wi_l, mode);
+        if !(go * wo_l.z > 0.0) || !(gi * wi_l.z > 0.0) {
+            return (Vec3::ZERO, pdf);
+        }
+        let f = self.bsdf.eval(wo_l, wi_l, mode);
+        let f = finite_or_zero(
+            f * wi_l.z.abs() * self.adjoint_correction(wo_l.z, wi_l.z, go, gi, mode),
+        );
+        (f, pdf)
     }
 
     /// `f(wo, wi) |cos θi|` for world-space unit directions, including the adjoint correction

@@ -55,7 +55,7 @@ fn next_float_down(v: f32) -> f32 {
 
 /// Moves `p` (with error bound `p_error`) off the surface with geometric normal `n` to the side
 /// that `w` points to.
-#[inline]
+#[inline(always)]
 pub fn offset_ray_origin(p: Vec3, p_error: Vec3, n: Vec3, w: Vec3) -> Vec3 {
     let d = n.abs().dot(p_error);
     let mut offset = d * n;

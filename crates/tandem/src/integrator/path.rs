@@ -167,9 +167,8 @@ impl PathWave {
             // Next-event estimation.
             if has_lights && !bsdf_is_delta {
                 if let Some(ls) = lights.sample(sp.p, key.uniform(base), key.uniform2(base + 1)) {
-                    let f = sp.scatter.eval_cos(wo, ls.wi, TransportMode::Radiance);
+                    let (f, pdf_bsdf) = sp.scatter.eval_cos_pdf(wo, ls.wi, TransportMode::Radiance);
                     if f != Vec3::ZERO && ls.pdf_solid_angle > 0.0 {
-                        let pdf_bsdf = sp.scatter.pdf(wo, ls.wi, TransportMode::Radiance);
                         let w = power_heuristic(ls.pdf_solid_angle, pdf_bsdf);
                         let c = path.throughput * f * ls.radiance * (w / ls.pdf_solid_angle);
                         if c != Vec3::ZERO {
