@@ -21,18 +21,33 @@ pub fn cosine_hemisphere_pdf(cos_theta: f32) -> f32 {
 }
 
 /// Shirley–Chiu concentric map from the square to the unit disk.
+///
+/// Written without branches (the octant of a random point mispredicts half the time) and with
+/// polynomial sine and cosine on `[−π/4, π/4]`, which is all the map needs.
 #[inline]
 pub fn concentric_disk(u: Vec2) -> Vec2 {
     let o = 2.0 * u - Vec2::ONE;
-    if o.x == 0.0 && o.y == 0.0 {
-        return Vec2::ZERO;
-    }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, 0.25 * PI * (o.y / o.x))
-    } else {
-        (o.y, 0.5 * PI - 0.25 * PI * (o.x / o.y))
-    };
-    r * Vec2::new(theta.cos(), theta.sin())
+    // In the octants around ±x, r = o.x and θ = π/4 · o.y/o.x; around ±y, r = o.y and
+    // θ = π/2 − π/4 · o.x/o.y, whose cosine and sine are the sine and cosine of the latter.
+    let x_major = o.x.abs() > o.y.abs();
+    let (r, b) = if x_major { (o.x, o.y) } else { (o.y, o.x) };
+    let ratio = if r != 0.0 { b / r } else { 0.0 };
+    let (sin, cos) = sin_cos_quarter(0.25 * PI * ratio);
+    let (c, s) = if x_major { (cos, sin) } else { (sin, cos) };
+    r * Vec2::new(c, s)
+}
+
+/// `(sin x, cos x)` for `|x| ≤ π/4` by their Taylor series to the `x⁹` and `x⁸` terms (errors
+/// below 2·10⁻⁹ and 3·10⁻⁸ there, under an ulp of the results).
+#[inline]
+fn sin_cos_quarter(x: f32) -> (f32, f32) {
+    let x2 = x * x;
+    let sin = x
+        * (1.0
+            + x2 * (-1.0 / 6.0
+                + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0)))));
+    let cos = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0))));
+    (sin, cos)
 }
 
 /// Uniform direction on the unit sphere.
@@ -219,6 +234,43 @@ mod tests {
             );
             assert!((f.s.cross(f.t) - n).length() < 1e-4);
         }
+    }
+
+    #[test]
+    fn quarter_sine_and_cosine_are_accurate() {
+        for i in -1000..=1000 {
+            let x = i as f32 / 1000.0 * std::f32::consts::FRAC_PI_4;
+            let (s, c) = sin_cos_quarter(x);
+            let (ws, wc) = (x as f64).sin_cos();
+            assert!((s as f64 - ws).abs() < 1.2e-7, "sin {x}: {s} vs {ws}");
+            assert!((c as f64 - wc).abs() < 1.2e-7, "cos {x}: {c} vs {wc}");
+        }
+    }
+
+    #[test]
+    fn concentric_disk_matches_the_polar_form() {
+        // The map written with branches and libm's sine and cosine, as reference.
+        let reference = |u: Vec2| {
+            let o = 2.0 * u - Vec2::ONE;
+            if o.x == 0.0 && o.y == 0.0 {
+                return Vec2::ZERO;
+            }
+            let (r, theta) = if o.x.abs() > o.y.abs() {
+                (o.x, 0.25 * PI * (o.y / o.x))
+            } else {
+                (o.y, 0.5 * PI - 0.25 * PI * (o.x / o.y))
+            };
+            r * Vec2::new(theta.cos(), theta.sin())
+        };
+        for i in 0..=256 {
+            for j in 0..=256 {
+                let u = Vec2::new(i as f32 / 256.0, j as f32 / 256.0);
+                let (a, b) = (concentric_disk(u), reference(u));
+                assert!((a - b).length() < 4e-7, "{u}: {a} vs {b}");
+                assert!(a.length() <= 1.0 + 1e-6, "{u}: {a}");
+            }
+        }
+        assert_eq!(concentric_disk(Vec2::splat(0.5)), Vec2::ZERO);
     }
 
     #[test]
