@@ -43,6 +43,9 @@ pub struct BenchArgs {
 struct ModeResult {
     mode: String,
     stats: RenderStats,
+    /// Median over the repeats of samples per second of process CPU time (all threads), which
+    /// a busy machine disturbs much less than wall-clock rates; `None` without schedstat.
+    samples_per_cpu_second: Option<f64>,
 }
 
 /// Share of worker time spent inside the tracer (CPU mode: traversal in the worker).
@@ -54,6 +57,18 @@ fn trace_share(s: &RenderStats) -> f64 {
 fn shade_share(s: &RenderStats) -> f64 {
     let worker = s.wall.as_secs_f64() * s.threads as f64;
     s.totals.shade_time.as_secs_f64() / worker.max(1e-12)
+}
+
+/// CPU time of the whole process so far, every thread counted, including threads that have
+/// ended (the render's workers do): `getrusage(RUSAGE_SELF)`, user plus system time.
+fn process_cpu_seconds() -> Option<f64> {
+    // SAFETY: `getrusage` only writes the struct it is given, which is zero-initialised POD.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return None;
+    }
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    Some(t(u.ru_utime) + t(u.ru_stime))
 }
 
 /// Runs `tandem bench`.
@@ -82,24 +97,32 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let (active, note) = make_tracer(m, &args.gpu, bvh.clone())?;
         eprintln!("{note}");
         let tracer = active.as_tracer();
+        let mut per_cpu_second = Vec::new();
         let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
             .map(|_| {
                 let film = Film::new(settings.width, settings.height);
-                render(
+                let cpu0 = process_cpu_seconds();
+                let stats = render(
                     &shading,
                     &settings,
                     tracer,
                     &film,
                     &options,
                     &RenderControl::default(),
-                )
+                );
+                if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+                    per_cpu_second.push(stats.totals.samples as f64 / (b - a).max(1e-9));
+                }
+                stats
             })
             .collect();
         runs.sort_by(|a, b| a.samples_per_second().total_cmp(&b.samples_per_second()));
         let median = runs.swap_remove(runs.len() / 2);
+        per_cpu_second.sort_by(f64::total_cmp);
         results.push(ModeResult {
             mode: mode.clone(),
             stats: median,
+            samples_per_cpu_second: per_cpu_second.get(per_cpu_second.len() / 2).copied(),
         });
     }
     let base = &results[0].stats;
@@ -119,6 +142,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     "seconds": s.wall.as_secs_f64(),
                     "samples": s.totals.samples,
                     "samples_per_second": s.samples_per_second(),
+                    "samples_per_cpu_second": r.samples_per_cpu_second,
                     "rays_per_second": s.rays_per_second(),
                     "batches": s.totals.batches,
                     "mean_batch_size": s.mean_batch_size(),
@@ -154,17 +178,27 @@ pub fn run(args: BenchArgs) -> Result<()> {
         args.repeat
     );
     println!(
-        "{:<8} {:>10} {:>12} {:>12} {:>9} {:>8} {:>8} {:>9}",
-        "mode", "seconds", "Msamples/s", "Mrays/s", "speedup", "shade %", "trace %", "of bound"
+        "{:<8} {:>10} {:>12} {:>14} {:>12} {:>9} {:>8} {:>8} {:>9}",
+        "mode",
+        "seconds",
+        "Msamples/s",
+        "Msamples/CPU-s",
+        "Mrays/s",
+        "speedup",
+        "shade %",
+        "trace %",
+        "of bound"
     );
     for r in &results {
         let s = &r.stats;
         let speedup = s.samples_per_second() / base_sps;
         println!(
-            "{:<8} {:>10.3} {:>12.3} {:>12.3} {:>8.2}× {:>8.1} {:>8.1} {:>8.1}%",
+            "{:<8} {:>10.3} {:>12.3} {:>14} {:>12.3} {:>8.2}× {:>8.1} {:>8.1} {:>8.1}%",
             r.mode,
             s.wall.as_secs_f64(),
             s.samples_per_second() / 1e6,
+            r.samples_per_cpu_second
+                .map_or("-".into(), |v| format!("{:.3}", v / 1e6)),
             s.rays_per_second() / 1e6,
             speedup,
             100.0 * shade_share(s),
@@ -172,6 +206,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
             100.0 * speedup / amdahl
         );
     }
+    println!(
+        "Msamples/CPU-s: samples per second of the process's CPU time (all threads), less \
+         disturbed by a busy machine than wall-clock rates"
+    );
     println!(
         "Amdahl bound (zero-cost tracer, from the {} run): {:.2}×",
         results[0].mode, amdahl
