@@ -40,12 +40,15 @@ def load_obj(path):
     tris = []
     with open(path, "r", encoding="utf-8", errors="replace") as f:
         for lineno, line in enumerate(f, 1):
-            if line.startswith("v "):
-                parts = line.split()
+            # Tokens may be separated by tabs (McGuire's Cornell boxes use "v\t...").
+            parts = line.split()
+            if not parts:
+                continue
+            if parts[0] == "v":
                 verts.append((float(parts[1]), float(parts[2]), float(parts[3])))
-            elif line.startswith("f "):
+            elif parts[0] == "f":
                 idx = []
-                for tok in line.split()[1:]:
+                for tok in parts[1:]:
                     i = int(tok.split("/")[0])
                     idx.append(i - 1 if i > 0 else len(verts) + i)
                 if len(idx) < 3:
