@@ -1,11 +1,14 @@
-// Tandem GPU tracer: closest-hit and occlusion traversal of the obvhs CWBVH8 and the triangles the
-// CPU tracer uses (crates/tandem/src/accel), uploaded once per scene.
+// Tandem GPU tracer: closest-hit and occlusion kernels over the triangles the CPU tracer uses
+// (crates/tandem/src/accel), uploaded once per scene. This file holds what every node layout
+// shares: the structs of a slot, the watertight triangle test and the two entry points. The host
+// (crates/tandem-gpu/src/layout.rs, `shader_source`) appends one traversal, cwbvh.wgsl or
+// bvh2.wgsl, each defining `traverse(ray, any_hit)`, and prepends the scene's bindings with
+// `load_node(i)` and `load_tri(i)`.
 //
-// The traversal is a line-by-line port of obvhs 0.4 `traverse!` (src/cwbvh/traverse_macro.rs) and
-// `CwBvhNode::intersect_ray` (src/cwbvh/node.rs, simd.rs); the triangle test is the watertight test
-// of Woop, Benthin and Wald (JCGT 2013) in the same arithmetic order as
-// crates/tandem/src/geometry/triangle.rs. WGSL has no f64: where the CPU falls back to double
-// precision (an edge function exactly 0), this uses Kahan's fma-based difference of products.
+// The triangle test is the watertight test of Woop, Benthin and Wald (JCGT 2013) in the same
+// arithmetic order as crates/tandem/src/geometry/triangle.rs. WGSL has no f64: where the CPU falls
+// back to double precision (an edge function exactly 0), this uses Kahan's fma-based difference
+// of products.
 //
 // Every struct here is mirrored by a `#[repr(C)]` Pod type in crates/tandem-gpu/src/layout.rs;
 // the `wgsl_layout_matches_rust` test checks sizes and offsets with naga's reflection.
@@ -16,22 +19,6 @@ struct Ray {
     tmin: f32,
     dir: vec3<f32>,
     tmax: f32,
-}
-
-// obvhs::cwbvh::node::CwBvhNode (80 bytes). `e_imask` packs e[0], e[1], e[2] (low bytes) and
-// imask (high byte); each vec2<u32> holds eight bytes, one per child.
-struct CwNode {
-    p: vec3<f32>,
-    e_imask: u32,
-    child_base_idx: u32,
-    primitive_base_idx: u32,
-    child_meta: vec2<u32>,
-    child_min_x: vec2<u32>,
-    child_max_x: vec2<u32>,
-    child_min_y: vec2<u32>,
-    child_max_y: vec2<u32>,
-    child_min_z: vec2<u32>,
-    child_max_z: vec2<u32>,
 }
 
 // tandem_gpu::layout::GpuTriangle (48 bytes): a triangle in BVH order with its original index.
@@ -55,18 +42,15 @@ struct Params {
     pad: u32,
 }
 
-@group(0) @binding(0) var<storage, read> nodes: array<CwNode>;
-@group(0) @binding(1) var<storage, read> tris: array<Tri>;
+// The scene (group 0) is declared by the host, which prepends `load_node(i)` and `load_tri(i)`
+// over one or more storage bindings per array (crates/tandem-gpu/src/layout.rs, scene_bindings).
 @group(1) @binding(0) var<storage, read> rays: array<Ray>;
 // Hits (prim, t, u, v as four words each) for the closest-hit rays, then one word per shadow ray.
 @group(1) @binding(1) var<storage, read_write> results: array<u32>;
 @group(1) @binding(2) var<uniform> params: Params;
 
 const WORKGROUP: u32 = 64u;
-const STACK_SIZE: u32 = 32u;
 const MISS: u32 = 0xffffffffu;
-// obvhs node.rs EPSILON: the child-box interval starts here, not at ray.tmin.
-const BOX_EPSILON: f32 = 0.0001;
 const F32_EPSILON: f32 = 1.1920929e-7;
 
 // obvhs ray.rs safe_inverse: 1/x, or ±1/EPSILON where |x| <= EPSILON (signum keeps the sign of 0).
@@ -179,128 +163,17 @@ fn is_finite(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
 }
 
-fn byte_of(v: vec2<u32>, child: u32) -> u32 {
-    return (v[child >> 2u] >> ((child & 3u) * 8u)) & 0xffu;
+fn is_nan(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7fffffffu) > 0x7f800000u;
 }
 
-// CwBvhNode::intersect_ray: the hit mask of the node's children (internal children in the high
-// byte at their traversal priority, leaf primitives' unary counts in the low 24 bits).
-fn intersect_node(node: CwNode, o: vec3<f32>, inv_d: vec3<f32>, neg: vec3<bool>, tmax: f32, oct_inv4: u32) -> u32 {
-    let ext = vec3<f32>(
-        bitcast<f32>((node.e_imask & 0xffu) << 23u),
-        bitcast<f32>(((node.e_imask >> 8u) & 0xffu) << 23u),
-        bitcast<f32>(((node.e_imask >> 16u) & 0xffu) << 23u),
-    );
-    let adj_dir_inv = ext * inv_d;
-    let adj_orig = (node.p - o) * inv_d;
-
-    // get_child_and_index_bits, one 32-bit half (four children) at a time.
-    var child_bits: vec2<u32>;
-    var bit_index: vec2<u32>;
-    for (var h = 0u; h < 2u; h++) {
-        let m = node.child_meta[h];
-        let is_inner = (m & (m << 1u)) & 0x10101010u;
-        let inner_mask = (is_inner >> 4u) * 0xffu;
-        bit_index[h] = (m ^ (oct_inv4 & inner_mask)) & 0x1f1f1f1fu;
-        child_bits[h] = (m >> 5u) & 0x07070707u;
-    }
-
-    var hit_mask = 0u;
-    for (var child = 0u; child < 8u; child++) {
-        let lo = vec3<f32>(
-            f32(byte_of(node.child_min_x, child)),
-            f32(byte_of(node.child_min_y, child)),
-            f32(byte_of(node.child_min_z, child)),
-        );
-        let hi = vec3<f32>(
-            f32(byte_of(node.child_max_x, child)),
-            f32(byte_of(node.child_max_y, child)),
-            f32(byte_of(node.child_max_z, child)),
-        );
-        let qmin = select(lo, hi, neg);
-        let qmax = select(hi, lo, neg);
-        let tmin3 = qmin * adj_dir_inv + adj_orig;
-        let tmax3 = qmax * adj_dir_inv + adj_orig;
-        let tn = max(max(max(tmin3.x, tmin3.y), tmin3.z), BOX_EPSILON);
-        let tf = min(min(min(tmax3.x, tmax3.y), tmax3.z), tmax);
-        if tn <= tf {
-            hit_mask |= byte_of(child_bits, child) << byte_of(bit_index, child);
-        }
-    }
-    return hit_mask;
-}
-
-fn octant_inv4(d: vec3<f32>) -> u32 {
-    return select(0x04040404u, 0u, d.x < 0.0) | select(0x02020202u, 0u, d.y < 0.0) | select(0x01010101u, 0u, d.z < 0.0);
-}
-
-// Traverses the BVH for `ray`. Closest hit: returns (prim, t, u, v) of the nearest hit, prim =
-// MISS when none. Occlusion (`any_hit`): stops at the first hit, prim != MISS means occluded.
-fn traverse(ray: Ray, any_hit: bool) -> vec4<u32> {
-    var best = vec4<u32>(MISS, bitcast<u32>(ray.tmax), 0u, 0u);
-    if params.node_count == 0u {
-        return best;
-    }
-    let o = ray.origin;
-    let d = ray.dir;
-    let inv_d = vec3<f32>(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
-    let neg = d < vec3<f32>(0.0);
-    let oct_inv4 = octant_inv4(d);
-    let pre = watertight(d);
-    var tmax = ray.tmax;
-
-    var stack: array<vec2<u32>, STACK_SIZE>;
-    var sp = 0u;
-    var current_group = vec2<u32>(0u, 0x80000000u);
-    var primitive_group = vec2<u32>(0u, 0u);
-    loop {
-        while primitive_group.y != 0u {
-            let local = firstLeadingBit(primitive_group.y);
-            primitive_group.y &= ~(1u << local);
-            let id = primitive_group.x + local;
-            let tri = tris[id];
-            let h = intersect_triangle(o, ray.tmin, tmax, pre, tri);
-            if h.w != 0.0 && h.x < tmax {
-                tmax = h.x;
-                best = vec4<u32>(tri.prim, bitcast<u32>(h.x), bitcast<u32>(h.y), bitcast<u32>(h.z));
-                if any_hit {
-                    return best;
-                }
-            }
-        }
-        primitive_group = vec2<u32>(0u, 0u);
-
-        if (current_group.y & 0xff000000u) != 0u {
-            let hits_imask = current_group.y;
-            let child_index_offset = firstLeadingBit(hits_imask);
-            let child_index_base = current_group.x;
-            current_group.y &= ~(1u << child_index_offset);
-            if (current_group.y & 0xff000000u) != 0u {
-                // BVH8 depth is checked against STACK_SIZE on the host (GpuTracer::new).
-                stack[sp] = current_group;
-                sp += 1u;
-            }
-            let slot_index = (child_index_offset - 24u) ^ (oct_inv4 & 0xffu);
-            let relative_index = countOneBits(hits_imask & ~(0xffffffffu << slot_index));
-            let node = nodes[child_index_base + relative_index];
-            let hitmask = intersect_node(node, o, inv_d, neg, tmax, oct_inv4);
-            current_group.x = node.child_base_idx;
-            primitive_group.x = node.primitive_base_idx;
-            current_group.y = (hitmask & 0xff000000u) | (node.e_imask >> 24u);
-            primitive_group.y = hitmask & 0x00ffffffu;
-        } else {
-            current_group = vec2<u32>(0u, 0u);
-        }
-
-        if primitive_group.y == 0u && (current_group.y & 0xff000000u) == 0u {
-            if sp == 0u {
-                break;
-            }
-            sp -= 1u;
-            current_group = stack[sp];
-        }
-    }
-    return best;
+// crates/tandem/src/accel ray_is_traceable: finite origin and direction, a non-zero direction,
+// bounds that are not NaN and tmin < tmax; any other ray misses everything.
+fn ray_is_traceable(r: Ray) -> bool {
+    let o = r.origin;
+    let d = r.dir;
+    let finite = is_finite(o.x) && is_finite(o.y) && is_finite(o.z) && is_finite(d.x) && is_finite(d.y) && is_finite(d.z);
+    return finite && any(d != vec3<f32>(0.0)) && !is_nan(r.tmin) && !is_nan(r.tmax) && r.tmin < r.tmax;
 }
 
 @compute @workgroup_size(WORKGROUP)

@@ -15,6 +15,11 @@
 //! end of the segment: see `tandem_gpu::agreement`); those are counted and bounded (none at all
 //! allowed beyond 1e-4 of the random rays, 2 % of the hard cases).
 //!
+//! Every check runs for both node layouts (`GpuLayout::Cwbvh` and `GpuLayout::Bvh2`), and again
+//! with the scene arrays split over several storage bindings (`max_binding_bytes`). Each layout
+//! is compared with the CPU layout that shares its box test (`agreement::reference_kind`): the
+//! CWBVH kernel with obvhs's CWBVH traversal, the binary kernel with the default Wide8.
+//!
 //! Without an adapter the tests print `SKIPPED: no GPU adapter` and pass, unless
 //! `TANDEM_REQUIRE_GPU=1`. `TANDEM_GPU_ADAPTER=name` picks an adapter by name substring.
 
@@ -25,9 +30,10 @@ use tandem::accel::{Bvh, BvhKind};
 use tandem::geometry::Hit;
 use tandem::tracer::{RayBatch, Tracer};
 use tandem_gpu::agreement::{
-    agree, hard_rays, load_obj, random_rays, settle_disputes, small_scene, Agreement, Rng,
+    agree, hard_rays, load_obj, random_rays, reference_kind, settle_disputes, small_scene,
+    Agreement, Rng,
 };
-use tandem_gpu::{GpuError, GpuOptions, GpuTracer};
+use tandem_gpu::{GpuError, GpuLayout, GpuOptions, GpuTracer};
 
 /// Prints the comparison and fails the test on any failure or too many excused rays.
 fn report(a: &Agreement, what: &str, max_excused: f64) {
@@ -61,46 +67,89 @@ fn gpu(bvh: &Arc<Bvh>, options: GpuOptions) -> Option<GpuTracer> {
     }
 }
 
+fn with_layout(layout: GpuLayout) -> GpuOptions {
+    GpuOptions {
+        layout,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn small_scene_agrees() {
     let tris = small_scene();
-    let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
-    let Some(g) = gpu(&bvh, GpuOptions::default()) else {
-        return;
-    };
-    let (c, s) = random_rays(&tris, 100_000, 1);
-    report(&agree(&bvh, &g, &tris, c, s), "small scene, random", 1e-4);
-    let (c, s) = hard_rays(&bvh, &tris, 5_000, 2);
-    report(
-        &agree(&bvh, &g, &tris, c, s),
-        "small scene, hard cases",
-        0.02,
-    );
+    for layout in GpuLayout::ALL {
+        let bvh = Arc::new(Bvh::build(&tris, reference_kind(layout)));
+        let Some(g) = gpu(&bvh, with_layout(layout)) else {
+            return;
+        };
+        let (c, s) = random_rays(&tris, 100_000, 1);
+        let what = format!("small scene, {layout}, random");
+        report(&agree(&bvh, &g, &tris, c, s), &what, 1e-4);
+        let (c, s) = hard_rays(&bvh, &tris, 5_000, 2);
+        let what = format!("small scene, {layout}, hard cases");
+        report(&agree(&bvh, &g, &tris, c, s), &what, 0.02);
+    }
 }
 
+/// A one-triangle scene (the binary layout's root is then a leaf) and a scene whose triangles
+/// all sit in one plane, on both layouts.
+#[test]
+fn tiny_scenes_agree() {
+    let one = vec![[Vec3::ZERO, Vec3::X, Vec3::Y]];
+    let flat: Vec<[Vec3; 3]> = small_scene()[12..].to_vec();
+    for (name, tris) in [("one triangle", one), ("flat grid", flat)] {
+        for layout in GpuLayout::ALL {
+            let bvh = Arc::new(Bvh::build(&tris, reference_kind(layout)));
+            let Some(g) = gpu(&bvh, with_layout(layout)) else {
+                return;
+            };
+            let (c, s) = random_rays(&tris, 20_000, 5);
+            report(
+                &agree(&bvh, &g, &tris, c, s),
+                &format!("{name}, {layout}, random"),
+                1e-4,
+            );
+            let (c, s) = hard_rays(&bvh, &tris, 2_000, 6);
+            report(
+                &agree(&bvh, &g, &tris, c, s),
+                &format!("{name}, {layout}, hard cases"),
+                0.02,
+            );
+        }
+    }
+}
+
+/// A million random rays and the hard cases on one mesh, for each layout.
 fn mesh_agrees(rel: &str, seed: u64) {
     let Some(path) = tandem::testdata::shared_data(rel) else {
         return;
     };
     let tris = load_obj(&path).expect("mesh loads");
-    let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
-    let Some(g) = gpu(&bvh, GpuOptions::default()) else {
-        return;
-    };
-    let start = std::time::Instant::now();
-    let (c, s) = random_rays(&tris, 1_000_000, seed);
-    report(
-        &agree(&bvh, &g, &tris, c, s),
-        &format!("{rel}, random"),
-        1e-4,
-    );
-    let (c, s) = hard_rays(&bvh, &tris, 20_000, seed + 1);
-    report(
-        &agree(&bvh, &g, &tris, c, s),
-        &format!("{rel}, hard cases"),
-        0.02,
-    );
-    eprintln!("{rel}: {:.2?} in all; {:?}", start.elapsed(), g.stats());
+    for layout in GpuLayout::ALL {
+        let bvh = Arc::new(Bvh::build(&tris, reference_kind(layout)));
+        let Some(g) = gpu(&bvh, with_layout(layout)) else {
+            return;
+        };
+        let start = std::time::Instant::now();
+        let (c, s) = random_rays(&tris, 1_000_000, seed);
+        report(
+            &agree(&bvh, &g, &tris, c, s),
+            &format!("{rel}, {layout}, random"),
+            1e-4,
+        );
+        let (c, s) = hard_rays(&bvh, &tris, 20_000, seed + 1);
+        report(
+            &agree(&bvh, &g, &tris, c, s),
+            &format!("{rel}, {layout}, hard cases"),
+            0.02,
+        );
+        eprintln!(
+            "{rel}, {layout}: {:.2?} in all; {:?}; {:?}",
+            start.elapsed(),
+            g.scene(),
+            g.stats()
+        );
+    }
 }
 
 #[test]
@@ -111,6 +160,81 @@ fn bunny_agrees() {
 #[test]
 fn dragon_agrees() {
     mesh_agrees("meshes/stanford-dragon-200k.obj", 20);
+}
+
+/// The bunny with its node and triangle arrays split over several storage bindings (the limit
+/// forced down with `max_binding_bytes`): the answers still agree with the CPU, and a limit too
+/// small even for the most bindings is refused with the limit and the size named.
+#[test]
+fn split_bindings_agree() {
+    let Some(path) = tandem::testdata::shared_data("meshes/stanford-bunny.obj") else {
+        return;
+    };
+    let tris = load_obj(&path).expect("mesh loads");
+    for layout in GpuLayout::ALL {
+        let bvh = Arc::new(Bvh::build(&tris, reference_kind(layout)));
+        let Some(whole) = gpu(&bvh, with_layout(layout)) else {
+            return;
+        };
+        let info = whole.scene().clone();
+        drop(whole);
+        let (nodes, tri_bytes) = (
+            info.nodes * info.node_bytes,
+            info.triangles * info.triangle_bytes,
+        );
+        // Three bindings for the larger array, and at least two for the smaller one where the
+        // cap allows: a cap of a third of the larger array, rounded up.
+        let cap = nodes.max(tri_bytes).div_ceil(3) as u64;
+        let options = GpuOptions {
+            max_binding_bytes: Some(cap),
+            ..with_layout(layout)
+        };
+        let Some(g) = gpu(&bvh, options) else {
+            return;
+        };
+        let s = g.scene();
+        eprintln!("{layout}: split to {cap} B per binding: {s:?}");
+        assert!(s.node_bindings >= 2 || s.triangle_bindings >= 2, "{s:?}");
+        assert!(s.node_bindings <= 4 && s.triangle_bindings <= 4, "{s:?}");
+        assert!(
+            s.triangle_bindings >= 3,
+            "the triangles (the larger array) span 3 bindings: {s:?}"
+        );
+        let (c, s) = random_rays(&tris, 200_000, 30);
+        report(
+            &agree(&bvh, &g, &tris, c, s),
+            &format!("bunny, {layout}, split bindings, random"),
+            1e-4,
+        );
+        let (c, s) = hard_rays(&bvh, &tris, 5_000, 31);
+        report(
+            &agree(&bvh, &g, &tris, c, s),
+            &format!("bunny, {layout}, split bindings, hard cases"),
+            0.02,
+        );
+        // Four bindings of this cap hold 4/3 of the larger array; a cap of a fifth of it does
+        // not fit in four.
+        let too_small = (nodes.max(tri_bytes) / 5) as u64;
+        let refused = GpuTracer::new(
+            bvh.clone(),
+            GpuOptions {
+                max_binding_bytes: Some(too_small),
+                allow_software: true,
+                adapter: std::env::var("TANDEM_GPU_ADAPTER").ok(),
+                ..with_layout(layout)
+            },
+        );
+        match refused {
+            Err(e @ GpuError::TooLarge { .. }) => {
+                let msg = e.to_string();
+                assert!(msg.contains("max_binding_bytes"), "{msg}");
+                assert!(msg.contains(&tri_bytes.to_string()), "{msg}");
+                eprintln!("refused as expected: {msg}");
+            }
+            Err(e) => panic!("expected TooLarge, got {e}"),
+            Ok(g) => panic!("a cap of {too_small} B was accepted: {:?}", g.scene()),
+        }
+    }
 }
 
 /// Several workers share one driver thread; batches of every size, empty and larger than a slot

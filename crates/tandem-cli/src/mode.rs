@@ -6,7 +6,7 @@ use anyhow::{bail, Result};
 use clap::ValueEnum;
 use tandem::accel::Bvh;
 use tandem::tracer::{CpuTracer, Tracer};
-use tandem_gpu::{GpuOptions, GpuStats, GpuTracer};
+use tandem_gpu::{GpuLayout, GpuOptions, GpuStats, GpuTracer};
 
 /// Where rays are traced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -31,6 +31,14 @@ pub struct GpuArgs {
     /// Slots in the GPU ring.
     #[arg(long = "gpu-slots")]
     pub slots: Option<usize>,
+    /// Node layout the GPU kernels traverse: cwbvh (compressed wide BVH8) or bvh2 (binary BVH,
+    /// 64-byte nodes); default cwbvh (see docs/hybrid.md).
+    #[arg(long = "gpu-layout", value_parser = parse_layout)]
+    pub layout: Option<GpuLayout>,
+}
+
+fn parse_layout(s: &str) -> Result<GpuLayout, String> {
+    s.parse()
 }
 
 /// The tracer a render uses.
@@ -76,6 +84,8 @@ pub fn make_tracer(mode: Mode, gpu: &GpuArgs, bvh: Arc<Bvh>) -> Result<(ActiveTr
             batch_size: gpu.batch_size.unwrap_or(d.batch_size),
             slots: gpu.slots.unwrap_or(d.slots),
             allow_software,
+            layout: gpu.layout.unwrap_or(d.layout),
+            max_binding_bytes: None,
         }
     };
     match mode {
@@ -87,8 +97,11 @@ pub fn make_tracer(mode: Mode, gpu: &GpuArgs, bvh: Arc<Bvh>) -> Result<(ActiveTr
             Ok(t) => {
                 let info = t.adapter_info();
                 let note = format!(
-                    "mode hybrid: GPU adapter {} ({:?}, {:?})",
-                    info.name, info.device_type, info.backend
+                    "mode hybrid: GPU adapter {} ({:?}, {:?}), {} layout",
+                    info.name,
+                    info.device_type,
+                    info.backend,
+                    t.scene().layout
                 );
                 Ok((ActiveTracer::Gpu(Box::new(t)), note))
             }
@@ -119,8 +132,10 @@ pub fn make_tracer(mode: Mode, gpu: &GpuArgs, bvh: Arc<Bvh>) -> Result<(ActiveTr
                 Ok(t) => {
                     let info = t.adapter_info();
                     let note = format!(
-                        "mode auto chose hybrid: hardware adapter {} ({:?})",
-                        info.name, info.device_type
+                        "mode auto chose hybrid: hardware adapter {} ({:?}), {} layout",
+                        info.name,
+                        info.device_type,
+                        t.scene().layout
                     );
                     Ok((ActiveTracer::Gpu(Box::new(t)), note))
                 }

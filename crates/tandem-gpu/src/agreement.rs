@@ -14,12 +14,28 @@
 //! decides, the disagreement is counted as excused, and callers bound the excused fraction.
 
 use glam::Vec3;
-use tandem::accel::Bvh;
+use tandem::accel::{Bvh, BvhKind};
 use tandem::geometry::triangle::Triangle;
 use tandem::geometry::{Hit, Ray};
 use tandem::tracer::{RayBatch, Tracer};
 
-use crate::GpuTracer;
+use crate::{GpuLayout, GpuTracer};
+
+/// The CPU layout a GPU layout is compared with: the one whose box test it shares, so that both
+/// find the same hits.
+///
+/// The CWBVH kernel is a port of obvhs's CWBVH traversal, which starts every child-box interval
+/// at 1e-4 instead of the ray's `tmin` (so a hit nearer than that is found only if its box reaches
+/// past 1e-4) and, for an axis-aligned ray with a zero component of either sign, can reject a
+/// flat box the ray lies in; it is compared with [`BvhKind::Cwbvh`], which has the same box test.
+/// The binary BVH kernel's box test is conservative from `tmin` on (the exit distance scaled by
+/// 1 + 2γ(3)), as Tandem's default CPU layout [`BvhKind::Wide8`] is, and is compared with that.
+pub fn reference_kind(layout: GpuLayout) -> BvhKind {
+    match layout {
+        GpuLayout::Cwbvh => BvhKind::Cwbvh,
+        GpuLayout::Bvh2 => BvhKind::Wide8,
+    }
+}
 
 /// Ulps of the distance scale allowed between CPU and GPU `t`.
 ///

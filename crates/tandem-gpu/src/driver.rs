@@ -30,8 +30,11 @@ use tandem::geometry::{Hit, Ray};
 use tandem::tracer::RayBatch;
 use wgpu::util::DeviceExt;
 
-use crate::layout::{GpuTriangle, Params, STACK_SIZE, TRACE_WGSL, WORKGROUP_SIZE};
-use crate::{is_software, GpuError, GpuOptions, Shared};
+use crate::layout::{
+    shader_source, Bvh2Node, GpuTriangle, Params, Split, BVH2_REF_INDEX, BVH2_STACK_SIZE,
+    MAX_SCENE_BINDINGS, STACK_SIZE, WORKGROUP_SIZE,
+};
+use crate::{is_software, GpuError, GpuLayout, GpuOptions, SceneInfo, Shared};
 
 /// A batch on its way to the driver thread.
 pub struct Job {
@@ -80,6 +83,7 @@ pub(crate) struct Context {
     scene: wgpu::BindGroup,
     slots: Vec<Slot>,
     node_count: u32,
+    pub scene_info: SceneInfo,
     capacity: usize,
     pub timestamps: bool,
     timestamp_period_ns: f64,
@@ -161,36 +165,187 @@ fn check_limit(
     Ok(())
 }
 
+/// The scene's two arrays as they are uploaded, in the chosen layout.
+struct SceneArrays<'a> {
+    /// Node bytes (at least one node's worth: bindings can't be empty).
+    nodes: std::borrow::Cow<'a, [u8]>,
+    node_size: usize,
+    /// Real nodes (0: no hittable triangle, every ray misses).
+    node_count: usize,
+    /// Triangles (at least one).
+    tris: Vec<GpuTriangle>,
+    info: SceneInfo,
+}
+
+impl<'a> SceneArrays<'a> {
+    fn new(bvh: &'a Bvh, layout: GpuLayout) -> Result<SceneArrays<'a>, GpuError> {
+        let (nodes, node_size, node_count, mut tris, depth, max_depth, build) = match layout {
+            GpuLayout::Cwbvh => {
+                let nodes = bvh.cwbvh_nodes();
+                let tris: Vec<GpuTriangle> = bvh
+                    .triangles_bvh_order()
+                    .iter()
+                    .zip(bvh.original_indices())
+                    .map(|(t, &i)| GpuTriangle::new(t, i))
+                    .collect();
+                let count = if tris.is_empty() { 0 } else { nodes.len() };
+                let bytes: &[u8] = bytemuck::cast_slice(&nodes[..count]);
+                let size = std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>();
+                (
+                    std::borrow::Cow::Borrowed(bytes),
+                    size,
+                    count,
+                    tris,
+                    bvh_depth(nodes),
+                    STACK_SIZE,
+                    std::time::Duration::ZERO,
+                )
+            }
+            GpuLayout::Bvh2 => {
+                let b = crate::bvh2::build(bvh).map_err(|e| match e {
+                    crate::bvh2::Bvh2Error::TooMany { what, count } => GpuError::Unaddressable {
+                        layout,
+                        what,
+                        count,
+                        max: BVH2_REF_INDEX as usize,
+                    },
+                })?;
+                let bytes: &[u8] = bytemuck::cast_slice(&b.nodes);
+                (
+                    std::borrow::Cow::Owned(bytes.to_vec()),
+                    std::mem::size_of::<Bvh2Node>(),
+                    b.nodes.len(),
+                    b.tris,
+                    b.depth,
+                    BVH2_STACK_SIZE,
+                    b.build,
+                )
+            }
+        };
+        if depth > max_depth {
+            return Err(GpuError::TooDeep {
+                depth,
+                max: max_depth,
+            });
+        }
+        let info = SceneInfo {
+            layout,
+            nodes: node_count,
+            node_bytes: node_size,
+            triangles: if node_count == 0 { 0 } else { tris.len() },
+            triangle_bytes: std::mem::size_of::<GpuTriangle>(),
+            node_bindings: 1,
+            triangle_bindings: 1,
+            depth,
+            build,
+        };
+        // Bindings can't be empty: an empty scene gets one zeroed node and triangle, never read
+        // (node_count = 0 makes every ray miss).
+        let nodes = if node_count == 0 {
+            std::borrow::Cow::Owned(vec![0u8; node_size])
+        } else {
+            nodes
+        };
+        if node_count == 0 {
+            tris = vec![GpuTriangle::default()];
+        }
+        Ok(SceneArrays {
+            nodes,
+            node_size,
+            node_count,
+            tris,
+            info,
+        })
+    }
+}
+
+/// How an array of `len` elements of `elem` bytes is spread over bindings of at most
+/// `cap.0` bytes (`cap.1` names the limit): one binding if it fits, else up to
+/// [`MAX_SCENE_BINDINGS`]; else the error names the limit and the size.
+fn split_array(
+    what: String,
+    len: usize,
+    elem: usize,
+    cap: (u64, &'static str),
+) -> Result<Split, GpuError> {
+    let bytes = (len * elem) as u64;
+    if bytes <= cap.0 {
+        return Ok(Split::ONE);
+    }
+    let per = (cap.0 / elem as u64) as usize;
+    let bindings = if per == 0 {
+        usize::MAX
+    } else {
+        len.div_ceil(per)
+    };
+    if bindings > MAX_SCENE_BINDINGS {
+        return Err(GpuError::TooLarge {
+            what: format!("{what}, split over at most {MAX_SCENE_BINDINGS} storage bindings,"),
+            needed: bytes,
+            limit_name: match cap.1 {
+                "max_buffer_size" => "4 × max_buffer_size",
+                "max_binding_bytes" => "4 × GpuOptions::max_binding_bytes",
+                _ => "4 × max_storage_buffer_binding_size",
+            },
+            limit: (MAX_SCENE_BINDINGS * per * elem) as u64,
+        });
+    }
+    Ok(Split {
+        bindings,
+        per_binding: per,
+    })
+}
+
 impl Context {
     /// Opens the device, checks the scene against its limits, uploads it and makes the slots.
     pub(crate) fn new(bvh: &Bvh, options: &GpuOptions) -> Result<Context, GpuError> {
         let adapter = choose_adapter(options)?;
         let info = adapter.get_info();
         let limits = adapter.limits();
-        let nodes = bvh.cwbvh_nodes();
-        let tris = bvh.triangles_bvh_order();
-        let original = bvh.original_indices();
+        let mut scene = SceneArrays::new(bvh, options.layout)?;
 
-        let depth = bvh_depth(nodes);
-        if depth > STACK_SIZE {
-            return Err(GpuError::TooDeep {
-                depth,
-                max: STACK_SIZE,
-            });
-        }
         let binding = limits.max_storage_buffer_binding_size;
         let max_buffer = limits.max_buffer_size;
-        let node_bytes = std::mem::size_of_val(nodes) as u64;
-        let tri_bytes = (tris.len() * std::mem::size_of::<GpuTriangle>()) as u64;
+        // The most bytes one scene binding may hold, and the limit that sets it.
+        let mut scene_cap = (binding, "max_storage_buffer_binding_size");
+        if max_buffer < scene_cap.0 {
+            scene_cap = (max_buffer, "max_buffer_size");
+        }
+        if let Some(m) = options.max_binding_bytes {
+            if m < scene_cap.0 {
+                scene_cap = (m, "max_binding_bytes");
+            }
+        }
+        let node_split = split_array(
+            format!(
+                "the BVH ({} {} nodes of {} B)",
+                scene.info.nodes, options.layout, scene.node_size
+            ),
+            scene.nodes.len() / scene.node_size,
+            scene.node_size,
+            scene_cap,
+        )?;
+        let tri_split = split_array(
+            format!("the triangles ({} of 48 B)", scene.tris.len()),
+            scene.tris.len(),
+            std::mem::size_of::<GpuTriangle>(),
+            scene_cap,
+        )?;
+        let storage_needed = (node_split.bindings + tri_split.bindings + 2) as u32;
+        if storage_needed > limits.max_storage_buffers_per_shader_stage {
+            return Err(GpuError::TooManyBindings {
+                needed: storage_needed,
+                nodes: node_split.bindings,
+                tris: tri_split.bindings,
+                limit: limits.max_storage_buffers_per_shader_stage,
+            });
+        }
+        scene.info.node_bindings = node_split.bindings;
+        scene.info.triangle_bindings = tri_split.bindings;
         let cap = options.batch_size;
         let ray_bytes = (cap * std::mem::size_of::<Ray>()) as u64;
         let result_bytes = (cap * std::mem::size_of::<Hit>()) as u64;
         for (what, bytes) in [
-            (
-                format!("the BVH ({} CWBVH nodes of 80 B)", nodes.len()),
-                node_bytes,
-            ),
-            (format!("the triangles ({} of 48 B)", tris.len()), tri_bytes),
             (
                 format!("a slot's rays (batch_size {cap} × 32 B)"),
                 ray_bytes,
@@ -240,9 +395,10 @@ impl Context {
         let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let internal = device.push_error_scope(wgpu::ErrorFilter::Internal);
 
+        let source = shader_source(options.layout, node_split, tri_split);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("trace.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(TRACE_WGSL.into()),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
         });
         let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
             binding,
@@ -254,9 +410,11 @@ impl Context {
             },
             count: None,
         };
+        let scene_bindings = (node_split.bindings + tri_split.bindings) as u32;
+        let scene_entries: Vec<_> = (0..scene_bindings).map(|b| storage(b, true)).collect();
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
-            entries: &[storage(0, true), storage(1, true)],
+            entries: &scene_entries,
         });
         let slot_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("slot"),
@@ -293,49 +451,40 @@ impl Context {
         let closest = pipeline("closest_hit");
         let occlusion = pipeline("occlusion");
 
-        // Scene buffers, uploaded once. Empty scenes get one zeroed element (bindings can't be
-        // empty); node_count = 0 makes every ray miss without reading them.
-        let gpu_tris: Vec<GpuTriangle> = if tris.is_empty() {
-            vec![GpuTriangle::default()]
-        } else {
-            tris.iter()
-                .zip(original)
-                .map(|(t, &i)| GpuTriangle::new(t, i))
-                .collect()
-        };
-        let node_data: Vec<obvhs::cwbvh::node::CwBvhNode> = if nodes.is_empty() || tris.is_empty() {
-            vec![Default::default()]
-        } else {
-            Vec::new()
-        };
-        let node_slice = if node_data.is_empty() {
-            nodes
-        } else {
-            &node_data
-        };
-        let node_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("nodes"),
-            contents: bytemuck::cast_slice(node_slice),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let tri_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("triangles"),
-            contents: bytemuck::cast_slice(&gpu_tris),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let scene = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        // Scene buffers, uploaded once, one per binding.
+        let mut scene_buffers = Vec::new();
+        let node_count = scene.nodes.len() / scene.node_size;
+        for (k, r) in node_split.ranges(node_count).into_iter().enumerate() {
+            let bytes = &scene.nodes[r.start * scene.node_size..r.end * scene.node_size];
+            scene_buffers.push(
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(&format!("nodes {k}")),
+                    contents: bytes,
+                    usage: wgpu::BufferUsages::STORAGE,
+                }),
+            );
+        }
+        for (k, r) in tri_split.ranges(scene.tris.len()).into_iter().enumerate() {
+            scene_buffers.push(
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(&format!("triangles {k}")),
+                    contents: bytemuck::cast_slice(&scene.tris[r]),
+                    usage: wgpu::BufferUsages::STORAGE,
+                }),
+            );
+        }
+        let entries: Vec<_> = scene_buffers
+            .iter()
+            .enumerate()
+            .map(|(k, b)| wgpu::BindGroupEntry {
+                binding: k as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("scene"),
             layout: &scene_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: node_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: tri_buf.as_entire_binding(),
-                },
-            ],
+            entries: &entries,
         });
 
         let timestamp_bytes = if timestamps { 16 } else { 0 };
@@ -420,13 +569,10 @@ impl Context {
             queue,
             closest,
             occlusion,
-            scene,
+            scene: scene_group,
             slots,
-            node_count: if tris.is_empty() {
-                0
-            } else {
-                nodes.len() as u32
-            },
+            node_count: scene.node_count as u32,
+            scene_info: scene.info,
             capacity: cap,
             timestamps,
             timestamp_period_ns,

@@ -1,22 +1,47 @@
 //! The structs the kernels read and write, mirrored on the Rust side.
 //!
-//! Each WGSL struct in `shaders/trace.wgsl` has exactly one `#[repr(C)]` Pod counterpart:
+//! Each WGSL struct in `shaders/` has exactly one `#[repr(C)]` Pod counterpart:
 //! `Ray` ↔ [`tandem::geometry::Ray`], `CwNode` ↔ [`obvhs::cwbvh::node::CwBvhNode`],
-//! `Tri` ↔ [`GpuTriangle`], `Params` ↔ [`Params`]. A hit comes back as four `u32` words laid out as
-//! [`tandem::geometry::Hit`]. The test `wgsl_layout_matches_rust` parses the shader with naga and
-//! checks every size and offset.
+//! `B2Node` ↔ [`Bvh2Node`], `Tri` ↔ [`GpuTriangle`], `Params` ↔ [`Params`]. A hit comes back as
+//! four `u32` words laid out as [`tandem::geometry::Hit`]. The test `wgsl_layout_matches_rust`
+//! parses the assembled shaders with naga and checks every size and offset.
+//!
+//! The kernel the device compiles is assembled by [`shader_source`]: the scene's bindings (one or
+//! more per array, see [`Split`]), the shared part (`trace.wgsl`) and one traversal
+//! (`cwbvh.wgsl` or `bvh2.wgsl`).
 
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
-/// The WGSL source of both kernels.
+/// The WGSL every layout shares: slot structs, the watertight triangle test, the entry points.
 pub const TRACE_WGSL: &str = include_str!("../../../shaders/trace.wgsl");
+
+/// The CWBVH8 traversal ([`crate::GpuLayout::Cwbvh`]).
+pub const CWBVH_WGSL: &str = include_str!("../../../shaders/cwbvh.wgsl");
+
+/// The binary BVH traversal ([`crate::GpuLayout::Bvh2`]).
+pub const BVH2_WGSL: &str = include_str!("../../../shaders/bvh2.wgsl");
+
+/// Most storage bindings one scene array (nodes or triangles) is split over.
+pub const MAX_SCENE_BINDINGS: usize = 4;
 
 /// Threads per workgroup of both kernels (`WORKGROUP` in the shader).
 pub const WORKGROUP_SIZE: u32 = 64;
 
-/// Depth of the per-thread traversal stack (`STACK_SIZE` in the shader).
+/// Depth of the per-thread traversal stack of the CWBVH kernel (`STACK_SIZE` in cwbvh.wgsl).
 pub const STACK_SIZE: usize = 32;
+
+/// Depth of the per-thread traversal stack of the binary BVH kernel (`STACK_SIZE` in bvh2.wgsl).
+pub const BVH2_STACK_SIZE: usize = 64;
+
+/// In a [`Bvh2Node`] child reference, the triangle count sits above this bit (0: inner node).
+pub const BVH2_REF_SHIFT: u32 = 28;
+
+/// In a [`Bvh2Node`] child reference, the mask of the index (node or first triangle).
+pub const BVH2_REF_INDEX: u32 = (1 << BVH2_REF_SHIFT) - 1;
+
+/// Most triangles one binary BVH leaf reference can hold (the four bits above the index).
+pub const BVH2_MAX_LEAF: u32 = 15;
 
 /// Bytes a closest-hit query moves: a 32-byte ray up, a 16-byte hit back.
 pub const CLOSEST_BYTES: (usize, usize) = (32, 16);
@@ -56,6 +81,110 @@ impl GpuTriangle {
             pad2: 0,
         }
     }
+}
+
+/// An inner node of the binary BVH layout, 64 bytes: both children's exact boxes and references.
+///
+/// A reference is `count << BVH2_REF_SHIFT | index`: count 0 is an inner node at `index`, count
+/// 1..=15 a leaf of that many triangles starting at triangle `index` (leaves are not nodes of
+/// their own, so one load decides both children and a leaf costs no extra fetch).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+#[repr(C)]
+pub struct Bvh2Node {
+    /// Lower corner of the left child's box.
+    pub left_min: [f32; 3],
+    /// Reference to the left child.
+    pub left: u32,
+    /// Upper corner of the left child's box.
+    pub left_max: [f32; 3],
+    /// Reference to the right child.
+    pub right: u32,
+    /// Lower corner of the right child's box.
+    pub right_min: [f32; 3],
+    /// Unused (keeps the node at 64 bytes and its boxes 16-byte aligned).
+    pub pad0: u32,
+    /// Upper corner of the right child's box.
+    pub right_max: [f32; 3],
+    /// Unused.
+    pub pad1: u32,
+}
+
+/// How one scene array is spread over storage bindings: `bindings` buffers, each holding
+/// `per_binding` elements except the last, which holds the rest.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Split {
+    /// Number of bindings (1..=[`MAX_SCENE_BINDINGS`]).
+    pub bindings: usize,
+    /// Elements in each binding but the last.
+    pub per_binding: usize,
+}
+
+impl Split {
+    /// Everything in one binding.
+    pub const ONE: Split = Split {
+        bindings: 1,
+        per_binding: usize::MAX,
+    };
+
+    /// The element ranges of the bindings of an array of `len` elements.
+    pub fn ranges(&self, len: usize) -> Vec<std::ops::Range<usize>> {
+        (0..self.bindings)
+            .map(|k| {
+                let start = (k * self.per_binding).min(len);
+                let end = if k + 1 == self.bindings {
+                    len
+                } else {
+                    ((k + 1) * self.per_binding).min(len)
+                };
+                start..end
+            })
+            .collect()
+    }
+}
+
+/// WGSL declaring one array over `split.bindings` storage bindings from `first_binding` on in
+/// group 0 (`{name}0`, `{name}1`, ...) and `fn {load}(i: u32) -> {ty}` that picks the binding by
+/// index range. WGSL cannot index an array of bindings without extra features, so the choice is
+/// a chain of branches on constants; with one binding it is a plain load.
+fn split_array(name: &str, ty: &str, load: &str, first_binding: usize, split: Split) -> String {
+    let mut s = String::new();
+    for k in 0..split.bindings {
+        s += &format!(
+            "@group(0) @binding({}) var<storage, read> {name}{k}: array<{ty}>;\n",
+            first_binding + k
+        );
+    }
+    s += &format!("fn {load}(i: u32) -> {ty} {{\n");
+    for k in 0..split.bindings - 1 {
+        let end = (k + 1) * split.per_binding;
+        let start = k * split.per_binding;
+        s += &format!("    if i < {end}u {{\n        return {name}{k}[i - {start}u];\n    }}\n");
+    }
+    let last = split.bindings - 1;
+    if last == 0 {
+        s += &format!("    return {name}0[i];\n}}\n");
+    } else {
+        let start = last * split.per_binding;
+        s += &format!("    return {name}{last}[i - {start}u];\n}}\n");
+    }
+    s
+}
+
+/// The complete WGSL of the kernels for `layout`, with the node array over `nodes` bindings
+/// (group 0, bindings `0..nodes.bindings`) and the triangles over `tris` bindings (the next ones).
+pub fn shader_source(layout: crate::GpuLayout, nodes: Split, tris: Split) -> String {
+    let (node_ty, traversal) = match layout {
+        crate::GpuLayout::Cwbvh => ("CwNode", CWBVH_WGSL),
+        crate::GpuLayout::Bvh2 => ("B2Node", BVH2_WGSL),
+    };
+    let mut s = String::from("// Scene bindings, written by crates/tandem-gpu/src/layout.rs.\n");
+    s += &split_array("nodes", node_ty, "load_node", 0, nodes);
+    s += &split_array("tris", "Tri", "load_tri", nodes.bindings, tris);
+    s += "\n";
+    s += TRACE_WGSL;
+    s += "\n";
+    s += traversal;
+    s
 }
 
 /// What one slot's dispatch covers, 16 bytes (a uniform).
@@ -105,9 +234,75 @@ mod tests {
         }
     }
 
+    /// Every assembled kernel: both layouts, one binding per array and the most bindings.
+    fn sources() -> Vec<(String, String)> {
+        let split = Split {
+            bindings: MAX_SCENE_BINDINGS,
+            per_binding: 1000,
+        };
+        let mut out = Vec::new();
+        for layout in [crate::GpuLayout::Cwbvh, crate::GpuLayout::Bvh2] {
+            for (nodes, tris) in [
+                (Split::ONE, Split::ONE),
+                (split, split),
+                (Split::ONE, split),
+            ] {
+                out.push((
+                    format!("{layout:?} {nodes:?} {tris:?}"),
+                    shader_source(layout, nodes, tris),
+                ));
+            }
+        }
+        out
+    }
+
+    /// Every assembled kernel parses and passes naga's validation (what wgpu runs on it).
+    #[test]
+    fn assembled_shaders_validate() {
+        for (what, src) in sources() {
+            let module = naga::front::wgsl::parse_str(&src)
+                .unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(&src)));
+            naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::empty(),
+            )
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(&src)));
+        }
+    }
+
+    #[test]
+    fn split_ranges_cover_the_array() {
+        let s = Split {
+            bindings: 3,
+            per_binding: 4,
+        };
+        assert_eq!(s.ranges(10), vec![0..4, 4..8, 8..10]);
+        assert_eq!(Split::ONE.ranges(7), vec![0..7]);
+    }
+
     #[test]
     fn wgsl_layout_matches_rust() {
-        let module = naga::front::wgsl::parse_str(TRACE_WGSL).expect("trace.wgsl parses");
+        let cw = shader_source(crate::GpuLayout::Cwbvh, Split::ONE, Split::ONE);
+        let module = naga::front::wgsl::parse_str(&cw).expect("the CWBVH kernel parses");
+        let b2 = shader_source(crate::GpuLayout::Bvh2, Split::ONE, Split::ONE);
+        let module2 = naga::front::wgsl::parse_str(&b2).expect("the BVH2 kernel parses");
+        check(
+            &module2,
+            "B2Node",
+            size_of::<Bvh2Node>(),
+            &[
+                ("left_min", offset_of!(Bvh2Node, left_min)),
+                ("left", offset_of!(Bvh2Node, left)),
+                ("left_max", offset_of!(Bvh2Node, left_max)),
+                ("right", offset_of!(Bvh2Node, right)),
+                ("right_min", offset_of!(Bvh2Node, right_min)),
+                ("pad0", offset_of!(Bvh2Node, pad0)),
+                ("right_max", offset_of!(Bvh2Node, right_max)),
+                ("pad1", offset_of!(Bvh2Node, pad1)),
+            ],
+        );
+        assert_eq!(size_of::<Bvh2Node>(), 64);
         check(
             &module,
             "Ray",
@@ -181,6 +376,9 @@ mod tests {
     #[test]
     fn shader_constants_match() {
         assert!(TRACE_WGSL.contains(&format!("const WORKGROUP: u32 = {WORKGROUP_SIZE}u;")));
-        assert!(TRACE_WGSL.contains(&format!("const STACK_SIZE: u32 = {STACK_SIZE}u;")));
+        assert!(CWBVH_WGSL.contains(&format!("const STACK_SIZE: u32 = {STACK_SIZE}u;")));
+        assert!(BVH2_WGSL.contains(&format!("const STACK_SIZE: u32 = {BVH2_STACK_SIZE}u;")));
+        assert!(BVH2_WGSL.contains(&format!("const REF_SHIFT: u32 = {BVH2_REF_SHIFT}u;")));
+        assert!(BVH2_WGSL.contains(&format!("const REF_INDEX: u32 = 0x{BVH2_REF_INDEX:08x}u;")));
     }
 }

@@ -1,9 +1,11 @@
 //! # tandem-gpu
 //!
-//! The wgpu ray tracer behind Tandem's hybrid mode. It traverses the same obvhs CWBVH8 nodes and
-//! the same triangles as the CPU tracer ([`tandem::accel::Bvh`]), uploaded once per scene, and
-//! answers [`RayBatch`]es through the [`Tracer`] interface: nothing else in the renderer knows a
-//! GPU exists.
+//! The wgpu ray tracer behind Tandem's hybrid mode. It traverses the triangles of the CPU tracer
+//! ([`tandem::accel::Bvh`]) in one of two node layouts ([`GpuLayout`]): the same obvhs CWBVH8
+//! nodes the CPU keeps, or a binary BVH with both children's boxes in each 64-byte node (see
+//! [`bvh2`]). The scene is uploaded once, split over several storage bindings where one binding
+//! is too small, and [`RayBatch`]es are answered through the [`Tracer`] interface: nothing else in
+//! the renderer knows a GPU exists.
 //!
 //! A driver thread owns the device and a ring of slots (see [`driver`]); worker threads talk to it
 //! through [`Tracer::queue`]. If the device is lost or a submission fails mid-render, every batch
@@ -24,6 +26,7 @@
 //! ```
 
 pub mod agreement;
+pub mod bvh2;
 pub mod driver;
 pub mod layout;
 
@@ -45,6 +48,49 @@ pub const DEFAULT_BATCH_SIZE: usize = 1 << 16;
 /// Default number of slots in the ring, chosen by measurement (docs/hybrid.md).
 pub const DEFAULT_SLOTS: usize = 3;
 
+/// The node layout the GPU kernels traverse.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum GpuLayout {
+    /// obvhs's compressed wide BVH8 (80-byte nodes with quantised child boxes), uploaded as the
+    /// CPU's [`Bvh`] keeps it; the traversal is a port of obvhs's.
+    #[default]
+    Cwbvh,
+    /// A binary BVH (obvhs `Bvh2`, built as for [`tandem::accel::BvhKind::Bvh2`]) in 64-byte
+    /// nodes holding both children's exact boxes ([`layout::Bvh2Node`]); built when the tracer
+    /// starts.
+    Bvh2,
+}
+
+impl GpuLayout {
+    /// Both layouts, default first.
+    pub const ALL: [GpuLayout; 2] = [GpuLayout::Cwbvh, GpuLayout::Bvh2];
+
+    /// The name the command lines use (`cwbvh`, `bvh2`).
+    pub fn name(self) -> &'static str {
+        match self {
+            GpuLayout::Cwbvh => "cwbvh",
+            GpuLayout::Bvh2 => "bvh2",
+        }
+    }
+}
+
+impl std::fmt::Display for GpuLayout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for GpuLayout {
+    type Err = String;
+    fn from_str(s: &str) -> Result<GpuLayout, String> {
+        match s {
+            "cwbvh" => Ok(GpuLayout::Cwbvh),
+            "bvh2" => Ok(GpuLayout::Bvh2),
+            _ => Err(format!("unknown GPU layout {s:?}: expected cwbvh or bvh2")),
+        }
+    }
+}
+
 /// How the GPU tracer is set up.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GpuOptions {
@@ -57,6 +103,13 @@ pub struct GpuOptions {
     pub slots: usize,
     /// Whether a software adapter (lavapipe, `DeviceType::Cpu`) may be used.
     pub allow_software: bool,
+    /// The node layout the kernels traverse.
+    pub layout: GpuLayout,
+    /// Caps the bytes of one scene storage binding (nodes or triangles) below the device's
+    /// `max_storage_buffer_binding_size` and `max_buffer_size`, so that the splitting of large
+    /// scenes over several bindings can be tested (and measured) on any device. `None`: the
+    /// device's limits. Slot buffers (rays, results) are not affected.
+    pub max_binding_bytes: Option<u64>,
 }
 
 impl Default for GpuOptions {
@@ -66,6 +119,8 @@ impl Default for GpuOptions {
             batch_size: DEFAULT_BATCH_SIZE,
             slots: DEFAULT_SLOTS,
             allow_software: false,
+            layout: GpuLayout::default(),
+            max_binding_bytes: None,
         }
     }
 }
@@ -111,6 +166,33 @@ pub enum GpuError {
         /// The limit's value on this device.
         limit: u64,
     },
+    /// The scene's arrays need more storage bindings than a shader stage may have.
+    #[error(
+        "the scene needs {needed} storage bindings ({nodes} for nodes, {tris} for triangles, 2 for \
+         a slot), more than the device limit max_storage_buffers_per_shader_stage = {limit}"
+    )]
+    TooManyBindings {
+        /// Bindings needed in all.
+        needed: u32,
+        /// Of those, for the node array.
+        nodes: usize,
+        /// Of those, for the triangle array.
+        tris: usize,
+        /// The device's limit.
+        limit: u32,
+    },
+    /// The layout cannot address this many nodes or triangles.
+    #[error("the {layout} layout can address at most {max} {what}; this scene has {count}")]
+    Unaddressable {
+        /// The layout.
+        layout: GpuLayout,
+        /// "nodes" or "triangles".
+        what: &'static str,
+        /// How many the scene has.
+        count: usize,
+        /// How many the layout can address.
+        max: usize,
+    },
     /// The BVH is deeper than the kernel's traversal stack.
     #[error("BVH depth {depth} exceeds the GPU traversal stack of {max} entries")]
     TooDeep {
@@ -130,6 +212,36 @@ pub enum GpuError {
         /// wgpu's message.
         message: String,
     },
+}
+
+/// What was uploaded: the layout, its sizes and how the arrays were split over bindings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneInfo {
+    /// The node layout.
+    pub layout: GpuLayout,
+    /// Nodes uploaded.
+    pub nodes: usize,
+    /// Bytes per node.
+    pub node_bytes: usize,
+    /// Triangles uploaded (in BVH order; pre-split presets repeat some in the CWBVH layout).
+    pub triangles: usize,
+    /// Bytes per triangle.
+    pub triangle_bytes: usize,
+    /// Storage bindings the nodes are split over.
+    pub node_bindings: usize,
+    /// Storage bindings the triangles are split over.
+    pub triangle_bindings: usize,
+    /// Depth of the hierarchy as the kernel walks it (root = 1).
+    pub depth: usize,
+    /// Time spent building the layout on the CPU (zero for the CWBVH, which the [`Bvh`] holds).
+    pub build: Duration,
+}
+
+impl SceneInfo {
+    /// Bytes of the scene on the device (nodes and triangles).
+    pub fn bytes(&self) -> usize {
+        self.nodes * self.node_bytes + self.triangles * self.triangle_bytes
+    }
 }
 
 /// A snapshot of what the GPU tracer did.
@@ -265,6 +377,7 @@ pub struct GpuTracer {
     info: AdapterInfo,
     device: wgpu::Device,
     options: GpuOptions,
+    scene: SceneInfo,
 }
 
 impl GpuTracer {
@@ -279,6 +392,7 @@ impl GpuTracer {
         }
         let ctx = driver::Context::new(&bvh, &options)?;
         let info = ctx.info.clone();
+        let scene = ctx.scene_info.clone();
         let device = ctx.device.clone();
         let shared = Arc::new(Shared {
             bvh,
@@ -311,7 +425,13 @@ impl GpuTracer {
             info,
             device,
             options,
+            scene,
         })
+    }
+
+    /// What was uploaded: layout, node and triangle counts and sizes, bindings.
+    pub fn scene(&self) -> &SceneInfo {
+        &self.scene
     }
 
     /// The adapter in use.
@@ -387,7 +507,10 @@ fn trace_on_cpu(bvh: &Bvh, batch: &mut RayBatch) {
 
 impl Tracer for GpuTracer {
     fn name(&self) -> String {
-        format!("gpu: {} ({:?})", self.info.name, self.info.backend)
+        format!(
+            "gpu: {} ({:?}, {})",
+            self.info.name, self.info.backend, self.scene.layout
+        )
     }
 
     fn trace(&self, batch: &mut RayBatch) {
@@ -476,6 +599,15 @@ mod tests {
         assert!("gpu".parse::<Mode>().is_err());
         assert!(!Mode::Cpu.uses_gpu(&GpuOptions::default()));
         assert!(Mode::Hybrid.uses_gpu(&GpuOptions::default()));
+    }
+
+    #[test]
+    fn layouts_parse() {
+        for l in GpuLayout::ALL {
+            assert_eq!(l.name().parse::<GpuLayout>(), Ok(l));
+        }
+        assert!("bvh4".parse::<GpuLayout>().is_err());
+        assert_eq!(GpuLayout::default(), GpuLayout::Cwbvh);
     }
 
     #[test]

@@ -11,8 +11,10 @@
 //! SCENE is an OBJ path, `sphere:N` (a UV sphere of about N triangles with a bumpy radius) or
 //! `soup:N` (N random small triangles in a unit cube). Options: `--adapter NAME`, `--software`
 //! (allow lavapipe), `--rays N`, `--batch N`, `--slots N`, `--reps N`, `--workers N`,
-//! `--batches A,B,..`, `--slot-list A,B,..`, `--wave N`. Exit status 1 when `agree` finds a disagreement or a
-//! required adapter is missing.
+//! `--batches A,B,..`, `--slot-list A,B,..`, `--wave N`, `--layout cwbvh|bvh2|both` (node layouts
+//! `agree`, `kernel` and `sweep` run, one after the other; default cwbvh),
+//! `--max-binding-bytes N` (split scene arrays over bindings of at most N bytes). Exit status 1
+//! when `agree` finds a disagreement or a required adapter is missing.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -23,7 +25,7 @@ use tandem::accel::{Bvh, BvhKind};
 use tandem::geometry::{Hit, Ray};
 use tandem::tracer::{RayBatch, Tracer};
 use tandem_gpu::agreement::{self, bounds, Rng};
-use tandem_gpu::{GpuOptions, GpuTracer};
+use tandem_gpu::{GpuLayout, GpuOptions, GpuTracer};
 
 struct Args {
     cmd: String,
@@ -36,6 +38,8 @@ struct Args {
     slot_list: Vec<usize>,
     /// Rays per worker batch in `sweep` (default: the slot size).
     wave: Option<usize>,
+    /// Node layouts to run.
+    layouts: Vec<GpuLayout>,
 }
 
 fn parse() -> Result<Args, String> {
@@ -53,6 +57,7 @@ fn parse() -> Result<Args, String> {
         batches: vec![1 << 12, 1 << 14, 1 << 16, 1 << 18, 1 << 20],
         slot_list: vec![1, 2, 3, 4],
         wave: None,
+        layouts: vec![GpuLayout::default()],
     };
     let list = |s: String| -> Result<Vec<usize>, String> {
         s.split(',')
@@ -73,6 +78,15 @@ fn parse() -> Result<Args, String> {
             "--batches" => a.batches = list(val()?)?,
             "--slot-list" => a.slot_list = list(val()?)?,
             "--wave" => a.wave = Some(num(val()?)?),
+            "--layout" => {
+                let v = val()?;
+                a.layouts = if v == "both" {
+                    GpuLayout::ALL.to_vec()
+                } else {
+                    vec![v.parse()?]
+                };
+            }
+            "--max-binding-bytes" => a.options.max_binding_bytes = Some(num(val()?)? as u64),
             s if s.starts_with("--") => return Err(format!("unknown option {s}")),
             s => a.scenes.push(s.to_string()),
         }
@@ -123,6 +137,39 @@ fn load(scene: &str) -> Result<Vec<[Vec3; 3]>, String> {
 
 fn tracer(bvh: &Arc<Bvh>, options: &GpuOptions) -> Result<GpuTracer, String> {
     GpuTracer::new(bvh.clone(), options.clone()).map_err(|e| e.to_string())
+}
+
+/// A tracer with `layout`, after printing what it uploaded (to stderr).
+fn tracer_with(
+    scene: &str,
+    bvh: &Arc<Bvh>,
+    options: &GpuOptions,
+    layout: GpuLayout,
+) -> Result<GpuTracer, String> {
+    let g = tracer(
+        bvh,
+        &GpuOptions {
+            layout,
+            ..options.clone()
+        },
+    )?;
+    let s = g.scene();
+    eprintln!(
+        "{scene}: layout {layout}: {} nodes × {} B + {} triangles × {} B = {:.2} MiB \
+         ({:.1} B per input triangle), depth {}, {} + {} bindings, built in {:.0} ms; adapter {}",
+        s.nodes,
+        s.node_bytes,
+        s.triangles,
+        s.triangle_bytes,
+        s.bytes() as f64 / (1 << 20) as f64,
+        s.bytes() as f64 / bvh.input_count().max(1) as f64,
+        s.depth,
+        s.node_bindings,
+        s.triangle_bindings,
+        s.build.as_secs_f64() * 1e3,
+        g.name()
+    );
+    Ok(g)
 }
 
 /// Coherent camera rays: a pinhole looking at the scene from outside, pixels in 8×8 tiles.
@@ -212,16 +259,30 @@ fn cpu_rays_per_s(bvh: &Bvh, batch: &RayBatch) -> f64 {
 
 fn kernel(a: &Args) -> Result<(), String> {
     println!(
-        "| scene | triangles | rays | kind | GPU wall Mrays/s | GPU kernel Mrays/s | CPU 1-thread Mrays/s |"
+        "| scene | triangles | layout | rays | kind | GPU wall Mrays/s | GPU kernel Mrays/s | CPU 1-thread Mrays/s |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for scene in &a.scenes {
         let tris = load(scene)?;
         let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
-        let g = tracer(&bvh, &a.options)?;
-        eprintln!("{scene}: {} triangles, adapter {}", tris.len(), g.name());
-        let cam = camera_rays(&tris, a.rays);
-        let rnd = random_rays(&tris, a.rays, 7);
+        for &layout in &a.layouts {
+            kernel_layout(a, scene, &tris, &bvh, layout)?;
+        }
+    }
+    Ok(())
+}
+
+fn kernel_layout(
+    a: &Args,
+    scene: &str,
+    tris: &[[Vec3; 3]],
+    bvh: &Arc<Bvh>,
+    layout: GpuLayout,
+) -> Result<(), String> {
+    {
+        let g = tracer_with(scene, bvh, &a.options, layout)?;
+        let cam = camera_rays(tris, a.rays);
+        let rnd = random_rays(tris, a.rays, 7);
         for (kind, batch) in [
             (
                 "closest coherent",
@@ -240,22 +301,22 @@ fn kernel(a: &Args) -> Result<(), String> {
             (
                 "occlusion coherent",
                 RayBatch {
-                    shadow: bounded(&cam, &tris),
+                    shadow: bounded(&cam, tris),
                     ..Default::default()
                 },
             ),
             (
                 "occlusion incoherent",
                 RayBatch {
-                    shadow: bounded(&rnd, &tris),
+                    shadow: bounded(&rnd, tris),
                     ..Default::default()
                 },
             ),
         ] {
             let (wall, kern) = time_trace(&g, &batch, a.reps);
-            let cpu = cpu_rays_per_s(&bvh, &batch);
+            let cpu = cpu_rays_per_s(bvh, &batch);
             println!(
-                "| {scene} | {} | {} | {kind} | {:.2} | {} | {:.2} |",
+                "| {scene} | {} | {layout} | {} | {kind} | {:.2} | {} | {:.2} |",
                 tris.len(),
                 batch.len(),
                 wall / 1e6,
@@ -274,7 +335,7 @@ fn latency(a: &Args) -> Result<(), String> {
     let scene = a.scenes.first().ok_or("latency needs a scene")?;
     let tris = load(scene)?;
     let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
-    let g = tracer(&bvh, &a.options)?;
+    let g = tracer_with(scene, &bvh, &a.options, a.layouts[0])?;
     println!("| rays per batch | median round trip µs | min µs | max µs |");
     println!("|---|---|---|---|");
     for n in [1usize, 1024, 16384, 65536] {
@@ -310,54 +371,57 @@ fn sweep(a: &Args) -> Result<(), String> {
     let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
     let rays = random_rays(&tris, a.rays, 11);
     println!(
-        "| slot rays | slots | workers | wave rays | Mrays/s | busy % | driver wait % | copy-out ms | bytes up/ray | bytes down/ray | rays/submission |"
+        "| layout | slot rays | slots | workers | wave rays | Mrays/s | busy % | driver wait % | copy-out ms | bytes up/ray | bytes down/ray | rays/submission |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    for &batch in &a.batches {
-        for &slots in &a.slot_list {
-            let options = GpuOptions {
-                batch_size: batch,
-                slots,
-                ..a.options.clone()
-            };
-            let g = tracer(&bvh, &options)?;
-            // Warm up (pipeline compilation, first-touch of buffers).
-            let mut w = RayBatch {
-                closest: rays[..batch.min(rays.len())].to_vec(),
-                ..Default::default()
-            };
-            g.trace(&mut w);
-            let before = g.stats();
-            let start = Instant::now();
-            std::thread::scope(|s| {
-                for k in 0..a.workers {
-                    let (g, rays) = (&g, &rays);
-                    s.spawn(move || {
-                        let mut q = g.queue();
-                        let per = rays.len() / a.workers;
-                        let mine = &rays[k * per..(k + 1) * per];
-                        let mut spare: Vec<RayBatch> = Vec::new();
-                        for (tag, chunk) in mine.chunks(a.wave.unwrap_or(batch)).enumerate() {
-                            let mut b = spare.pop().unwrap_or_default();
-                            b.clear();
-                            b.closest.extend_from_slice(chunk);
-                            q.submit(tag, b);
-                            while q.in_flight() >= 2 {
-                                if let Some((_, b)) = q.receive() {
-                                    spare.push(b);
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for &layout in &a.layouts {
+        for &batch in &a.batches {
+            for &slots in &a.slot_list {
+                let options = GpuOptions {
+                    batch_size: batch,
+                    slots,
+                    layout,
+                    ..a.options.clone()
+                };
+                let g = tracer(&bvh, &options)?;
+                // Warm up (pipeline compilation, first-touch of buffers).
+                let mut w = RayBatch {
+                    closest: rays[..batch.min(rays.len())].to_vec(),
+                    ..Default::default()
+                };
+                g.trace(&mut w);
+                let before = g.stats();
+                let start = Instant::now();
+                std::thread::scope(|s| {
+                    for k in 0..a.workers {
+                        let (g, rays) = (&g, &rays);
+                        s.spawn(move || {
+                            let mut q = g.queue();
+                            let per = rays.len() / a.workers;
+                            let mine = &rays[k * per..(k + 1) * per];
+                            let mut spare: Vec<RayBatch> = Vec::new();
+                            for (tag, chunk) in mine.chunks(a.wave.unwrap_or(batch)).enumerate() {
+                                let mut b = spare.pop().unwrap_or_default();
+                                b.clear();
+                                b.closest.extend_from_slice(chunk);
+                                q.submit(tag, b);
+                                while q.in_flight() >= 2 {
+                                    if let Some((_, b)) = q.receive() {
+                                        spare.push(b);
+                                    }
                                 }
                             }
-                        }
-                        while q.receive().is_some() {}
-                    });
-                }
-            });
-            let wall = start.elapsed();
-            let st = g.stats();
-            let n = (st.closest_rays + st.shadow_rays - before.closest_rays - before.shadow_rays)
-                as f64;
-            println!(
-                "| {batch} | {slots} | {} | {} | {:.2} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.0} |",
+                            while q.receive().is_some() {}
+                        });
+                    }
+                });
+                let wall = start.elapsed();
+                let st = g.stats();
+                let n = (st.closest_rays + st.shadow_rays
+                    - before.closest_rays
+                    - before.shadow_rays) as f64;
+                println!(
+                "| {layout} | {batch} | {slots} | {} | {} | {:.2} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.0} |",
                 a.workers,
                 a.wave.unwrap_or(batch),
                 n / wall.as_secs_f64() / 1e6,
@@ -368,6 +432,7 @@ fn sweep(a: &Args) -> Result<(), String> {
                 (st.bytes_down - before.bytes_down) as f64 / n,
                 n / (st.submissions - before.submissions).max(1) as f64,
             );
+            }
         }
     }
     Ok(())
@@ -377,25 +442,32 @@ fn agree(a: &Args) -> Result<(), String> {
     let mut failed = false;
     for scene in &a.scenes {
         let tris = load(scene)?;
-        let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
-        let g = tracer(&bvh, &a.options)?;
-        println!("{scene}: {} triangles, adapter {}", tris.len(), g.name());
-        let start = Instant::now();
-        let (c, s) = agreement::random_rays(&tris, a.rays, 10);
-        let r = agreement::agree(&bvh, &g, &tris, c, s);
-        println!("{}", r.summary(&format!("{scene}, random")));
-        if let Err(e) = r.verdict("random", 1e-4) {
-            println!("FAILED: {e}");
-            failed = true;
+        for &layout in &a.layouts {
+            // The CPU layout that shares this kernel's box test (agreement::reference_kind).
+            let bvh = Arc::new(Bvh::build(&tris, agreement::reference_kind(layout)));
+            let g = tracer_with(scene, &bvh, &a.options, layout)?;
+            println!(
+                "{scene}: {} triangles, layout {layout}, adapter {}",
+                tris.len(),
+                g.name()
+            );
+            let start = Instant::now();
+            let (c, s) = agreement::random_rays(&tris, a.rays, 10);
+            let r = agreement::agree(&bvh, &g, &tris, c, s);
+            println!("{}", r.summary(&format!("{scene}, {layout}, random")));
+            if let Err(e) = r.verdict("random", 1e-4) {
+                println!("FAILED: {e}");
+                failed = true;
+            }
+            let (c, s) = agreement::hard_rays(&bvh, &tris, 20_000, 11);
+            let r = agreement::agree(&bvh, &g, &tris, c, s);
+            println!("{}", r.summary(&format!("{scene}, {layout}, hard cases")));
+            if let Err(e) = r.verdict("hard cases", 0.02) {
+                println!("FAILED: {e}");
+                failed = true;
+            }
+            println!("  {:.2?}; {:?}", start.elapsed(), g.stats());
         }
-        let (c, s) = agreement::hard_rays(&bvh, &tris, 20_000, 11);
-        let r = agreement::agree(&bvh, &g, &tris, c, s);
-        println!("{}", r.summary(&format!("{scene}, hard cases")));
-        if let Err(e) = r.verdict("hard cases", 0.02) {
-            println!("FAILED: {e}");
-            failed = true;
-        }
-        println!("  {:.2?}; {:?}", start.elapsed(), g.stats());
     }
     if failed {
         return Err("CPU and GPU disagree".into());
