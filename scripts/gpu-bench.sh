@@ -8,6 +8,10 @@
 #                                  # agreement on a million rays, time the kernels, sweep the
 #                                  # pipeline, then `tandem bench` if the CLI has it
 #
+# Agreement, kernel timing and the sweep run both node layouts (cwbvh, bvh2; a `layout` column
+# in each table); the kernel step also times the dragon with its arrays split over several
+# storage bindings (--max-binding-bytes), to price the split.
+#
 # Device call (one call, ~5 minutes; leave room for a second try):
 #   run(command="bash scripts/gpu-bench.sh run", carry=[".gl", "target/gpu-bench"], timeout_s=420)
 # Outputs go to $OUT (at most 8 files); a short table is printed last.
@@ -61,21 +65,24 @@ run() {
         echo "FAILED: wgpu found no hardware adapter (only llvmpipe?)"; exit 1
     fi
 
-    echo "== agreement (${agree_rays} random rays + hard cases per mesh)"
-    "$bin" agree "${sw[@]}" --rays "$agree_rays" "$m/stanford-bunny.obj" "$m/stanford-dragon-200k.obj" \
-        2>&1 | tee "$out/agree.txt" || echo "AGREEMENT FAILED (see agree.txt)"
+    echo "== agreement (${agree_rays} random rays + hard cases per mesh, both layouts)"
+    "$bin" agree "${sw[@]}" --layout both --rays "$agree_rays" "$m/stanford-bunny.obj" \
+        "$m/stanford-dragon-200k.obj" 2>&1 | tee "$out/agree.txt" || echo "AGREEMENT FAILED (see agree.txt)"
 
-    echo "== kernel rays/s (${big} rays per batch, one slot-sized dispatch)"
+    echo "== kernel rays/s (${big} rays per batch, one slot-sized dispatch, both layouts)"
     # shellcheck disable=SC2086
-    "$bin" kernel "${sw[@]}" --rays "$big" --batch "$big" --reps 5 \
+    "$bin" kernel "${sw[@]}" --layout both --rays "$big" --batch "$big" --reps 5 \
         $soups "$m/stanford-bunny.obj" "$m/stanford-dragon-200k.obj" 2>&1 | tee "$out/kernel.txt"
+    echo "== kernel rays/s with the dragon's arrays split over bindings of at most 3 MB"
+    "$bin" kernel "${sw[@]}" --layout both --rays "$big" --batch "$big" --reps 5 \
+        --max-binding-bytes 3000000 "$m/stanford-dragon-200k.obj" 2>&1 | tee -a "$out/kernel.txt"
 
     echo "== round-trip latency"
     "$bin" latency "${sw[@]}" --reps 21 "$m/stanford-dragon-200k.obj" 2>&1 | tee "$out/latency.txt"
 
     echo "== pipeline sweep: batch size x slots (2 batches in flight per worker)"
     local sweep_rays=$((big * 4))
-    "$bin" sweep "${sw[@]}" --rays "$sweep_rays" --workers 4 \
+    "$bin" sweep "${sw[@]}" --layout both --rays "$sweep_rays" --workers 4 \
         --batches 16384,65536,262144,1048576 --slot-list 1,2,3,4 \
         "$m/stanford-dragon-200k.obj" 2>&1 | tee "$out/sweep.txt"
 
@@ -88,6 +95,7 @@ run() {
     echo "== summary"
     grep -E "AGREEMENT|FAILED" "$out/agree.txt" || true
     grep -E "^\| " "$out/kernel.txt" | grep -E "incoherent|scene" || true
+    grep -E "layout (cwbvh|bvh2):" "$out/kernel.txt" | sed 's/; adapter.*//' || true
 }
 
 case "${1:-}" in

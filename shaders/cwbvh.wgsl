@@ -1,7 +1,12 @@
 // CWBVH8 traversal (GpuLayout::Cwbvh), appended to trace.wgsl by the host.
 //
 // A line-by-line port of obvhs 0.4 `traverse!` (src/cwbvh/traverse_macro.rs) and
-// `CwBvhNode::intersect_ray` (src/cwbvh/node.rs, simd.rs).
+// `CwBvhNode::intersect_ray` (src/cwbvh/node.rs, simd.rs), except for the child-box test, which
+// follows Tandem's CPU tracer (accel/wide.rs) rather than obvhs: the interval starts at the ray's
+// tmin (obvhs starts it at 1e-4, so hits nearer than that were lost), the near/far planes are
+// chosen by the sign bit of the direction, as safe_inverse's sign is (obvhs uses d < 0, so a -0
+// component swapped the planes and every axis-aligned ray with a -0 component missed), and the
+// exit distance is scaled by ROBUST_EXIT so that rounding can only add boxes.
 
 // obvhs::cwbvh::node::CwBvhNode (80 bytes). `e_imask` packs e[0], e[1], e[2] (low bytes) and
 // imask (high byte); each vec2<u32> holds eight bytes, one per child.
@@ -20,8 +25,9 @@ struct CwNode {
 }
 
 const STACK_SIZE: u32 = 32u;
-// obvhs node.rs EPSILON: the child-box interval starts here, not at ray.tmin.
-const BOX_EPSILON: f32 = 0.0001;
+// 1 + 2γ(6), rounded up: the child-box exit distance is scaled by this (Ize 2013; about six
+// roundings enter each plane distance of a quantised box).
+const ROBUST_EXIT: f32 = 1.0000008;
 
 fn byte_of(v: vec2<u32>, child: u32) -> u32 {
     return (v[child >> 2u] >> ((child & 3u) * 8u)) & 0xffu;
@@ -29,7 +35,7 @@ fn byte_of(v: vec2<u32>, child: u32) -> u32 {
 
 // CwBvhNode::intersect_ray: the hit mask of the node's children (internal children in the high
 // byte at their traversal priority, leaf primitives' unary counts in the low 24 bits).
-fn intersect_node(node: CwNode, o: vec3<f32>, inv_d: vec3<f32>, neg: vec3<bool>, tmax: f32, oct_inv4: u32) -> u32 {
+fn intersect_node(node: CwNode, o: vec3<f32>, inv_d: vec3<f32>, neg: vec3<bool>, tmin: f32, tmax: f32, oct_inv4: u32) -> u32 {
     let ext = vec3<f32>(
         bitcast<f32>((node.e_imask & 0xffu) << 23u),
         bitcast<f32>(((node.e_imask >> 8u) & 0xffu) << 23u),
@@ -65,8 +71,8 @@ fn intersect_node(node: CwNode, o: vec3<f32>, inv_d: vec3<f32>, neg: vec3<bool>,
         let qmax = select(hi, lo, neg);
         let tmin3 = qmin * adj_dir_inv + adj_orig;
         let tmax3 = qmax * adj_dir_inv + adj_orig;
-        let tn = max(max(max(tmin3.x, tmin3.y), tmin3.z), BOX_EPSILON);
-        let tf = min(min(min(tmax3.x, tmax3.y), tmax3.z), tmax);
+        let tn = max(max(max(tmin3.x, tmin3.y), tmin3.z), tmin);
+        let tf = min(min(min(tmax3.x, tmax3.y), tmax3.z) * ROBUST_EXIT, tmax);
         if tn <= tf {
             hit_mask |= byte_of(child_bits, child) << byte_of(bit_index, child);
         }
@@ -82,13 +88,15 @@ fn octant_inv4(d: vec3<f32>) -> u32 {
 // MISS when none. Occlusion (`any_hit`): stops at the first hit, prim != MISS means occluded.
 fn traverse(ray: Ray, any_hit: bool) -> vec4<u32> {
     var best = vec4<u32>(MISS, bitcast<u32>(ray.tmax), 0u, 0u);
-    if params.node_count == 0u {
+    // An empty scene, or a ray the CPU would not trace (accel::ray_is_traceable).
+    if params.node_count == 0u || !ray_is_traceable(ray) {
         return best;
     }
     let o = ray.origin;
     let d = ray.dir;
     let inv_d = vec3<f32>(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
-    let neg = d < vec3<f32>(0.0);
+    // The sign bit, as safe_inverse's sign: a -0 component counts as negative.
+    let neg = (bitcast<vec3<u32>>(d) & vec3<u32>(0x80000000u)) != vec3<u32>(0u);
     let oct_inv4 = octant_inv4(d);
     let pre = watertight(d);
     var tmax = ray.tmax;
@@ -127,7 +135,7 @@ fn traverse(ray: Ray, any_hit: bool) -> vec4<u32> {
             let slot_index = (child_index_offset - 24u) ^ (oct_inv4 & 0xffu);
             let relative_index = countOneBits(hits_imask & ~(0xffffffffu << slot_index));
             let node = load_node(child_index_base + relative_index);
-            let hitmask = intersect_node(node, o, inv_d, neg, tmax, oct_inv4);
+            let hitmask = intersect_node(node, o, inv_d, neg, ray.tmin, tmax, oct_inv4);
             current_group.x = node.child_base_idx;
             primitive_group.x = node.primitive_base_idx;
             current_group.y = (hitmask & 0xff000000u) | (node.e_imask >> 24u);

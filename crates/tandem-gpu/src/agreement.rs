@@ -21,19 +21,17 @@ use tandem::tracer::{RayBatch, Tracer};
 
 use crate::{GpuLayout, GpuTracer};
 
-/// The CPU layout a GPU layout is compared with: the one whose box test it shares, so that both
-/// find the same hits.
+/// The CPU layout a GPU layout is compared with: Tandem's default, [`BvhKind::Wide8`], whose box
+/// test (exact boxes, conservative from `tmin` on) both kernels share, so that all three find the
+/// same hits.
 ///
-/// The CWBVH kernel is a port of obvhs's CWBVH traversal, which starts every child-box interval
-/// at 1e-4 instead of the ray's `tmin` (so a hit nearer than that is found only if its box reaches
-/// past 1e-4) and, for an axis-aligned ray with a zero component of either sign, can reject a
-/// flat box the ray lies in; it is compared with [`BvhKind::Cwbvh`], which has the same box test.
-/// The binary BVH kernel's box test is conservative from `tmin` on (the exit distance scaled by
-/// 1 + 2γ(3)), as Tandem's default CPU layout [`BvhKind::Wide8`] is, and is compared with that.
+/// obvhs's CWBVH traversal ([`BvhKind::Cwbvh`]) is not a reference: its child-box test starts at
+/// 1e-4 instead of `tmin` and, for a direction with a -0 component, swaps the near and far
+/// planes, so it misses hits nearer than 1e-4 and every axis-aligned ray with a -0 component
+/// (`tandem-gpu-bench agree --reference cwbvh` counts them); the GPU port no longer copies that.
 pub fn reference_kind(layout: GpuLayout) -> BvhKind {
     match layout {
-        GpuLayout::Cwbvh => BvhKind::Cwbvh,
-        GpuLayout::Bvh2 => BvhKind::Wide8,
+        GpuLayout::Cwbvh | GpuLayout::Bvh2 => BvhKind::Wide8,
     }
 }
 

@@ -13,8 +13,10 @@
 //! (allow lavapipe), `--rays N`, `--batch N`, `--slots N`, `--reps N`, `--workers N`,
 //! `--batches A,B,..`, `--slot-list A,B,..`, `--wave N`, `--layout cwbvh|bvh2|both` (node layouts
 //! `agree`, `kernel` and `sweep` run, one after the other; default cwbvh),
-//! `--max-binding-bytes N` (split scene arrays over bindings of at most N bytes). Exit status 1
-//! when `agree` finds a disagreement or a required adapter is missing.
+//! `--max-binding-bytes N` (split scene arrays over bindings of at most N bytes), `--reference
+//! bvh2|cwbvh|wide8` (the CPU layout `agree` compares with; default the one sharing the kernel's
+//! box test, `agreement::reference_kind`). Exit status 1 when `agree` finds a disagreement or a
+//! required adapter is missing.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -40,6 +42,8 @@ struct Args {
     wave: Option<usize>,
     /// Node layouts to run.
     layouts: Vec<GpuLayout>,
+    /// CPU layout `agree` compares with (default: `agreement::reference_kind`).
+    reference: Option<BvhKind>,
 }
 
 fn parse() -> Result<Args, String> {
@@ -58,6 +62,7 @@ fn parse() -> Result<Args, String> {
         slot_list: vec![1, 2, 3, 4],
         wave: None,
         layouts: vec![GpuLayout::default()],
+        reference: None,
     };
     let list = |s: String| -> Result<Vec<usize>, String> {
         s.split(',')
@@ -86,6 +91,7 @@ fn parse() -> Result<Args, String> {
                     vec![v.parse()?]
                 };
             }
+            "--reference" => a.reference = Some(val()?.parse()?),
             "--max-binding-bytes" => a.options.max_binding_bytes = Some(num(val()?)? as u64),
             s if s.starts_with("--") => return Err(format!("unknown option {s}")),
             s => a.scenes.push(s.to_string()),
@@ -281,6 +287,16 @@ fn kernel_layout(
 ) -> Result<(), String> {
     {
         let g = tracer_with(scene, bvh, &a.options, layout)?;
+        let si = g.scene();
+        // The layout column says when the arrays are split over several bindings.
+        let layout_col = if si.node_bindings + si.triangle_bindings > 2 {
+            format!(
+                "{layout}, split {}+{} bindings",
+                si.node_bindings, si.triangle_bindings
+            )
+        } else {
+            layout.to_string()
+        };
         let cam = camera_rays(tris, a.rays);
         let rnd = random_rays(tris, a.rays, 7);
         for (kind, batch) in [
@@ -316,7 +332,7 @@ fn kernel_layout(
             let (wall, kern) = time_trace(&g, &batch, a.reps);
             let cpu = cpu_rays_per_s(bvh, &batch);
             println!(
-                "| {scene} | {} | {layout} | {} | {kind} | {:.2} | {} | {:.2} |",
+                "| {scene} | {} | {layout_col} | {} | {kind} | {:.2} | {} | {:.2} |",
                 tris.len(),
                 batch.len(),
                 wall / 1e6,
@@ -444,10 +460,13 @@ fn agree(a: &Args) -> Result<(), String> {
         let tris = load(scene)?;
         for &layout in &a.layouts {
             // The CPU layout that shares this kernel's box test (agreement::reference_kind).
-            let bvh = Arc::new(Bvh::build(&tris, agreement::reference_kind(layout)));
+            let kind = a
+                .reference
+                .unwrap_or_else(|| agreement::reference_kind(layout));
+            let bvh = Arc::new(Bvh::build(&tris, kind));
             let g = tracer_with(scene, &bvh, &a.options, layout)?;
             println!(
-                "{scene}: {} triangles, layout {layout}, adapter {}",
+                "{scene}: {} triangles, layout {layout} against the CPU's {kind:?}, adapter {}",
                 tris.len(),
                 g.name()
             );
