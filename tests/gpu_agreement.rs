@@ -178,13 +178,11 @@ fn split_bindings_agree() {
         };
         let info = whole.scene().clone();
         drop(whole);
-        let (nodes, tri_bytes) = (
-            info.nodes * info.node_bytes,
-            info.triangles * info.triangle_bytes,
-        );
-        // Three bindings for the larger array, and at least two for the smaller one where the
-        // cap allows: a cap of a third of the larger array, rounded up.
-        let cap = nodes.max(tri_bytes).div_ceil(3) as u64;
+        let tri_bytes = info.triangles * info.triangle_bytes;
+        assert!(info.nodes * info.node_bytes < tri_bytes, "{info:?}");
+        // The smallest cap that holds the triangles (the larger array) in the most bindings, 4;
+        // the binary layout's nodes are larger than that cap on the bunny, so they are split too.
+        let cap = (info.triangles.div_ceil(4) * info.triangle_bytes) as u64;
         let options = GpuOptions {
             max_binding_bytes: Some(cap),
             ..with_layout(layout)
@@ -194,12 +192,12 @@ fn split_bindings_agree() {
         };
         let s = g.scene();
         eprintln!("{layout}: split to {cap} B per binding: {s:?}");
-        assert!(s.node_bindings >= 2 || s.triangle_bindings >= 2, "{s:?}");
-        assert!(s.node_bindings <= 4 && s.triangle_bindings <= 4, "{s:?}");
-        assert!(
-            s.triangle_bindings >= 3,
-            "the triangles (the larger array) span 3 bindings: {s:?}"
-        );
+        assert_eq!(s.triangle_bindings, 4, "{s:?}");
+        let per_binding = cap as usize / info.node_bytes;
+        assert_eq!(s.node_bindings, info.nodes.div_ceil(per_binding), "{s:?}");
+        if layout == GpuLayout::Bvh2 {
+            assert!(s.node_bindings >= 2, "the bvh2 nodes are split: {s:?}");
+        }
         let (c, s) = random_rays(&tris, 200_000, 30);
         report(
             &agree(&bvh, &g, &tris, c, s),
@@ -212,9 +210,8 @@ fn split_bindings_agree() {
             &format!("bunny, {layout}, split bindings, hard cases"),
             0.02,
         );
-        // Four bindings of this cap hold 4/3 of the larger array; a cap of a fifth of it does
-        // not fit in four.
-        let too_small = (nodes.max(tri_bytes) / 5) as u64;
+        // A cap of a fifth of the triangle array does not hold it in four bindings.
+        let too_small = (tri_bytes / 5) as u64;
         let refused = GpuTracer::new(
             bvh.clone(),
             GpuOptions {
