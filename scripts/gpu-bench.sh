@@ -12,9 +12,10 @@
 # in each table); the kernel step also times the dragon with its arrays split over several
 # storage bindings (--max-binding-bytes), to price the split.
 #
-# Device call (one call, ~5 minutes; leave room for a second try):
-#   run(command="bash scripts/gpu-bench.sh run", carry=[".gl", "target/gpu-bench"], timeout_s=420)
-# Outputs go to $OUT (at most 8 files); a short table is printed last.
+# Device call (one call, ~5-7 minutes with both layouts; the tables stream into $OUT, so a run
+# cut off by the timeout still returns every step that finished):
+#   run(command="bash scripts/gpu-bench.sh run", carry=[".gl", "target/gpu-bench"], timeout_s=480)
+# Outputs go to $OUT (6 files); a short table is printed last.
 #
 # Also useful here on lavapipe: LAVAPIPE=1 scripts/gpu-bench.sh run  (small sizes, --software).
 set -euo pipefail
@@ -23,6 +24,7 @@ BUNDLE=target/gpu-bench
 
 prepare() {
     cargo build --release -p tandem-gpu --bin tandem-gpu-bench
+    cargo build --release -p tandem-cli --bin tandem
     mkdir -p "$BUNDLE"
     cp target/release/tandem-gpu-bench "$BUNDLE/"
     strip "$BUNDLE/tandem-gpu-bench"
@@ -86,10 +88,13 @@ run() {
         --batches 16384,65536,262144,1048576 --slot-list 1,2,3,4 \
         "$m/stanford-dragon-200k.obj" 2>&1 | tee "$out/sweep.txt"
 
-    if [ -x "$m/tandem" ] && "$m/tandem" bench --help >/dev/null 2>&1; then
-        echo "== tandem bench: cpu vs hybrid"
-        { "$m/tandem" bench --mode cpu "${TANDEM_BENCH_ARGS[@]:-}" &&
-          "$m/tandem" bench --mode hybrid "${TANDEM_BENCH_ARGS[@]:-}"; } 2>&1 | tee "$out/tandem-bench.txt" || true
+    if [ -x "$m/tandem" ] && "$m/tandem" bench --help 2>/dev/null | grep -- --gpu-layout >/dev/null; then
+        echo "== tandem bench: Cornell box, cpu vs hybrid (cwbvh), then hybrid (bvh2)"
+        { "$m/tandem" bench --modes cpu,hybrid --gpu-layout cwbvh scenes/cornell-box.toml &&
+          "$m/tandem" bench --modes hybrid --gpu-layout bvh2 scenes/cornell-box.toml; } 2>&1 |
+            tee "$out/tandem-bench.txt" || true
+    else
+        echo "== tandem bench skipped: no bundled tandem with --gpu-layout (run prepare)"
     fi
 
     echo "== summary"
