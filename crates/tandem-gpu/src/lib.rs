@@ -152,18 +152,18 @@ pub enum GpuError {
         /// wgpu's message.
         message: String,
     },
-    /// Something is larger than a device limit allows.
-    #[error(
-        "{what} needs {needed} bytes, more than the device limit {limit_name} = {limit} bytes"
-    )]
+    /// Something is larger than a device limit (or the `max_binding_bytes` cap) allows.
+    #[error("{what} needs {needed} bytes, more than the limit {limit_name} = {limit} bytes")]
     TooLarge {
         /// What was too large.
         what: String,
         /// Bytes it needs.
         needed: u64,
-        /// The wgpu limit it exceeds.
+        /// The limit it exceeds: a wgpu limit's name, or for a scene array split over the most
+        /// bindings `4 × ` that of the per-binding cap (a wgpu limit or
+        /// `GpuOptions::max_binding_bytes`).
         limit_name: &'static str,
-        /// The limit's value on this device.
+        /// The limit's value on this device (for a split array: the bytes four bindings hold).
         limit: u64,
     },
     /// The scene's arrays need more storage bindings than a shader stage may have.

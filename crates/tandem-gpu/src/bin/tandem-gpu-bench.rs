@@ -268,14 +268,24 @@ fn kernel(a: &Args) -> Result<(), String> {
         "| scene | triangles | layout | rays | kind | GPU wall Mrays/s | GPU kernel Mrays/s | CPU 1-thread Mrays/s |"
     );
     println!("|---|---|---|---|---|---|---|---|");
+    // A scene or layout that fails (too deep, too large) is reported and skipped, so that one
+    // device run still measures the rest.
+    let mut failed = Vec::new();
     for scene in &a.scenes {
         let tris = load(scene)?;
         let bvh = Arc::new(Bvh::build(&tris, BvhKind::Cwbvh));
         for &layout in &a.layouts {
-            kernel_layout(a, scene, &tris, &bvh, layout)?;
+            if let Err(e) = kernel_layout(a, scene, &tris, &bvh, layout) {
+                eprintln!("FAILED: {scene}, layout {layout}: {e}");
+                failed.push(format!("{scene} ({layout}): {e}"));
+            }
         }
     }
-    Ok(())
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(failed.join("; "))
+    }
 }
 
 fn kernel_layout(
@@ -464,7 +474,14 @@ fn agree(a: &Args) -> Result<(), String> {
                 .reference
                 .unwrap_or_else(|| agreement::reference_kind(layout));
             let bvh = Arc::new(Bvh::build(&tris, kind));
-            let g = tracer_with(scene, &bvh, &a.options, layout)?;
+            let g = match tracer_with(scene, &bvh, &a.options, layout) {
+                Ok(g) => g,
+                Err(e) => {
+                    println!("FAILED: {scene}, layout {layout}: {e}");
+                    failed = true;
+                    continue;
+                }
+            };
             println!(
                 "{scene}: {} triangles, layout {layout} against the CPU's {kind:?}, adapter {}",
                 tris.len(),
