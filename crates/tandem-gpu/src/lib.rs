@@ -52,7 +52,8 @@ pub const DEFAULT_SLOTS: usize = 3;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum GpuLayout {
     /// obvhs's compressed wide BVH8 (80-byte nodes with quantised child boxes), uploaded as the
-    /// CPU's [`Bvh`] keeps it; the traversal is a port of obvhs's.
+    /// CPU's [`Bvh`] keeps it; the traversal is a port of obvhs's with the CPU's Wide8 box test
+    /// (interval from `tmin`, planes by the direction's sign bit, robust exit).
     #[default]
     Cwbvh,
     /// A binary BVH (obvhs `Bvh2`, built as for [`tandem::accel::BvhKind::Bvh2`]) in 64-byte
