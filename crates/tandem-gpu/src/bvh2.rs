@@ -31,9 +31,10 @@ pub struct Bvh2Scene {
 }
 
 /// Why a scene has no binary BVH layout.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum Bvh2Error {
     /// More nodes or triangles than a child reference can address (2^28).
+    #[error("the bvh2 layout can address fewer than 2^28 {what}; this scene needs {count}")]
     TooMany {
         /// "nodes" or "triangles".
         what: &'static str,
