@@ -14,12 +14,26 @@
 //! decides, the disagreement is counted as excused, and callers bound the excused fraction.
 
 use glam::Vec3;
-use tandem::accel::Bvh;
+use tandem::accel::{Bvh, BvhKind};
 use tandem::geometry::triangle::Triangle;
 use tandem::geometry::{Hit, Ray};
 use tandem::tracer::{RayBatch, Tracer};
 
-use crate::GpuTracer;
+use crate::{GpuLayout, GpuTracer};
+
+/// The CPU layout a GPU layout is compared with: Tandem's default, [`BvhKind::Wide8`], whose box
+/// test (exact boxes, conservative from `tmin` on) both kernels share, so that all three find the
+/// same hits.
+///
+/// obvhs's CWBVH traversal ([`BvhKind::Cwbvh`]) is not a reference: its child-box test starts at
+/// 1e-4 instead of `tmin` and, for a direction with a -0 component, swaps the near and far
+/// planes, so it misses hits nearer than 1e-4 and every axis-aligned ray with a -0 component
+/// (`tandem-gpu-bench agree --reference cwbvh` counts them); the GPU port no longer copies that.
+pub fn reference_kind(layout: GpuLayout) -> BvhKind {
+    match layout {
+        GpuLayout::Cwbvh | GpuLayout::Bvh2 => BvhKind::Wide8,
+    }
+}
 
 /// Ulps of the distance scale allowed between CPU and GPU `t`.
 ///
