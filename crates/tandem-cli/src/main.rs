@@ -24,7 +24,7 @@ enum Command {
     Info(info::InfoArgs),
     /// Render one scene in several modes (cpu, hybrid) with the same seed and compare speed.
     Bench(bench::BenchArgs),
-    /// Trace a binary ray file against a mesh with the CPU tracer; report rays per second.
+    /// Trace a binary ray file against a mesh (CPU or GPU tracer); report rays per second.
     Trace(trace::TraceArgs),
     /// Write a benchmark ray file (coherent camera rays or incoherent random rays) for a mesh.
     Rays(trace::RaysArgs),

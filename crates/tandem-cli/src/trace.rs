@@ -4,6 +4,7 @@
 //! The clap argument structs live here so the final CLI can embed them as subcommands.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -12,6 +13,9 @@ use rayon::prelude::*;
 use tandem::accel::{BuildPreset, Bvh, BvhKind, BvhOptions};
 use tandem::geometry::{Hit, Ray};
 use tandem::rayfile;
+use tandem::tracer::{RayBatch, Tracer};
+
+use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
 
 /// Rays per parallel work item.
 const CHUNK: usize = 4096;
@@ -45,6 +49,14 @@ pub struct TraceArgs {
     /// Answer occlusion (any hit) queries instead of closest hits.
     #[arg(long)]
     pub occlusion: bool,
+    /// Where rays are traced: cpu (the BVH in `--threads` threads), hybrid (the GPU tracer, fed
+    /// batches of `--gpu-batch` rays by one thread, several in flight), or auto (hybrid if a
+    /// hardware GPU exists).
+    #[arg(long, value_enum, default_value_t = Mode::Cpu)]
+    pub mode: Mode,
+    /// GPU settings for hybrid mode.
+    #[command(flatten)]
+    pub gpu: GpuArgs,
 }
 
 /// Which benchmark rays `tandem rays` writes.
@@ -91,7 +103,7 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
         preset: args.preset,
         packet_triangles: args.packet_triangles,
     };
-    let bvh = pool.install(|| Bvh::build_with(&tris, options));
+    let bvh = Arc::new(pool.install(|| Bvh::build_with(&tris, options)));
     println!(
         "mesh {}: {} triangles; BVH {:?} ({:?}): built in {:.1} ms, {} nodes, {:.1} MiB",
         args.mesh.display(),
@@ -102,6 +114,8 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
         bvh.layout_node_count(),
         bvh.layout_bytes() as f64 / (1 << 20) as f64
     );
+    let (tracer, note) = make_tracer(args.mode, &args.gpu, Arc::clone(&bvh))?;
+    println!("{note}");
     let mut hits = vec![Hit::MISS; rays.len()];
     let mut occluded = vec![0u32; rays.len()];
     let mut rates = Vec::with_capacity(args.repeat);
@@ -109,17 +123,38 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
     for _ in 0..args.repeat {
         let cpu0 = process_cpu_seconds();
         let start = Instant::now();
-        pool.install(|| {
-            if args.occlusion {
-                rays.par_chunks(CHUNK)
-                    .zip(occluded.par_chunks_mut(CHUNK))
-                    .for_each(|(r, o)| bvh.occluded_batch(r, o));
-            } else {
-                rays.par_chunks(CHUNK)
-                    .zip(hits.par_chunks_mut(CHUNK))
-                    .for_each(|(r, h)| bvh.intersect_batch(r, h));
+        match &tracer {
+            ActiveTracer::Cpu(_) => pool.install(|| {
+                if args.occlusion {
+                    rays.par_chunks(CHUNK)
+                        .zip(occluded.par_chunks_mut(CHUNK))
+                        .for_each(|(r, o)| bvh.occluded_batch(r, o));
+                } else {
+                    rays.par_chunks(CHUNK)
+                        .zip(hits.par_chunks_mut(CHUNK))
+                        .for_each(|(r, h)| bvh.intersect_batch(r, h));
+                }
+            }),
+            ActiveTracer::Gpu(gpu) => {
+                let batch = args
+                    .gpu
+                    .batch_size
+                    .unwrap_or(tandem_gpu::GpuOptions::default().batch_size);
+                let in_flight = args
+                    .gpu
+                    .slots
+                    .unwrap_or(tandem_gpu::GpuOptions::default().slots);
+                trace_queued(
+                    gpu.as_ref(),
+                    &rays,
+                    args.occlusion,
+                    batch.max(1),
+                    in_flight.max(1),
+                    &mut hits,
+                    &mut occluded,
+                );
             }
-        });
+        }
         let secs = start.elapsed().as_secs_f64();
         rates.push(rays.len() as f64 / secs);
         if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
@@ -129,18 +164,34 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
     let mut sorted = rates.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
+    if let Some(g) = tracer.gpu_stats() {
+        let wall: f64 = rates.iter().map(|r| rays.len() as f64 / r).sum();
+        println!(
+            "GPU: {} submissions, busy {:.1} % of the tracing time, {:.1} B up and {:.1} B back per ray",
+            g.submissions,
+            100.0 * g.busy.as_secs_f64() / wall.max(1e-12),
+            g.bytes_up as f64 / (g.closest_rays + g.shadow_rays).max(1) as f64,
+            g.bytes_down as f64 / (g.closest_rays + g.shadow_rays).max(1) as f64,
+        );
+    }
+    if let Some(why) = tracer.failure() {
+        println!("GPU failed, the CPU traced the rest: {why}");
+    }
     let hit_count = if args.occlusion {
         occluded.iter().filter(|&&o| o != 0).count()
     } else {
         hits.iter().filter(|h| h.is_hit()).count()
     };
     println!(
-        "rays {}: {} rays, {} hit ({:.1} %), {} threads, {}",
+        "rays {}: {} rays, {} hit ({:.1} %), {}, {}",
         args.rays.display(),
         rays.len(),
         hit_count,
         100.0 * hit_count as f64 / rays.len().max(1) as f64,
-        args.threads,
+        match tracer {
+            ActiveTracer::Cpu(_) => format!("{} threads", args.threads),
+            ActiveTracer::Gpu(_) => "GPU".to_string(),
+        },
         if args.occlusion {
             "occlusion"
         } else {
@@ -173,6 +224,48 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
         println!("hits written to {}", path.display());
     }
     Ok(())
+}
+
+/// Traces `rays` through an asynchronous tracer's queue in batches of `batch` rays, keeping up
+/// to `in_flight` batches submitted, and writes the answers in ray order.
+fn trace_queued(
+    tracer: &dyn Tracer,
+    rays: &[Ray],
+    occlusion: bool,
+    batch: usize,
+    in_flight: usize,
+    hits: &mut [Hit],
+    occluded: &mut [u32],
+) {
+    let mut queue = tracer.queue();
+    let mut spare: Vec<RayBatch> = Vec::new();
+    let mut store = |tag: usize, b: RayBatch, spare: &mut Vec<RayBatch>| {
+        let at = tag * batch;
+        if occlusion {
+            occluded[at..at + b.occluded.len()].copy_from_slice(&b.occluded);
+        } else {
+            hits[at..at + b.hits.len()].copy_from_slice(&b.hits);
+        }
+        spare.push(b);
+    };
+    for (tag, chunk) in rays.chunks(batch).enumerate() {
+        if queue.in_flight() >= in_flight {
+            if let Some((t, b)) = queue.receive() {
+                store(t, b, &mut spare);
+            }
+        }
+        let mut b = spare.pop().unwrap_or_default();
+        b.clear();
+        if occlusion {
+            b.shadow.extend_from_slice(chunk);
+        } else {
+            b.closest.extend_from_slice(chunk);
+        }
+        queue.submit(tag, b);
+    }
+    while let Some((t, b)) = queue.receive() {
+        store(t, b, &mut spare);
+    }
 }
 
 /// SplitMix64, for reproducible benchmark rays.
@@ -273,4 +366,45 @@ fn process_cpu_seconds() -> Option<f64> {
         total += text.split_whitespace().next()?.parse::<u64>().ok()?;
     }
     Some(total as f64 * 1e-9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem::tracer::CpuTracer;
+
+    #[test]
+    fn queued_tracing_puts_every_answer_in_ray_order() {
+        let mut rng = Rng(5);
+        let mut v = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0;
+        let tris: Vec<[Vec3; 3]> = (0..300)
+            .map(|_| {
+                let c = v();
+                [c, c + v() * 0.3, c + v() * 0.3]
+            })
+            .collect();
+        let rays = make_rays(RayKind::Incoherent, Vec3::ZERO, Vec3::splat(5.0), 1000, 9);
+        let bvh = Bvh::build(&tris, BvhKind::Wide8);
+        let mut want_hits = vec![Hit::MISS; rays.len()];
+        let mut want_occ = vec![0u32; rays.len()];
+        bvh.intersect_batch(&rays, &mut want_hits);
+        bvh.occluded_batch(&rays, &mut want_occ);
+        assert!(want_hits.iter().any(|h| h.is_hit()) && want_occ.contains(&0));
+        let tracer = CpuTracer::new(bvh);
+        // Batch sizes that do and do not divide the ray count, one and several in flight.
+        for (batch, in_flight) in [(7, 1), (64, 3), (1000, 2), (5000, 4)] {
+            let mut hits = vec![Hit::MISS; rays.len()];
+            let mut occ = vec![7u32; rays.len()];
+            trace_queued(&tracer, &rays, false, batch, in_flight, &mut hits, &mut occ);
+            assert_eq!(
+                hits, want_hits,
+                "closest, batch {batch}, {in_flight} in flight"
+            );
+            trace_queued(&tracer, &rays, true, batch, in_flight, &mut hits, &mut occ);
+            assert_eq!(
+                occ, want_occ,
+                "occlusion, batch {batch}, {in_flight} in flight"
+            );
+        }
+    }
 }
