@@ -19,6 +19,7 @@
 
 mod huge;
 mod packet;
+mod simd;
 pub mod wide;
 
 use std::time::{Duration, Instant};

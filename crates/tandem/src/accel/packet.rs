@@ -151,6 +151,7 @@ impl PacketScene {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     #[inline(always)]
     fn test(&self, j: usize, k: [usize; 3], l: &Lanes) -> TriangleLanes {
+        use super::simd::{distances, edge_functions};
         use std::arch::x86_64::*;
         const _: () = assert!(L == 8, "the AVX2 packet test is written for 8 lanes");
         let p = &self.tris[j];
@@ -176,28 +177,7 @@ impl PacketScene {
             let (ax, ay, a_dz) = shear(0);
             let (bx, by, b_dz) = shear(1);
             let (cx, cy, c_dz) = shear(2);
-            let e0 = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
-            let e1 = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
-            let e2 = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
-            let zero = _mm256_setzero_ps();
-            let any = |c: [__m256; 3]| _mm256_or_ps(_mm256_or_ps(c[0], c[1]), c[2]);
-            let is_zero = any([
-                _mm256_cmp_ps::<_CMP_EQ_OQ>(e0, zero),
-                _mm256_cmp_ps::<_CMP_EQ_OQ>(e1, zero),
-                _mm256_cmp_ps::<_CMP_EQ_OQ>(e2, zero),
-            ]);
-            let neg = any([
-                _mm256_cmp_ps::<_CMP_LT_OQ>(e0, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(e1, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(e2, zero),
-            ]);
-            let pos = any([
-                _mm256_cmp_ps::<_CMP_GT_OQ>(e0, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(e1, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(e2, zero),
-            ]);
-            let zero_mask = _mm256_movemask_ps(is_zero) as u32;
-            let outside = _mm256_movemask_ps(_mm256_and_ps(neg, pos)) as u32;
+            let ([e0, e1, e2], zero_mask, outside) = edge_functions((ax, ay), (bx, by), (cx, cy));
             let mut out = TriangleLanes {
                 e: [[0.0; L]; 3],
                 inv_det: [0.0; L],
@@ -209,35 +189,19 @@ impl PacketScene {
             if cand == 0 {
                 return out;
             }
-            let det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
             let sz = ld(&l.sz);
             let (az, bz, cz) = (
                 _mm256_mul_ps(sz, a_dz),
                 _mm256_mul_ps(sz, b_dz),
                 _mm256_mul_ps(sz, c_dz),
             );
-            let ts = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(e0, az), _mm256_mul_ps(e1, bz)),
-                _mm256_mul_ps(e2, cz),
-            );
-            let id = _mm256_div_ps(_mm256_set1_ps(1.0), det);
-            let t = _mm256_mul_ps(ts, id);
-            let abs = |v: __m256| _mm256_andnot_ps(_mm256_set1_ps(-0.0), v);
-            let c = |x: f32| _mm256_set1_ps(x);
-            let in_range = _mm256_and_ps(
-                _mm256_and_ps(
-                    _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(abs(det), c(f32::INFINITY)),
-                ),
-                _mm256_and_ps(
-                    _mm256_cmp_ps::<_CMP_GT_OQ>(t, ld(&l.tmin)),
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, ld(&l.tmax)),
-                ),
-            );
-            let cand = _mm256_movemask_ps(in_range) as u32 & cand;
+            let (t, id, in_range) = distances([e0, e1, e2], [az, bz, cz], ld(&l.tmin), ld(&l.tmax));
+            let cand = in_range & cand;
             if cand == 0 {
                 return out;
             }
+            let abs = |v: __m256| _mm256_andnot_ps(_mm256_set1_ps(-0.0), v);
+            let c = |x: f32| _mm256_set1_ps(x);
             // The error bound of `triangle::t_error_bound`, operation for operation.
             let max3 = |a: __m256, b: __m256, c: __m256| {
                 _mm256_max_ps(_mm256_max_ps(abs(a), abs(b)), abs(c))

@@ -243,6 +243,7 @@ impl Packet {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     #[inline(always)]
     fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
+        use super::simd::{distances, edge_functions};
         use std::arch::x86_64::*;
         const _: () = assert!(P == 8, "the AVX2 packet test is written for 8 lanes");
         let [kx, ky, kz] = r.wt.k;
@@ -269,28 +270,7 @@ impl Packet {
             let (ax, ay, a_dz) = shear(0);
             let (bx, by, b_dz) = shear(1);
             let (cx, cy, c_dz) = shear(2);
-            let e0 = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
-            let e1 = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
-            let e2 = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
-            let zero = _mm256_setzero_ps();
-            let any = |c: [__m256; 3]| _mm256_or_ps(_mm256_or_ps(c[0], c[1]), c[2]);
-            let is_zero = any([
-                _mm256_cmp_ps::<_CMP_EQ_OQ>(e0, zero),
-                _mm256_cmp_ps::<_CMP_EQ_OQ>(e1, zero),
-                _mm256_cmp_ps::<_CMP_EQ_OQ>(e2, zero),
-            ]);
-            let neg = any([
-                _mm256_cmp_ps::<_CMP_LT_OQ>(e0, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(e1, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(e2, zero),
-            ]);
-            let pos = any([
-                _mm256_cmp_ps::<_CMP_GT_OQ>(e0, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(e1, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(e2, zero),
-            ]);
-            let scalar = _mm256_movemask_ps(is_zero) as u32;
-            let outside = _mm256_movemask_ps(_mm256_and_ps(neg, pos)) as u32;
+            let ([e0, e1, e2], scalar, outside) = edge_functions((ax, ay), (bx, by), (cx, cy));
             let cand = !outside & !scalar & 0xff;
             let mut h = PacketHits {
                 mask: 0,
@@ -305,30 +285,18 @@ impl Packet {
             if cand == 0 {
                 return h;
             }
-            let det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
             let (az, bz, cz) = (
                 _mm256_mul_ps(sz, a_dz),
                 _mm256_mul_ps(sz, b_dz),
                 _mm256_mul_ps(sz, c_dz),
             );
-            let ts = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(e0, az), _mm256_mul_ps(e1, bz)),
-                _mm256_mul_ps(e2, cz),
+            let (t, id, ok) = distances(
+                [e0, e1, e2],
+                [az, bz, cz],
+                _mm256_set1_ps(r.tmin),
+                _mm256_set1_ps(tmax),
             );
-            let id = _mm256_div_ps(_mm256_set1_ps(1.0), det);
-            let t = _mm256_mul_ps(ts, id);
-            let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
-            let ok = _mm256_and_ps(
-                _mm256_and_ps(
-                    _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(f32::INFINITY)),
-                ),
-                _mm256_and_ps(
-                    _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(r.tmin)),
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
-                ),
-            );
-            h.mask = _mm256_movemask_ps(ok) as u32 & cand;
+            h.mask = ok & cand;
             if h.mask == 0 {
                 return h;
             }
