@@ -59,17 +59,7 @@ fn shade_share(s: &RenderStats) -> f64 {
     s.totals.shade_time.as_secs_f64() / worker.max(1e-12)
 }
 
-/// CPU time of the whole process so far, every thread counted, including threads that have
-/// ended (the render's workers do): `getrusage(RUSAGE_SELF)`, user plus system time.
-fn process_cpu_seconds() -> Option<f64> {
-    // SAFETY: `getrusage` only writes the struct it is given, which is zero-initialised POD.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
-        return None;
-    }
-    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
-    Some(t(u.ru_utime) + t(u.ru_stime))
-}
+use crate::cpu_time::process_cpu_seconds;
 
 /// Runs `tandem bench`.
 pub fn run(args: BenchArgs) -> Result<()> {

@@ -1,6 +1,7 @@
 //! `tandem`: render scenes, inspect them, and trace ray files.
 
 mod bench;
+mod cpu_time;
 mod info;
 mod mode;
 mod render;

@@ -15,6 +15,7 @@ use tandem::geometry::{Hit, Ray};
 use tandem::rayfile;
 use tandem::tracer::{RayBatch, Tracer};
 
+use crate::cpu_time::process_cpu_seconds;
 use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
 
 /// Rays per parallel work item.
@@ -354,18 +355,6 @@ pub fn run_rays(args: &RaysArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
-}
-
-/// CPU time used so far by all threads of this process, in seconds (Linux: the sum of
-/// `/proc/self/task/*/schedstat`, nanoseconds); `None` where that is not available.
-fn process_cpu_seconds() -> Option<f64> {
-    let mut total = 0u64;
-    for entry in std::fs::read_dir("/proc/self/task").ok()? {
-        let path = entry.ok()?.path().join("schedstat");
-        let text = std::fs::read_to_string(path).ok()?;
-        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
-    }
-    Some(total as f64 * 1e-9)
 }
 
 #[cfg(test)]

@@ -25,7 +25,6 @@
 use glam::Vec3;
 
 use super::ray_is_traceable;
-use crate::geometry::spawn::gamma;
 use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
 
@@ -152,6 +151,7 @@ impl PacketScene {
     #[inline(always)]
     fn test(&self, j: usize, k: [usize; 3], l: &Lanes) -> TriangleLanes {
         use super::simd::{distances, edge_functions};
+        use crate::geometry::spawn::gamma;
         use std::arch::x86_64::*;
         const _: () = assert!(L == 8, "the AVX2 packet test is written for 8 lanes");
         let p = &self.tris[j];
@@ -308,18 +308,14 @@ impl PacketScene {
             let t_scaled = e0 * az + e1 * bz + e2 * cz;
             let inv_det = 1.0 / det;
             let t = t_scaled * inv_det;
-            // The error bound of `triangle::t_error_bound`, operation for operation.
-            let max_zt = az.abs().max(bz.abs()).max(cz.abs());
-            let max_xt = x[0][i].abs().max(x[1][i].abs()).max(x[2][i].abs());
-            let max_yt = y[0][i].abs().max(y[1][i].abs()).max(y[2][i].abs());
-            let delta_z = gamma(3) * max_zt;
-            let delta_x = gamma(5) * (max_xt + max_zt);
-            let delta_y = gamma(5) * (max_yt + max_zt);
-            let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
-            let max_e = e0.abs().max(e1.abs()).max(e2.abs());
-            let bound = 3.0
-                * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e)
-                * inv_det.abs();
+            let col = |r: &[[f32; L]; 3]| [r[0][i], r[1][i], r[2][i]];
+            let bound = crate::geometry::triangle::t_error_bound(
+                col(&x),
+                col(&y),
+                [az, bz, cz],
+                [e0, e1, e2],
+                inv_det,
+            );
             let pass = (det != 0.0)
                 & (det.abs() < f32::INFINITY)
                 & (t > l.tmin[i])
@@ -336,7 +332,7 @@ impl PacketScene {
     /// Closest hits of `rays` into `hits` (as long as `rays`).
     pub(crate) fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
         let (order, starts) = sort_by_class(rays);
-        for c in 0..6 {
+        for c in 0..UNTRACEABLE {
             let k = permutation(c);
             for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
                 let mut l = Lanes::new(rays, chunk, k);
@@ -378,38 +374,41 @@ impl PacketScene {
                 }
             }
         }
-        for (r, h) in rays.iter().zip(hits.iter_mut()) {
-            if !ray_is_traceable(r) {
-                *h = Hit::MISS;
-            }
+        for &r in &order[starts[UNTRACEABLE]..] {
+            hits[r as usize] = Hit::MISS;
         }
     }
 }
 
-/// Indices of the traceable rays sorted by permutation class (a counting sort), and where each
-/// class starts: class `c` is `order[starts[c]..starts[c + 1]]`.
-fn sort_by_class(rays: &[Ray]) -> (Vec<u32>, [usize; 7]) {
+/// The class of rays that cannot hit anything (`accel::ray_is_traceable` is false), after the six
+/// permutation classes.
+const UNTRACEABLE: usize = 6;
+
+/// Indices of all rays sorted by class (a counting sort): the six permutation classes, then
+/// [`UNTRACEABLE`]. Class `c` is `order[starts[c]..starts[c + 1]]`.
+fn sort_by_class(rays: &[Ray]) -> (Vec<u32>, [usize; 8]) {
     let mut count = [0usize; 7];
     let classes: Vec<u8> = rays
         .iter()
         .map(|r| {
-            let c = if ray_is_traceable(r) { class_of(r) } else { 6 };
+            let c = if ray_is_traceable(r) {
+                class_of(r)
+            } else {
+                UNTRACEABLE
+            };
             count[c] += 1;
             c as u8
         })
         .collect();
-    let mut starts = [0usize; 7];
-    for c in 0..6 {
+    let mut starts = [0usize; 8];
+    for c in 0..7 {
         starts[c + 1] = starts[c] + count[c];
     }
     let mut next = starts;
-    let mut order = vec![0u32; starts[6]];
+    let mut order = vec![0u32; rays.len()];
     for (i, &c) in classes.iter().enumerate() {
-        let c = c as usize;
-        if c < 6 {
-            order[next[c]] = i as u32;
-            next[c] += 1;
-        }
+        order[next[c as usize]] = i as u32;
+        next[c as usize] += 1;
     }
     (order, starts)
 }

@@ -347,18 +347,9 @@ impl SurfaceScatter {
     /// needs both), with the local directions computed once.
     #[inline]
     pub fn eval_cos_pdf(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> (Vec3, f32) {
-        let wo_l = self.frame.to_local(wo);
-        let wi_l = self.frame.to_local(wi);
-        let (go, gi) = (wo.dot(self.ng), wi.dot(self.ng));
-        let pdf = self.bsdf.pdf(wo_l, wi_l, mode);
-        if !(go * wo_l.z > 0.0) || !(gi * wi_l.z > 0.0) {
-            return (Vec3::ZERO, pdf);
-        }
-        let f = self.bsdf.eval(wo_l, wi_l, mode);
-        let f = finite_or_zero(
-            f * wi_l.z.abs() * self.adjoint_correction(wo_l.z, wi_l.z, go, gi, mode),
-        );
-        (f, pdf)
+        let (wo_l, wi_l) = (self.frame.to_local(wo), self.frame.to_local(wi));
+        let f = self.eval_cos_local(wo, wi, wo_l, wi_l, mode);
+        (f, self.bsdf.pdf(wo_l, wi_l, mode))
     }
 
     /// `f(wo, wi) |cos θi|` for world-space unit directions, including the adjoint correction
@@ -366,8 +357,20 @@ impl SurfaceScatter {
     /// side of either direction (light leaks). Never NaN or infinite.
     #[inline]
     pub fn eval_cos(&self, wo: Vec3, wi: Vec3, mode: TransportMode) -> Vec3 {
-        let wo_l = self.frame.to_local(wo);
-        let wi_l = self.frame.to_local(wi);
+        let (wo_l, wi_l) = (self.frame.to_local(wo), self.frame.to_local(wi));
+        self.eval_cos_local(wo, wi, wo_l, wi_l, mode)
+    }
+
+    /// [`SurfaceScatter::eval_cos`] given the directions in world space and in the local frame.
+    #[inline(always)]
+    fn eval_cos_local(
+        &self,
+        wo: Vec3,
+        wi: Vec3,
+        wo_l: Vec3,
+        wi_l: Vec3,
+        mode: TransportMode,
+    ) -> Vec3 {
         let (go, gi) = (wo.dot(self.ng), wi.dot(self.ng));
         if !(go * wo_l.z > 0.0) || !(gi * wi_l.z > 0.0) {
             return Vec3::ZERO;
