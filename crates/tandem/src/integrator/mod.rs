@@ -7,6 +7,7 @@
 //! image does not depend on the thread count, the wave size, or which tracer answered.
 
 pub mod path;
+pub mod wide;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -17,6 +18,7 @@ use crate::scene::RenderSettings;
 use crate::tracer::{RayBatch, TraceQueue, Tracer};
 
 use path::{PathContext, PathWave};
+use wide::{DiffuseScene, WideWave};
 
 /// How a render is run (as opposed to what it computes, which is [`RenderSettings`]).
 #[derive(Clone, Debug)]
@@ -33,6 +35,9 @@ pub struct RenderOptions {
     pub tile_size: u32,
     /// Samples per pixel in one pass over the image.
     pub samples_per_pass: u32,
+    /// Shade eight paths per instruction ([`wide`]) when the render plan allows it (Lambertian
+    /// surfaces, area lights only); the image is the same either way.
+    pub wide_shading: bool,
 }
 
 impl Default for RenderOptions {
@@ -44,6 +49,7 @@ impl Default for RenderOptions {
             waves_per_worker: 2,
             tile_size: 16,
             samples_per_pass: 4,
+            wide_shading: true,
         }
     }
 }
@@ -116,6 +122,8 @@ pub struct RenderStats {
     pub totals: WorkerStats,
     /// Whether the render stopped before its full sample count.
     pub stopped_early: bool,
+    /// Whether paths were shaded eight at a time ([`wide`]) rather than one at a time.
+    pub wide_shading: bool,
 }
 
 impl RenderStats {
@@ -288,10 +296,19 @@ pub fn render(
     let threads = options.threads.max(1);
     let waves = options.waves_per_worker.max(1);
     let wave_size = options.wave_size.max(1);
+    let diffuse = if options.wide_shading {
+        DiffuseScene::new(scene)
+    } else {
+        None
+    };
+    let kind = WaveKind {
+        diffuse: diffuse.as_ref(),
+        size: wave_size,
+    };
     let mut totals = WorkerStats::default();
     std::thread::scope(|s| {
         let handles: Vec<_> = (0..threads)
-            .map(|_| s.spawn(|| worker(&ctx, tracer, &queue, control, waves, wave_size)))
+            .map(|_| s.spawn(|| worker(&ctx, tracer, &queue, control, waves, kind)))
             .collect();
         for h in handles {
             match h.join() {
@@ -308,6 +325,42 @@ pub fn render(
         tracer: tracer.name(),
         totals,
         stopped_early,
+        wide_shading: diffuse.is_some(),
+    }
+}
+
+/// Which waves a worker runs: eight-wide ones when the scene allows, and their size.
+#[derive(Clone, Copy)]
+struct WaveKind<'a> {
+    diffuse: Option<&'a DiffuseScene>,
+    size: usize,
+}
+
+/// A worker's wave of either kind.
+enum Wave<'a> {
+    Scalar(PathWave),
+    Wide(WideWave, &'a DiffuseScene),
+}
+
+impl Wave<'_> {
+    fn start(&mut self, ctx: &PathContext, source: &mut SampleSource) -> RayBatch {
+        match self {
+            Wave::Scalar(w) => w.start(ctx, source),
+            Wave::Wide(w, _) => w.start(ctx, source),
+        }
+    }
+
+    fn advance(
+        &mut self,
+        ctx: &PathContext,
+        batch: RayBatch,
+        source: &mut SampleSource,
+        stats: &mut WorkerStats,
+    ) -> RayBatch {
+        match self {
+            Wave::Scalar(w) => w.advance(ctx, batch, source, stats),
+            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, stats),
+        }
     }
 }
 
@@ -317,7 +370,7 @@ fn worker(
     queue: &WorkQueue,
     control: &RenderControl,
     waves: usize,
-    wave_size: usize,
+    kind: WaveKind,
 ) -> WorkerStats {
     let mut stats = WorkerStats::default();
     let mut source = SampleSource {
@@ -328,7 +381,12 @@ fn worker(
         done_unreported: 0,
     };
     let mut q = tracer.queue();
-    let mut wave: Vec<PathWave> = (0..waves).map(|_| PathWave::new(wave_size)).collect();
+    let mut wave: Vec<Wave> = (0..waves)
+        .map(|_| match kind.diffuse {
+            Some(d) => Wave::Wide(WideWave::new(kind.size), d),
+            None => Wave::Scalar(PathWave::new(kind.size)),
+        })
+        .collect();
     let submit = |q: &mut dyn TraceQueue, tag: usize, batch: RayBatch, stats: &mut WorkerStats| {
         if batch.is_empty() {
             return;

@@ -20,6 +20,7 @@ use super::{SampleSource, WorkerStats};
 use crate::bsdf::TransportMode;
 use crate::film::Film;
 use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
+use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
 use crate::rng::SampleKey;
 use crate::sampling::power_heuristic;
@@ -28,16 +29,18 @@ use crate::tracer::RayBatch;
 
 const NONE: u32 = u32::MAX;
 /// Random dimensions used by the camera (pixel jitter).
-const CAMERA_DIMS: u32 = 2;
+pub(super) const CAMERA_DIMS: u32 = 2;
 /// Random dimensions used per path vertex: light choice, light point (2), BSDF lobe, BSDF
 /// direction (2), Russian roulette, and one spare.
-const VERTEX_DIMS: u32 = 8;
+pub(super) const VERTEX_DIMS: u32 = 8;
 
 /// The state of one path between two traced batches.
 #[derive(Clone, Copy, Debug)]
 struct Path {
     pixel: u32,
     sample: u32,
+    /// The random-number key of (seed, pixel, sample), computed once.
+    key: SampleKey,
     /// Segments traced so far, including the one in flight (camera ray = 1).
     depth: u32,
     throughput: Vec3,
@@ -160,7 +163,7 @@ impl PathWave {
                 self.finish(ctx, path, source, &mut out, stats);
                 continue;
             }
-            let key = SampleKey::new(settings.seed, path.pixel, path.sample);
+            let key = path.key;
             let base = CAMERA_DIMS + (path.depth - 1) * VERTEX_DIMS;
             let bsdf_is_delta = sp.scatter.bsdf.is_delta();
 
@@ -262,20 +265,27 @@ impl PathWave {
     }
 }
 
-/// A new path for sample `sample` of pixel `pixel`, its camera ray pushed onto `batch`.
+/// The camera ray of the sample keyed `key` in pixel `pixel`: a box-filtered jittered position
+/// in the pixel from dimensions 0 and 1.
 #[inline]
-fn camera_path(ctx: &PathContext, pixel: u32, sample: u32, batch: &mut RayBatch) -> Path {
+pub(super) fn camera_ray(ctx: &PathContext, key: SampleKey, pixel: u32) -> Ray {
     let s = ctx.settings;
-    let key = SampleKey::new(s.seed, pixel, sample);
     let j = key.uniform2(0);
     let x = (pixel % s.width) as f32 + j.x;
     let y = (pixel / s.width) as f32 + j.y;
-    let ray = ctx.scene.scene.camera.generate_ray(x, y, s.width, s.height);
+    ctx.scene.scene.camera.generate_ray(x, y, s.width, s.height)
+}
+
+/// A new path for sample `sample` of pixel `pixel`, its camera ray pushed onto `batch`.
+#[inline]
+fn camera_path(ctx: &PathContext, pixel: u32, sample: u32, batch: &mut RayBatch) -> Path {
+    let key = SampleKey::new(ctx.settings.seed, pixel, sample);
     let idx = batch.closest.len() as u32;
-    batch.closest.push(ray);
+    batch.closest.push(camera_ray(ctx, key, pixel));
     Path {
         pixel,
         sample,
+        key,
         depth: 1,
         throughput: Vec3::ONE,
         radiance: Vec3::ZERO,

@@ -151,6 +151,14 @@ impl LightSet {
         self.environment.map_or(Vec3::ZERO, |e| e.radiance)
     }
 
+    /// The light that [`LightSet::sample`] chooses with `u_choice`, and the probability of that
+    /// choice: an index into [`LightSet::area_lights`], or `area_lights().len()` for the
+    /// environment.
+    #[inline]
+    pub fn choose(&self, u_choice: f32) -> Option<(usize, f32)> {
+        Some(self.choice.as_ref()?.sample(u_choice))
+    }
+
     /// Samples a light as seen from `p` with numbers `u_choice` and `u`.
     #[inline]
     pub fn sample(&self, p: Vec3, u_choice: f32, u: Vec2) -> Option<LightSample> {

@@ -1,0 +1,281 @@
+//! The eight-wide path tracer (`integrator::wide`) computes the scalar path tracer's image bit
+//! for bit, with the same rays traced, on every scene the render plan gives it; scenes it cannot
+//! shade go to the scalar wave.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::*;
+use glam::Vec3;
+use tandem::accel::{Bvh, BvhKind};
+use tandem::film::Film;
+use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
+use tandem::interaction::ShadingScene;
+use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene, SurfaceModel};
+use tandem::tracer::CpuTracer;
+
+fn run(scene: &Scene, wide: bool, wave_size: usize, threads: usize) -> (Vec<Vec3>, RenderStats) {
+    let shading = ShadingScene::new(scene);
+    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let film = Film::new(scene.settings.width, scene.settings.height);
+    let options = RenderOptions {
+        threads,
+        wave_size,
+        wide_shading: wide,
+        ..RenderOptions::default()
+    };
+    let stats = render(
+        &shading,
+        &scene.settings,
+        &tracer,
+        &film,
+        &options,
+        &RenderControl::default(),
+    );
+    (film.image(), stats)
+}
+
+/// Renders `scene` both ways and requires identical images, sample counts and ray counts.
+fn assert_wide_equals_scalar(scene: &Scene, wave_size: usize, threads: usize) {
+    let (a, sa) = run(scene, false, wave_size, threads);
+    let (b, sb) = run(scene, true, wave_size, threads);
+    assert!(!sa.wide_shading, "the scalar render used the wide wave");
+    assert!(sb.wide_shading, "the plan did not choose the wide wave");
+    assert_eq!(sa.totals.samples, sb.totals.samples);
+    assert_eq!(sa.totals.nonfinite, sb.totals.nonfinite);
+    assert_eq!(
+        sa.totals.closest_rays, sb.totals.closest_rays,
+        "closest rays"
+    );
+    assert_eq!(sa.totals.shadow_rays, sb.totals.shadow_rays, "shadow rays");
+    let differing: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
+    assert!(
+        differing.is_empty(),
+        "{} of {} pixels differ; first {}: scalar {} wide {}",
+        differing.len(),
+        a.len(),
+        differing[0],
+        a[differing[0]],
+        b[differing[0]]
+    );
+    let sum: f32 = a.iter().map(|p| p.x + p.y + p.z).sum();
+    assert!(
+        sum > 0.0,
+        "the image is black: the test would prove nothing"
+    );
+}
+
+fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> [[Vec3; 3]; 2] {
+    [[a, b, c], [a, c, d]]
+}
+
+/// An open box (no front wall, so paths escape) with a sphere, two coloured walls and two
+/// one-sided emitters: a quad facing down under the ceiling and a tilted triangle facing away
+/// from half the room.
+fn procedural_room(settings: RenderSettings) -> Scene {
+    let mut positions = Vec::new();
+    let mut material = Vec::new();
+    let mut add = |tris: &[[Vec3; 3]], m: u32| {
+        positions.extend_from_slice(tris);
+        material.extend(std::iter::repeat_n(m, tris.len()));
+    };
+    let v = Vec3::new;
+    // Floor, ceiling and back wall (white); left (red) and right (green), all facing inwards.
+    add(
+        &quad(
+            v(-1.0, 0.0, -1.0),
+            v(-1.0, 0.0, 1.0),
+            v(1.0, 0.0, 1.0),
+            v(1.0, 0.0, -1.0),
+        ),
+        0,
+    );
+    add(
+        &quad(
+            v(-1.0, 2.0, -1.0),
+            v(1.0, 2.0, -1.0),
+            v(1.0, 2.0, 1.0),
+            v(-1.0, 2.0, 1.0),
+        ),
+        0,
+    );
+    add(
+        &quad(
+            v(-1.0, 0.0, -1.0),
+            v(1.0, 0.0, -1.0),
+            v(1.0, 2.0, -1.0),
+            v(-1.0, 2.0, -1.0),
+        ),
+        0,
+    );
+    add(
+        &quad(
+            v(-1.0, 0.0, -1.0),
+            v(-1.0, 2.0, -1.0),
+            v(-1.0, 2.0, 1.0),
+            v(-1.0, 0.0, 1.0),
+        ),
+        1,
+    );
+    add(
+        &quad(
+            v(1.0, 0.0, -1.0),
+            v(1.0, 0.0, 1.0),
+            v(1.0, 2.0, 1.0),
+            v(1.0, 2.0, -1.0),
+        ),
+        2,
+    );
+    add(&icosphere(v(0.3, 0.45, -0.2), 0.45, 2, false), 0);
+    // Ceiling light, facing down.
+    add(
+        &quad(
+            v(-0.3, 1.99, -0.3),
+            v(0.3, 1.99, -0.3),
+            v(0.3, 1.99, 0.3),
+            v(-0.3, 1.99, 0.3),
+        ),
+        3,
+    );
+    // A small tilted emitter near the left wall.
+    add(
+        &[[v(-0.9, 0.3, -0.5), v(-0.6, 0.9, -0.6), v(-0.9, 0.8, 0.1)]],
+        4,
+    );
+    Scene {
+        source: PathBuf::from("<procedural room>"),
+        mesh: Mesh {
+            positions,
+            normals: Vec::new(),
+            uvs: Vec::new(),
+            material,
+        },
+        materials: vec![
+            Material::lambertian("white", Vec3::new(0.75, 0.73, 0.7)),
+            Material::lambertian("red", Vec3::new(0.63, 0.06, 0.05)),
+            Material::lambertian("green", Vec3::new(0.14, 0.45, 0.09)),
+            Material::lambertian("light", Vec3::splat(0.78))
+                .with_emission(Vec3::new(17.0, 12.0, 4.0)),
+            Material::lambertian("lamp", Vec3::splat(0.2)).with_emission(Vec3::new(1.0, 3.0, 6.0)),
+        ],
+        camera: Camera::look_at(v(0.0, 1.0, 3.5), v(0.0, 1.0, 0.0), Vec3::Y, 40.0).unwrap(),
+        environment: None,
+        settings,
+        warnings: Vec::new(),
+    }
+}
+
+fn settings(max_depth: u32, rr_depth: Option<u32>) -> RenderSettings {
+    RenderSettings {
+        width: 40,
+        height: 32,
+        spp: 8,
+        max_depth,
+        rr_depth,
+        ..RenderSettings::default()
+    }
+}
+
+#[test]
+fn procedural_room_wide_equals_scalar() {
+    for (max_depth, rr) in [(8, None), (5, Some(2)), (2, None), (1, None)] {
+        let scene = procedural_room(settings(max_depth, rr));
+        assert_wide_equals_scalar(&scene, 256, 2);
+    }
+}
+
+#[test]
+fn partial_groups_and_tiny_waves_equal_scalar() {
+    // Waves of 1, 13 and 20 paths leave lanes of the last group empty from the start.
+    let scene = procedural_room(settings(6, Some(3)));
+    for wave in [1, 13, 20] {
+        assert_wide_equals_scalar(&scene, wave, 1);
+    }
+}
+
+#[test]
+fn furnace_wide_equals_scalar() {
+    // Every vertex hits an emitter: the lane-by-lane emission code runs at every step.
+    let camera = Camera::look_at(
+        Vec3::new(0.1, -0.05, 0.02),
+        Vec3::new(0.3, 0.2, 1.0),
+        Vec3::Y,
+        90.0,
+    )
+    .unwrap();
+    let scene = single_material_scene(
+        icosphere(Vec3::ZERO, 1.0, 2, true),
+        diffuse("furnace", 0.5, 0.5),
+        camera,
+        None,
+        settings(6, Some(3)),
+    );
+    assert_wide_equals_scalar(&scene, 64, 2);
+}
+
+#[test]
+fn cornell_box_wide_equals_scalar() {
+    let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
+        return;
+    };
+    let mut scene = tandem::scene::load(Path::new(&obj)).unwrap();
+    scene.camera = Camera::look_at(
+        Vec3::new(0.0, 1.0, 3.9),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::Y,
+        40.0,
+    )
+    .unwrap();
+    for rr in [None, Some(3)] {
+        scene.settings = RenderSettings {
+            width: 64,
+            height: 64,
+            ..settings(8, rr)
+        };
+        assert_wide_equals_scalar(&scene, 1024, 2);
+    }
+}
+
+fn mirror_material(name: &str) -> Material {
+    Material {
+        surface: SurfaceModel::Mirror {
+            reflectance: Vec3::splat(0.9),
+        },
+        ..Material::lambertian(name, Vec3::ONE)
+    }
+}
+
+#[test]
+fn scenes_the_wide_wave_cannot_shade_use_the_scalar_wave() {
+    let base = procedural_room(settings(4, None));
+    let mut mirror = base.clone();
+    mirror.materials[0] = mirror_material("mirror");
+    let mut dome = base.clone();
+    dome.environment = Some(Environment::Uniform {
+        radiance: Vec3::splat(0.5),
+    });
+    let mut normals = base.clone();
+    normals.mesh.normals = normals
+        .mesh
+        .positions
+        .iter()
+        .map(|p| [(p[1] - p[0]).cross(p[2] - p[0]).normalize(); 3])
+        .collect();
+    for (name, scene) in [
+        ("mirror", mirror),
+        ("environment", dome),
+        ("normals", normals),
+    ] {
+        let (_, stats) = run(&scene, true, 256, 2);
+        assert!(
+            !stats.wide_shading,
+            "{name}: the wide wave cannot shade this"
+        );
+    }
+    // A mirror material that no triangle uses does not matter.
+    let mut unused = base;
+    unused.materials.push(mirror_material("unused"));
+    let (_, stats) = run(&unused, true, 256, 2);
+    assert!(stats.wide_shading);
+}
