@@ -12,7 +12,7 @@ pub mod wide;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::film::Film;
+use crate::film::{Film, FilmCache};
 use crate::interaction::ShadingScene;
 use crate::scene::RenderSettings;
 use crate::tracer::{RayBatch, TraceQueue, Tracer};
@@ -355,11 +355,12 @@ impl Wave<'_> {
         ctx: &PathContext,
         batch: RayBatch,
         source: &mut SampleSource,
+        film: &mut FilmCache,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         match self {
-            Wave::Scalar(w) => w.advance(ctx, batch, source, stats),
-            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, stats),
+            Wave::Scalar(w) => w.advance(ctx, batch, source, film, stats),
+            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, film, stats),
         }
     }
 }
@@ -380,6 +381,7 @@ fn worker(
         item: None,
         done_unreported: 0,
     };
+    let mut film = FilmCache::new(ctx.film);
     let mut q = tracer.queue();
     let mut wave: Vec<Wave> = (0..waves)
         .map(|_| match kind.diffuse {
@@ -411,10 +413,11 @@ fn worker(
         };
         stats.wait_time += t.elapsed();
         let t = Instant::now();
-        let next = wave[tag].advance(ctx, batch, &mut source, &mut stats);
+        let next = wave[tag].advance(ctx, batch, &mut source, &mut film, &mut stats);
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, next, &mut stats);
     }
+    film.flush();
     source.flush();
     stats
 }
@@ -455,12 +458,14 @@ pub fn replay_sample(
         film: &film,
     };
     let mut stats = WorkerStats::default();
+    let mut cache = FilmCache::new(&film);
     let mut wave = PathWave::new(1);
     let mut batch = wave.start(&ctx, &mut source);
     while !batch.is_empty() || !wave.is_empty() {
         tracer.trace(&mut batch);
-        batch = wave.advance(&ctx, batch, &mut source, &mut stats);
+        batch = wave.advance(&ctx, batch, &mut source, &mut cache, &mut stats);
     }
+    cache.flush();
     if stats.nonfinite > 0 {
         return glam::Vec3::NAN;
     }

@@ -31,6 +31,7 @@ use std::f32::consts::FRAC_1_PI;
 use super::path::{camera_ray, PathContext, CAMERA_DIMS, VERTEX_DIMS};
 use super::{SampleSource, WorkerStats};
 use crate::bsdf::Bsdf;
+use crate::film::FilmCache;
 use crate::geometry::spawn::gamma;
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
@@ -157,12 +158,13 @@ impl WideWave {
         diffuse: &DiffuseScene,
         batch: RayBatch,
         source: &mut SampleSource,
+        film: &mut FilmCache,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
         out.clear();
         for g in &mut self.groups {
-            shade_group(g, ctx, diffuse, &batch, source, &mut out, stats);
+            shade_group(g, ctx, diffuse, &batch, source, &mut out, film, stats);
         }
         self.spare = batch;
         out
@@ -207,6 +209,7 @@ fn end(
     ctx: &PathContext,
     source: &mut SampleSource,
     out: &mut RayBatch,
+    film: &mut FilmCache,
     stats: &mut WorkerStats,
 ) {
     g.ray[l] = NONE;
@@ -215,7 +218,7 @@ fn end(
     }
     let radiance = g.radiance.get(l);
     if radiance.is_finite() {
-        ctx.film.add_sample(g.pixel[l], radiance);
+        film.add_sample(g.pixel[l], radiance);
     } else {
         stats.record_nonfinite(g.pixel[l], g.sample[l]);
     }
@@ -276,6 +279,7 @@ fn shade_group(
     batch: &RayBatch,
     source: &mut SampleSource,
     out: &mut RayBatch,
+    film: &mut FilmCache,
     stats: &mut WorkerStats,
 ) {
     let scene = ctx.scene;
@@ -300,13 +304,13 @@ fn shade_group(
             g.shadow[l] = NONE;
         }
         if g.ray[l] == NONE {
-            end(g, l, ctx, source, out, stats);
+            end(g, l, ctx, source, out, film, stats);
             continue;
         }
         let i = g.ray[l] as usize;
         let (ray, h) = (batch.closest[i], batch.hits[i]);
         if !h.is_hit() {
-            end(g, l, ctx, source, out, stats);
+            end(g, l, ctx, source, out, film, stats);
             continue;
         }
         hit.set(l, true);
@@ -363,7 +367,7 @@ fn shade_group(
         }
         if g.depth[l] >= settings.max_depth {
             hit.set(l, false);
-            end(g, l, ctx, source, out, stats);
+            end(g, l, ctx, source, out, film, stats);
         }
     }
     if !hit.any() {
@@ -512,7 +516,7 @@ fn shade_group(
             out.closest
                 .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
         } else {
-            end(g, l, ctx, source, out, stats);
+            end(g, l, ctx, source, out, film, stats);
         }
     }
 }
