@@ -163,12 +163,27 @@ impl WideWave {
     ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
         out.clear();
+        let mut sink = Sink {
+            source,
+            out: &mut out,
+            film,
+            stats,
+        };
         for g in &mut self.groups {
-            shade_group(g, ctx, diffuse, &batch, source, &mut out, film, stats);
+            shade_group(g, ctx, diffuse, &batch, &mut sink);
         }
         self.spare = batch;
         out
     }
+}
+
+/// Where a step's results go: new samples come from `source`, rays go to `out`, finished
+/// samples to `film` and `stats`.
+struct Sink<'s, 'a, 'f> {
+    source: &'s mut SampleSource<'a>,
+    out: &'s mut RayBatch,
+    film: &'s mut FilmCache<'f>,
+    stats: &'s mut WorkerStats,
 }
 
 /// Starts the next sample of the source in lane `l`, or leaves the lane empty.
@@ -203,28 +218,20 @@ fn begin(
 /// Ends the path in lane `l`: it waits one more batch if its shadow ray is in flight, else its
 /// radiance goes to the film and the lane starts the next sample.
 #[inline]
-fn end(
-    g: &mut Group,
-    l: usize,
-    ctx: &PathContext,
-    source: &mut SampleSource,
-    out: &mut RayBatch,
-    film: &mut FilmCache,
-    stats: &mut WorkerStats,
-) {
+fn end(g: &mut Group, l: usize, ctx: &PathContext, sink: &mut Sink) {
     g.ray[l] = NONE;
     if g.shadow[l] != NONE {
         return;
     }
     let radiance = g.radiance.get(l);
     if radiance.is_finite() {
-        film.add_sample(g.pixel[l], radiance);
+        sink.film.add_sample(g.pixel[l], radiance);
     } else {
-        stats.record_nonfinite(g.pixel[l], g.sample[l]);
+        sink.stats.record_nonfinite(g.pixel[l], g.sample[l]);
     }
-    stats.samples += 1;
-    source.sample_done();
-    begin(g, l, ctx, source, out);
+    sink.stats.samples += 1;
+    sink.source.sample_done();
+    begin(g, l, ctx, sink.source, sink.out);
 }
 
 /// pbrt-v4's `OffsetRayOrigin` per lane, as `geometry::spawn::offset_ray_origin`.
@@ -277,10 +284,7 @@ fn shade_group(
     ctx: &PathContext,
     diffuse: &DiffuseScene,
     batch: &RayBatch,
-    source: &mut SampleSource,
-    out: &mut RayBatch,
-    film: &mut FilmCache,
-    stats: &mut WorkerStats,
+    sink: &mut Sink,
 ) {
     let scene = ctx.scene;
     let settings = ctx.settings;
@@ -304,13 +308,13 @@ fn shade_group(
             g.shadow[l] = NONE;
         }
         if g.ray[l] == NONE {
-            end(g, l, ctx, source, out, film, stats);
+            end(g, l, ctx, sink);
             continue;
         }
         let i = g.ray[l] as usize;
         let (ray, h) = (batch.closest[i], batch.hits[i]);
         if !h.is_hit() {
-            end(g, l, ctx, source, out, film, stats);
+            end(g, l, ctx, sink);
             continue;
         }
         hit.set(l, true);
@@ -367,7 +371,7 @@ fn shade_group(
         }
         if g.depth[l] >= settings.max_depth {
             hit.set(l, false);
-            end(g, l, ctx, source, out, film, stats);
+            end(g, l, ctx, sink);
         }
     }
     if !hit.any() {
@@ -506,17 +510,19 @@ fn shade_group(
         }
         if nee.get(l) {
             g.pending.set(l, contribution.get(l));
-            g.shadow[l] = out.shadow.len() as u32;
-            out.shadow
+            g.shadow[l] = sink.out.shadow.len() as u32;
+            sink.out
+                .shadow
                 .push(Ray::new(shadow_o.get(l), shadow_d.get(l), 0.0, 1.0 - 1e-4));
         }
         if cont.get(l) {
             g.depth[l] += 1;
-            g.ray[l] = out.closest.len() as u32;
-            out.closest
+            g.ray[l] = sink.out.closest.len() as u32;
+            sink.out
+                .closest
                 .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
         } else {
-            end(g, l, ctx, source, out, film, stats);
+            end(g, l, ctx, sink);
         }
     }
 }
