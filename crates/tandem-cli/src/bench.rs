@@ -35,6 +35,10 @@ pub struct BenchArgs {
     /// Paths per wave.
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
+    /// Shade one path at a time even where the render plan allows eight at once (the image is
+    /// the same; for comparing the two).
+    #[arg(long)]
+    pub scalar_shading: bool,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -74,6 +78,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .max(1),
         time_limit: args.settings.time.map(Duration::from_secs_f64),
         wave_size: args.wave_size.max(1),
+        wide_shading: !args.scalar_shading,
         ..RenderOptions::default()
     };
     let mut results = Vec::new();
@@ -128,6 +133,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 serde_json::json!({
                     "mode": r.mode,
                     "tracer": s.tracer,
+                    "wide_shading": s.wide_shading,
                     "threads": s.threads,
                     "seconds": s.wall.as_secs_f64(),
                     "samples": s.totals.samples,
@@ -166,6 +172,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         settings.rr_depth.map_or("off".into(), |d| d.to_string()),
         options.threads,
         args.repeat
+    );
+    println!(
+        "shading: {}",
+        crate::render::shading_note(base.wide_shading)
     );
     println!(
         "{:<8} {:>10} {:>12} {:>14} {:>12} {:>9} {:>8} {:>8} {:>9}",

@@ -106,5 +106,11 @@ pub fn run(args: InfoArgs) -> Result<()> {
         println!("  warning: {w}");
     }
     println!("{}", shading.plan);
+    println!(
+        "  shading            {}",
+        crate::render::shading_note(
+            tandem::integrator::wide::DiffuseScene::new(&shading).is_some()
+        )
+    );
     Ok(())
 }

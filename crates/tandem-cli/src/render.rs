@@ -38,6 +38,10 @@ pub struct RenderArgs {
     /// Waves per worker thread.
     #[arg(long, default_value_t = 2)]
     pub waves: usize,
+    /// Shade one path at a time even where the render plan allows eight at once (the image is
+    /// the same; for comparing the two).
+    #[arg(long)]
+    pub scalar_shading: bool,
     /// Exposure of the PNG preview in stops.
     #[arg(long, default_value_t = 0.0)]
     pub exposure: f32,
@@ -54,6 +58,15 @@ fn default_out(scene: &Path) -> PathBuf {
         .file_stem()
         .map_or("render".into(), |s| s.to_string_lossy().into_owned());
     PathBuf::from("out").join(format!("{stem}.exr"))
+}
+
+/// How paths were shaded, in words.
+pub fn shading_note(wide: bool) -> &'static str {
+    if wide {
+        "eight paths per instruction (Lambertian surfaces, area lights only)"
+    } else {
+        "one path at a time"
+    }
 }
 
 /// Runs `tandem render`.
@@ -86,6 +99,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .max(1),
         time_limit: args.settings.time.map(Duration::from_secs_f64),
         wave_size: args.wave_size.max(1),
+        wide_shading: !args.scalar_shading,
         waves_per_worker: args.waves.max(1),
         ..RenderOptions::default()
     };
@@ -241,6 +255,7 @@ fn print_summary(
         stats.tracer,
         stats.threads
     );
+    println!("  shading: {}", shading_note(stats.wide_shading));
     if stats.stopped_early {
         println!(
             "  stopped early: the image holds the {} samples finished",
