@@ -53,6 +53,20 @@ impl SampleKey {
     }
 }
 
+/// [`SampleKey::uniform`] for eight keys at once, lane `i` for key `keys[i]` and dimension
+/// `dims[i]`: the same numbers, computed as one vectorisable loop.
+#[inline(always)]
+pub fn uniform_lanes(
+    keys: &[u64; crate::lanes::W],
+    dims: [u32; crate::lanes::W],
+) -> crate::lanes::F8 {
+    let mut u = [0.0; crate::lanes::W];
+    for i in 0..crate::lanes::W {
+        u[i] = SampleKey(keys[i]).uniform(dims[i]);
+    }
+    crate::lanes::F8(u)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -76,6 +90,16 @@ mod tests {
             "mean {mean}"
         );
         assert!((var - 1.0 / 12.0).abs() < 2e-3, "variance {var}");
+    }
+
+    #[test]
+    fn lanes_equal_scalar_draws() {
+        let keys = std::array::from_fn(|i| SampleKey::new(3, i as u32 * 77, 5).0);
+        let dims = std::array::from_fn(|i| i as u32 * 9 + 2);
+        let u = uniform_lanes(&keys, dims);
+        for i in 0..crate::lanes::W {
+            assert_eq!(u.0[i], SampleKey(keys[i]).uniform(dims[i]));
+        }
     }
 
     #[test]

@@ -36,7 +36,7 @@ use crate::geometry::spawn::gamma;
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
 use crate::lanes::{F8, M8, V8, W};
-use crate::rng::SampleKey;
+use crate::rng::{uniform_lanes, SampleKey};
 use crate::sampling::{cosine_hemisphere, power_heuristic};
 use crate::tracer::RayBatch;
 
@@ -378,9 +378,17 @@ fn shade_group(
         return;
     }
 
-    // Random numbers and the light each lane samples.
-    let (mut u_light, mut u_l1, mut u_l2, mut u_d1, mut u_d2, mut u_rr) =
-        (zero, zero, zero, zero, zero, zero);
+    // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
+    // each lane samples.
+    let base: [u32; W] =
+        std::array::from_fn(|l| CAMERA_DIMS + g.depth[l].wrapping_sub(1) * VERTEX_DIMS);
+    let draw = |k: u32| uniform_lanes(&g.key, base.map(|b| b.wrapping_add(k)));
+    let (u_light, u_l1, u_l2, u_d1, u_d2) = (draw(0), draw(1), draw(2), draw(4), draw(5));
+    let u_rr = if settings.rr_depth.is_some() {
+        draw(6)
+    } else {
+        zero
+    };
     let mut light_ok = M8::NONE;
     let mut lp = [V8::ZERO; 3];
     let (mut ln, mut le) = (V8::ZERO, V8::ZERO);
@@ -389,16 +397,6 @@ fn shade_group(
     for l in 0..W {
         if !hit.get(l) {
             continue;
-        }
-        let key = SampleKey(g.key[l]);
-        let base = CAMERA_DIMS + (g.depth[l] - 1) * VERTEX_DIMS;
-        u_light.0[l] = key.uniform(base);
-        u_l1.0[l] = key.uniform(base + 1);
-        u_l2.0[l] = key.uniform(base + 2);
-        u_d1.0[l] = key.uniform(base + 4);
-        u_d2.0[l] = key.uniform(base + 5);
-        if settings.rr_depth.is_some() {
-            u_rr.0[l] = key.uniform(base + 6);
         }
         if let Some((k, pick)) = lights.choose(u_light.0[l]) {
             if let Some(light) = area_lights.get(k) {
