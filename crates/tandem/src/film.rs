@@ -94,16 +94,6 @@ impl Film {
         self.count[i].fetch_add(1, Ordering::Relaxed);
     }
 
-    /// Adds `count` samples whose fixed-point sums are `sum`.
-    #[inline]
-    fn add_fixed(&self, pixel: u32, count: u32, sum: [i64; 3]) {
-        let i = pixel as usize;
-        for (k, s) in sum.iter().enumerate() {
-            self.sum[3 * i + k].fetch_add(*s, Ordering::Relaxed);
-        }
-        self.count[i].fetch_add(count, Ordering::Relaxed);
-    }
-
     /// Adds a light-path contribution at continuous film position `(x, y)` in pixels.
     #[inline]
     pub fn add_splat(&self, x: f32, y: f32, l: Vec3) {
@@ -173,85 +163,6 @@ impl Film {
     /// Writes a tone-mapped 8-bit sRGB PNG preview (exposure `2^stops`, clamped, sRGB curve).
     pub fn write_png(&self, path: &Path, stops: f32) -> Result<(), FilmError> {
         write_png(path, self.width, self.height, &self.image(), stops)
-    }
-}
-
-/// Pixels a [`FilmCache`] holds.
-const CACHE_BITS: u32 = 10;
-const CACHE_SLOTS: usize = 1 << CACHE_BITS;
-
-/// One pixel's pending sums in a [`FilmCache`].
-#[derive(Clone, Copy, Debug)]
-struct CacheSlot {
-    /// The pixel, or `u32::MAX` for an empty slot.
-    pixel: u32,
-    count: u32,
-    sum: [i64; 3],
-}
-
-const EMPTY_SLOT: CacheSlot = CacheSlot {
-    pixel: u32::MAX,
-    count: 0,
-    sum: [0; 3],
-};
-
-/// A worker's write-back cache in front of a [`Film`]: the fixed-point sums of recently written
-/// pixels, added to the film's atomics when a slot is needed for another pixel and when the
-/// cache is flushed or dropped.
-///
-/// A worker writes the samples of one tile several times in a row (the samples of a pass), so
-/// most samples are added to the cache without an atomic operation. The sums are the same
-/// integers either way, so the image is bit for bit that of direct [`Film::add_sample`] calls;
-/// the film just lags behind by what the cache holds until it is flushed.
-pub struct FilmCache<'a> {
-    film: &'a Film,
-    slots: Vec<CacheSlot>,
-}
-
-impl<'a> FilmCache<'a> {
-    /// An empty cache in front of `film`.
-    pub fn new(film: &'a Film) -> FilmCache<'a> {
-        FilmCache {
-            film,
-            slots: vec![EMPTY_SLOT; CACHE_SLOTS],
-        }
-    }
-
-    /// Adds one finite sample of radiance `l` to pixel `pixel`, as [`Film::add_sample`] does.
-    #[inline]
-    pub fn add_sample(&mut self, pixel: u32, l: Vec3) {
-        // Fibonacci hashing spreads a tile's rows (a width apart) over the slots.
-        let i = (pixel.wrapping_mul(0x9E37_79B9) >> (32 - CACHE_BITS)) as usize;
-        let slot = &mut self.slots[i];
-        if slot.pixel != pixel {
-            if slot.pixel != u32::MAX {
-                self.film.add_fixed(slot.pixel, slot.count, slot.sum);
-            }
-            *slot = CacheSlot {
-                pixel,
-                ..EMPTY_SLOT
-            };
-        }
-        slot.count += 1;
-        slot.sum[0] += to_fixed(l.x);
-        slot.sum[1] += to_fixed(l.y);
-        slot.sum[2] += to_fixed(l.z);
-    }
-
-    /// Adds everything held to the film.
-    pub fn flush(&mut self) {
-        for slot in &mut self.slots {
-            if slot.pixel != u32::MAX {
-                self.film.add_fixed(slot.pixel, slot.count, slot.sum);
-                *slot = EMPTY_SLOT;
-            }
-        }
-    }
-}
-
-impl Drop for FilmCache<'_> {
-    fn drop(&mut self) {
-        self.flush();
     }
 }
 
@@ -340,38 +251,6 @@ mod tests {
         assert!((f1.image()[0].x - mean).abs() < 1e-6);
         assert_eq!(f1.image()[1], Vec3::ZERO);
         assert_eq!(f1.total_samples(), 5);
-    }
-
-    #[test]
-    fn cache_gives_the_same_sums_as_direct_adds() {
-        let (w, h) = (300u32, 200u32);
-        let direct = Film::new(w, h);
-        let cached = Film::new(w, h);
-        {
-            let mut cache = FilmCache::new(&cached);
-            // Tiles written sample-major, as workers do, plus scattered pixels that collide.
-            let mut x = 12345u32;
-            for s in 0..4000u32 {
-                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                let pixel = if s % 3 == 0 {
-                    x % (w * h)
-                } else {
-                    ((s / 16) % 16) * w + s % 16
-                };
-                let l = Vec3::new((x >> 8) as f32 * 1e-6, 0.5, s as f32 * 0.01);
-                direct.add_sample(pixel, l);
-                cache.add_sample(pixel, l);
-            }
-            cache.flush();
-            assert_eq!(direct.image(), cached.image());
-            for s in 0..100 {
-                cache.add_sample(s, Vec3::ONE);
-                direct.add_sample(s, Vec3::ONE);
-            }
-            // Dropping the cache flushes it.
-        }
-        assert_eq!(direct.image(), cached.image());
-        assert_eq!(direct.total_samples(), cached.total_samples());
     }
 
     #[test]

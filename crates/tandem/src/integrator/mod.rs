@@ -12,7 +12,7 @@ pub mod wide;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::film::{Film, FilmCache};
+use crate::film::Film;
 use crate::interaction::ShadingScene;
 use crate::scene::RenderSettings;
 use crate::tracer::{RayBatch, TraceQueue, Tracer};
@@ -355,12 +355,11 @@ impl Wave<'_> {
         ctx: &PathContext,
         batch: RayBatch,
         source: &mut SampleSource,
-        film: &mut FilmCache,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         match self {
-            Wave::Scalar(w) => w.advance(ctx, batch, source, film, stats),
-            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, film, stats),
+            Wave::Scalar(w) => w.advance(ctx, batch, source, stats),
+            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, stats),
         }
     }
 }
@@ -381,7 +380,6 @@ fn worker(
         item: None,
         done_unreported: 0,
     };
-    let mut film = FilmCache::new(ctx.film);
     let mut q = tracer.queue();
     let mut wave: Vec<Wave> = (0..waves)
         .map(|_| match kind.diffuse {
@@ -413,11 +411,10 @@ fn worker(
         };
         stats.wait_time += t.elapsed();
         let t = Instant::now();
-        let next = wave[tag].advance(ctx, batch, &mut source, &mut film, &mut stats);
+        let next = wave[tag].advance(ctx, batch, &mut source, &mut stats);
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, next, &mut stats);
     }
-    film.flush();
     source.flush();
     stats
 }
@@ -458,14 +455,12 @@ pub fn replay_sample(
         film: &film,
     };
     let mut stats = WorkerStats::default();
-    let mut cache = FilmCache::new(&film);
     let mut wave = PathWave::new(1);
     let mut batch = wave.start(&ctx, &mut source);
     while !batch.is_empty() || !wave.is_empty() {
         tracer.trace(&mut batch);
-        batch = wave.advance(&ctx, batch, &mut source, &mut cache, &mut stats);
+        batch = wave.advance(&ctx, batch, &mut source, &mut stats);
     }
-    cache.flush();
     if stats.nonfinite > 0 {
         return glam::Vec3::NAN;
     }

@@ -18,7 +18,7 @@ use glam::Vec3;
 
 use super::{SampleSource, WorkerStats};
 use crate::bsdf::TransportMode;
-use crate::film::{Film, FilmCache};
+use crate::film::Film;
 use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
@@ -108,7 +108,6 @@ impl PathWave {
         ctx: &PathContext,
         batch: RayBatch,
         source: &mut SampleSource,
-        film: &mut FilmCache,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
@@ -126,7 +125,7 @@ impl PathWave {
             }
             path.shadow = NONE;
             if path.ray == NONE {
-                self.finish(path, source, film, stats);
+                self.finish(ctx, path, source, stats);
                 continue;
             }
             let ray = batch.closest[path.ray as usize];
@@ -143,7 +142,7 @@ impl PathWave {
                     };
                     path.radiance += path.throughput * le * w;
                 }
-                self.finish(path, source, film, stats);
+                self.finish(ctx, path, source, stats);
                 continue;
             }
             let sp = scene.surface(&hit);
@@ -161,7 +160,7 @@ impl PathWave {
                 path.radiance += path.throughput * le * w;
             }
             if path.depth >= settings.max_depth {
-                self.finish(path, source, film, stats);
+                self.finish(ctx, path, source, stats);
                 continue;
             }
             let key = path.key;
@@ -196,7 +195,7 @@ impl PathWave {
                 key.uniform2(base + 4),
                 TransportMode::Radiance,
             ) else {
-                self.finish(path, source, film, stats);
+                self.finish(ctx, path, source, stats);
                 continue;
             };
             path.throughput *= weight;
@@ -206,14 +205,14 @@ impl PathWave {
                 if path.depth >= rr {
                     let q = path.throughput.max_element().min(0.95);
                     if !(key.uniform(base + 6) < q) {
-                        self.finish(path, source, film, stats);
+                        self.finish(ctx, path, source, stats);
                         continue;
                     }
                     path.throughput /= q;
                 }
             }
             if path.throughput == Vec3::ZERO {
-                self.finish(path, source, film, stats);
+                self.finish(ctx, path, source, stats);
                 continue;
             }
             path.depth += 1;
@@ -239,9 +238,9 @@ impl PathWave {
     #[inline]
     fn finish(
         &mut self,
+        ctx: &PathContext,
         path: Path,
         source: &mut SampleSource,
-        film: &mut FilmCache,
         stats: &mut WorkerStats,
     ) {
         if path.shadow != NONE {
@@ -250,7 +249,7 @@ impl PathWave {
         }
         let l = path.radiance;
         if l.is_finite() {
-            film.add_sample(path.pixel, l);
+            ctx.film.add_sample(path.pixel, l);
         } else {
             stats.record_nonfinite(path.pixel, path.sample);
         }
