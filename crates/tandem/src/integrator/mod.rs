@@ -288,11 +288,7 @@ pub fn render(
         height: settings.height,
         deadline: options.time_limit.map(|t| start + t),
     };
-    let ctx = PathContext {
-        scene,
-        settings,
-        film,
-    };
+    let ctx = PathContext::new(scene, settings, film);
     let threads = options.threads.max(1);
     let waves = options.waves_per_worker.max(1);
     let wave_size = options.wave_size.max(1);
@@ -449,11 +445,7 @@ pub fn replay_sample(
         item: None,
         done_unreported: 0,
     };
-    let ctx = PathContext {
-        scene,
-        settings,
-        film: &film,
-    };
+    let ctx = PathContext::new(scene, settings, &film);
     let mut stats = WorkerStats::default();
     let mut wave = PathWave::new(1);
     let mut batch = wave.start(&ctx, &mut source);

@@ -24,7 +24,7 @@ use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
 use crate::rng::SampleKey;
 use crate::sampling::power_heuristic;
-use crate::scene::RenderSettings;
+use crate::scene::{FilmRays, RenderSettings};
 use crate::tracer::RayBatch;
 
 const NONE: u32 = u32::MAX;
@@ -65,6 +65,23 @@ pub struct PathContext<'a> {
     pub settings: &'a RenderSettings,
     /// Where finished samples go.
     pub film: &'a Film,
+    /// The camera prepared for the image size.
+    pub camera: FilmRays,
+}
+
+impl<'a> PathContext<'a> {
+    /// The context of a render of `scene` with `settings` into `film`.
+    pub fn new(scene: &'a ShadingScene<'a>, settings: &'a RenderSettings, film: &'a Film) -> Self {
+        PathContext {
+            scene,
+            settings,
+            film,
+            camera: scene
+                .scene
+                .camera
+                .film_rays(settings.width, settings.height),
+        }
+    }
 }
 
 /// A wave of paths traced together.
@@ -271,7 +288,7 @@ pub(super) fn camera_ray(ctx: &PathContext, key: SampleKey, pixel: u32) -> Ray {
     let j = key.uniform2(0);
     let x = (pixel % s.width) as f32 + j.x;
     let y = (pixel / s.width) as f32 + j.y;
-    ctx.scene.scene.camera.generate_ray(x, y, s.width, s.height)
+    ctx.camera.generate(x, y)
 }
 
 /// A new path for sample `sample` of pixel `pixel`, its camera ray pushed onto `batch`.

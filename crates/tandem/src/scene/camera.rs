@@ -85,12 +85,42 @@ impl Camera {
     /// of an image `width × height`.
     #[inline]
     pub fn generate_ray(&self, x: f32, y: f32, width: u32, height: u32) -> Ray {
+        self.film_rays(width, height).generate(x, y)
+    }
+
+    /// This camera prepared for many rays into an image `width × height` (the field-of-view
+    /// tangent and the aspect ratio computed once).
+    pub fn film_rays(&self, width: u32, height: u32) -> FilmRays {
         let Projection::Pinhole { fov_y_degrees } = self.projection;
-        let tan_half = (0.5 * fov_y_degrees.to_radians()).tan();
-        let aspect = width as f32 / height as f32;
-        let sx = (2.0 * x / width as f32 - 1.0) * tan_half * aspect;
-        let sy = (1.0 - 2.0 * y / height as f32) * tan_half;
-        let dir = (self.forward + sx * self.right + sy * self.up).normalize();
-        Ray::new(self.position, dir, 0.0, f32::INFINITY)
+        FilmRays {
+            camera: *self,
+            tan_half: (0.5 * fov_y_degrees.to_radians()).tan(),
+            aspect: width as f32 / height as f32,
+            width: width as f32,
+            height: height as f32,
+        }
+    }
+}
+
+/// A [`Camera`] prepared for the primary rays of one image size ([`Camera::film_rays`]); its
+/// rays are exactly those of [`Camera::generate_ray`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilmRays {
+    camera: Camera,
+    tan_half: f32,
+    aspect: f32,
+    width: f32,
+    height: f32,
+}
+
+impl FilmRays {
+    /// The primary ray through film position `(x, y)` in pixels (origin at the top-left corner).
+    #[inline]
+    pub fn generate(&self, x: f32, y: f32) -> Ray {
+        let c = &self.camera;
+        let sx = (2.0 * x / self.width - 1.0) * self.tan_half * self.aspect;
+        let sy = (1.0 - 2.0 * y / self.height) * self.tan_half;
+        let dir = (c.forward + sx * c.right + sy * c.up).normalize();
+        Ray::new(c.position, dir, 0.0, f32::INFINITY)
     }
 }
