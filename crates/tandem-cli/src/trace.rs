@@ -28,7 +28,8 @@ pub struct TraceArgs {
     pub mesh: PathBuf,
     /// Ray file: 8 little-endian f32 per ray (origin, direction, tmin, tmax).
     pub rays: PathBuf,
-    /// Write hits here: per ray an i32 triangle index (-1 for a miss) and an f32 t.
+    /// Write hits here: per ray an i32 triangle index (-1 for a miss) and an f32 t. With
+    /// `--occlusion`, index 0 for a blocked ray and -1 for a free one, t = 0.
     #[arg(long)]
     pub hits: Option<PathBuf>,
     /// Worker threads (a rayon pool of this size).
@@ -219,9 +220,21 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
     }
     if let Some(path) = &args.hits {
         if args.occlusion {
-            bail!("--hits is written for closest-hit queries only");
+            // Occlusion answers in the same format: triangle index 0 for a blocked ray, -1
+            // for a free one, t = 0.
+            let answers: Vec<Hit> = occluded
+                .iter()
+                .map(|&o| Hit {
+                    prim: if o != 0 { 0 } else { u32::MAX },
+                    t: 0.0,
+                    u: 0.0,
+                    v: 0.0,
+                })
+                .collect();
+            rayfile::write_hits(path, &answers)?;
+        } else {
+            rayfile::write_hits(path, &hits)?;
         }
-        rayfile::write_hits(path, &hits)?;
         println!("hits written to {}", path.display());
     }
     Ok(())

@@ -105,10 +105,10 @@ pub struct BvhOptions {
     /// The obvhs build preset.
     pub preset: BuildPreset,
     /// With [`BvhKind::Wide8`], scenes of at most this many hittable triangles answer batches of
-    /// closest-hit queries ([`Bvh::intersect_batch`]) by testing packets of eight rays against
-    /// every triangle instead of walking the tree (the same `t`, `u`, `v`, bit for bit; the
-    /// `accel::packet` module). Occlusion queries always walk the tree, which stops at the first blocker and
-    /// measured faster. 0 turns packets off.
+    /// closest-hit and occlusion queries ([`Bvh::intersect_batch`], [`Bvh::occluded_batch`]) by
+    /// testing packets of eight rays against every triangle instead of walking the tree (the
+    /// same `t`, `u`, `v`, bit for bit, and the same occlusion answers; the `accel::packet`
+    /// module). Single-ray queries always walk the tree. 0 turns packets off.
     pub packet_triangles: usize,
 }
 
@@ -447,6 +447,10 @@ impl Bvh {
 
     /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread.
     pub fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
+        if let Some(p) = &self.packet {
+            p.occluded_batch(rays, &mut out[..rays.len()]);
+            return;
+        }
         if let Layout::Wide8(w) = &self.layout {
             let mut stack = w.new_stack();
             for (r, o) in rays.iter().zip(out.iter_mut()) {

@@ -1,40 +1,66 @@
-//! Ray packets against every triangle: closest hits for scenes small enough that a hierarchy
-//! does not pay.
+//! Ray packets against every triangle: closest hits and occlusion for scenes small enough that
+//! a hierarchy does not pay.
 //!
 //! In a closed room of a few dozen triangles (the Cornell box) a ray's segment overlaps most leaf
 //! boxes, so a BVH walk spends its time on node tests, sorting and mispredicted branches for
-//! about one and a half leaf packets per ray. Here eight rays are tested against one triangle at
-//! a time instead, with no branches that depend on the geometry: the cost is a fixed `N / 8`
-//! triangle tests per ray (the triangles stay in the L1 cache).
+//! about one and a half leaf packets per ray. Here eight rays are tested against every triangle
+//! instead, with almost no branches that depend on the geometry.
 //!
 //! The watertight test needs each ray's axis permutation (`kz` the largest direction component,
 //! `kx`/`ky` swapped when it is negative), so the batch is first sorted into the six permutation
-//! classes; within a packet every lane shares the permutation and only the shear differs. Every
-//! lane performs exactly the floating-point operations of
-//! [`WatertightRay::intersect`] in the same order, lanes whose edge functions are exactly zero are
-//! decided by that scalar test itself, and the `t` error bound is the same function, so hits are
-//! bit-identical to the tree traversals'. Among hits at exactly the same `t` (coincident
-//! triangles) the first in the list wins, where the tree may pick another.
+//! classes; within a packet every lane shares the permutation and only the shear differs. The
+//! test of one packet then runs in four phases over the scene's *shared* data:
 //!
-//! Only closest hits use packets: an occlusion query stops at its first blocker in the tree,
-//! and measured faster there (see `docs/performance.md`).
+//! 1. every distinct vertex is sheared once (`x = (p_kx − o_kx) − Sx·(p_kz − o_kz)`, …), not
+//!    once per triangle that uses it (the Cornell box has 36 triangles but 30 distinct vertices
+//!    against 108 corners);
+//! 2. every distinct edge's function `E(p, q) = q_x·p_y − q_y·p_x` is computed once; the
+//!    triangle on the other side uses `E(q, p) = −E(p, q)`, which is exact in floating point
+//!    (the two products are the same numbers, and `a − b = −(b − a)`);
+//! 3. every triangle's three edge functions give its lanes inside the triangle (all signs equal)
+//!    and those with an exact zero (any product zero: the scalar test decides them); triangles
+//!    with any such lane are appended to a list without a branch;
+//! 4. only the listed triangles get the distance, the range test and the `t` error bound, and
+//!    the closest hit is kept by blends in registers, in list order.
+//!
+//! Every value is produced by exactly the floating-point operations of
+//! [`WatertightRay::intersect`] in the same order (only shared), lanes whose edge functions
+//! are exactly zero (or whose product of edge functions underflows or is NaN, a superset) are
+//! decided by that scalar test itself, and the `t` error bound is the same formula, so hits are
+//! bit-identical to the tree traversals'. Among hits at exactly the same `t` (coincident
+//! triangles) the first in the list wins, where the tree may pick another. Occlusion answers
+//! are exactly the tree's.
 
 // Lane loops index several lane arrays at once; iterators would hide that.
 #![allow(clippy::needless_range_loop)]
 
+use std::collections::HashMap;
+
 use glam::Vec3;
 
 use super::ray_is_traceable;
+use crate::geometry::spawn::gamma;
 use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
 
 /// Rays per packet.
 const L: usize = 8;
 
-/// The triangles of a small scene, in the order they are tested.
+/// The triangles of a small scene, with their shared vertices and edges.
 pub(crate) struct PacketScene {
-    /// Vertices `[vertex][axis]`.
-    tris: Vec<[[f32; 3]; 3]>,
+    /// Distinct vertices (equal bit patterns merged), per permutation class in permuted axis
+    /// order `[p_kx, p_ky, p_kz]`: `verts[class][vertex]`.
+    verts: [Vec<[f32; 3]>; 6],
+    /// Distinct undirected edges `(p, q)`, `p < q` (vertex indices): edge `k`'s function
+    /// `E(p, q)` goes to slot `2k` of the edge scratch, `−E(p, q) = E(q, p)` to slot `2k + 1`.
+    edges: Vec<[u32; 2]>,
+    /// Per triangle `(a, b, c)`: the edge slots of `e0 = E(b, c)`, `e1 = E(c, a)`,
+    /// `e2 = E(a, b)`.
+    tri_edges: Vec<[u32; 3]>,
+    /// Per triangle: its vertex indices.
+    tri_verts: Vec<[u32; 3]>,
+    /// Vertices, for the scalar test of lanes with a zero edge function.
+    tris: Vec<[Vec3; 3]>,
     /// The caller's index of each triangle.
     ids: Vec<u32>,
 }
@@ -65,6 +91,233 @@ fn permutation(c: usize) -> [usize; 3] {
     }
 }
 
+/// Eight `f32` lanes: AVX2 where the build enables it, plain arrays otherwise. Both forms do
+/// the same IEEE operations lane by lane, so results do not depend on which is compiled.
+mod f8 {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    mod imp {
+        use std::arch::x86_64::*;
+
+        #[derive(Clone, Copy)]
+        pub(crate) struct F8(__m256);
+
+        // SAFETY (every `unsafe` block below): `avx2` is enabled at compile time (this module
+        // only exists then), and loads and stores cover one whole `[f32; 8]`.
+        impl F8 {
+            #[inline(always)]
+            pub(crate) fn splat(x: f32) -> F8 {
+                unsafe { F8(_mm256_set1_ps(x)) }
+            }
+            #[inline(always)]
+            pub(crate) fn load(a: &[f32; 8]) -> F8 {
+                unsafe { F8(_mm256_loadu_ps(a.as_ptr())) }
+            }
+            #[inline(always)]
+            pub(crate) fn store(self, a: &mut [f32; 8]) {
+                unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) }
+            }
+            #[inline(always)]
+            pub(crate) fn add(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_add_ps(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn sub(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_sub_ps(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn mul(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_mul_ps(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn div(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_div_ps(self.0, b.0)) }
+            }
+            /// `a > b ? a : b` per lane (`maxps`).
+            #[inline(always)]
+            pub(crate) fn max(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_max_ps(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn abs(self) -> F8 {
+                unsafe { F8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn neg(self) -> F8 {
+                unsafe { F8(_mm256_xor_ps(_mm256_set1_ps(-0.0), self.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn xor(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_xor_ps(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn or(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_or_ps(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn and(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_and_ps(self.0, b.0)) }
+            }
+            /// Lanes `a > b` (ordered) as an all-ones mask.
+            #[inline(always)]
+            pub(crate) fn gt(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, b.0)) }
+            }
+            #[inline(always)]
+            pub(crate) fn lt(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, b.0)) }
+            }
+            /// Lanes `a != b`, ordered (false for NaN).
+            #[inline(always)]
+            pub(crate) fn ne(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_cmp_ps::<_CMP_NEQ_OQ>(self.0, b.0)) }
+            }
+            /// Lanes `a == b` or unordered (true for NaN).
+            #[inline(always)]
+            pub(crate) fn eq_or_nan(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_cmp_ps::<_CMP_EQ_UQ>(self.0, b.0)) }
+            }
+            /// The sign bits as a lane mask.
+            #[inline(always)]
+            pub(crate) fn signs(self) -> u32 {
+                unsafe { _mm256_movemask_ps(self.0) as u32 }
+            }
+            /// `mask ? b : self` per lane (`mask` all-ones or zero lanes).
+            #[inline(always)]
+            pub(crate) fn select(self, b: F8, mask: F8) -> F8 {
+                unsafe { F8(_mm256_blendv_ps(self.0, b.0, mask.0)) }
+            }
+            /// All-ones lanes where bit `i` of `bits` is set.
+            #[inline(always)]
+            pub(crate) fn from_bits(bits: u32) -> F8 {
+                unsafe {
+                    let lane = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+                    let m = _mm256_and_si256(_mm256_set1_epi32(bits as i32), lane);
+                    F8(_mm256_castsi256_ps(_mm256_cmpeq_epi32(m, lane)))
+                }
+            }
+        }
+    }
+
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    mod imp {
+        #[derive(Clone, Copy)]
+        pub(crate) struct F8([f32; 8]);
+
+        #[inline(always)]
+        fn map2(a: F8, b: F8, f: impl Fn(f32, f32) -> f32) -> F8 {
+            F8(std::array::from_fn(|i| f(a.0[i], b.0[i])))
+        }
+        #[inline(always)]
+        fn bits2(a: F8, b: F8, f: impl Fn(u32, u32) -> u32) -> F8 {
+            map2(a, b, |x, y| f32::from_bits(f(x.to_bits(), y.to_bits())))
+        }
+        #[inline(always)]
+        fn mask(c: bool) -> f32 {
+            f32::from_bits(if c { u32::MAX } else { 0 })
+        }
+
+        impl F8 {
+            #[inline(always)]
+            pub(crate) fn splat(x: f32) -> F8 {
+                F8([x; 8])
+            }
+            #[inline(always)]
+            pub(crate) fn load(a: &[f32; 8]) -> F8 {
+                F8(*a)
+            }
+            #[inline(always)]
+            pub(crate) fn store(self, a: &mut [f32; 8]) {
+                *a = self.0;
+            }
+            #[inline(always)]
+            pub(crate) fn add(self, b: F8) -> F8 {
+                map2(self, b, |x, y| x + y)
+            }
+            #[inline(always)]
+            pub(crate) fn sub(self, b: F8) -> F8 {
+                map2(self, b, |x, y| x - y)
+            }
+            #[inline(always)]
+            pub(crate) fn mul(self, b: F8) -> F8 {
+                map2(self, b, |x, y| x * y)
+            }
+            #[inline(always)]
+            pub(crate) fn div(self, b: F8) -> F8 {
+                map2(self, b, |x, y| x / y)
+            }
+            /// `a > b ? a : b` per lane (`maxps`).
+            #[inline(always)]
+            pub(crate) fn max(self, b: F8) -> F8 {
+                map2(self, b, |x, y| if x > y { x } else { y })
+            }
+            #[inline(always)]
+            pub(crate) fn abs(self) -> F8 {
+                F8(self.0.map(f32::abs))
+            }
+            #[inline(always)]
+            pub(crate) fn neg(self) -> F8 {
+                F8(self.0.map(|x| -x))
+            }
+            #[inline(always)]
+            pub(crate) fn xor(self, b: F8) -> F8 {
+                bits2(self, b, |x, y| x ^ y)
+            }
+            #[inline(always)]
+            pub(crate) fn or(self, b: F8) -> F8 {
+                bits2(self, b, |x, y| x | y)
+            }
+            #[inline(always)]
+            pub(crate) fn and(self, b: F8) -> F8 {
+                bits2(self, b, |x, y| x & y)
+            }
+            /// Lanes `a > b` (ordered) as an all-ones mask.
+            #[inline(always)]
+            pub(crate) fn gt(self, b: F8) -> F8 {
+                map2(self, b, |x, y| mask(x > y))
+            }
+            #[inline(always)]
+            pub(crate) fn lt(self, b: F8) -> F8 {
+                map2(self, b, |x, y| mask(x < y))
+            }
+            /// Lanes `a != b`, ordered (false for NaN).
+            #[inline(always)]
+            pub(crate) fn ne(self, b: F8) -> F8 {
+                map2(self, b, |x, y| mask(x < y || x > y))
+            }
+            /// Lanes `a == b` or unordered (true for NaN).
+            #[inline(always)]
+            pub(crate) fn eq_or_nan(self, b: F8) -> F8 {
+                map2(self, b, |x, y| mask(!(x < y || x > y)))
+            }
+            /// The sign bits as a lane mask.
+            #[inline(always)]
+            pub(crate) fn signs(self) -> u32 {
+                (0..8).fold(0, |m, i| m | ((self.0[i].to_bits() >> 31) << i))
+            }
+            /// `mask ? b : self` per lane (`mask` all-ones or zero lanes).
+            #[inline(always)]
+            pub(crate) fn select(self, b: F8, mask: F8) -> F8 {
+                F8(std::array::from_fn(|i| {
+                    if mask.0[i].to_bits() >> 31 != 0 {
+                        b.0[i]
+                    } else {
+                        self.0[i]
+                    }
+                }))
+            }
+            /// All-ones lanes where bit `i` of `bits` is set.
+            #[inline(always)]
+            pub(crate) fn from_bits(bits: u32) -> F8 {
+                F8(std::array::from_fn(|i| mask(bits >> i & 1 != 0)))
+            }
+        }
+    }
+
+    pub(crate) use imp::F8;
+}
+
+use f8::F8;
+
 /// The per-lane constants of one packet: origin in permuted axes, shear, bounds.
 struct Lanes {
     ox: [f32; L],
@@ -74,9 +327,8 @@ struct Lanes {
     sy: [f32; L],
     sz: [f32; L],
     tmin: [f32; L],
-    /// Upper bound, shrinking to the closest hit so far.
     tmax: [f32; L],
-    /// Lanes that hold a ray still being traced.
+    /// Lanes that hold a ray.
     active: u32,
 }
 
@@ -120,262 +372,323 @@ impl Lanes {
     }
 }
 
-/// The watertight test of one triangle against a packet, up to the candidate lanes.
-struct TriangleLanes {
-    e: [[f32; L]; 3],
-    inv_det: [f32; L],
+/// Per-packet working arrays, reused across the packets of a batch.
+struct Scratch {
+    /// Sheared vertices `x`, `y` and scaled depth `z = Sz·(p_kz − o_kz)`, per vertex.
+    x: Vec<[f32; L]>,
+    y: Vec<[f32; L]>,
+    z: Vec<[f32; L]>,
+    /// Edge functions, two slots per edge (see [`PacketScene::edges`]).
+    e: Vec<[f32; L]>,
+    /// Triangles with candidate or scalar lanes, in scene order, with those lane masks.
+    list: Vec<u32>,
+    cand: Vec<u32>,
+    scalar: Vec<u32>,
+}
+
+/// What one packet asks.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Query {
+    Closest,
+    Occlusion,
+}
+
+/// The answers of one packet.
+struct Answers {
+    /// Closest `t` so far (the ray's `tmax` until something is hit).
     t: [f32; L],
-    /// Lanes that hit within `(tmin, tmax)` and pass the `t` error bound.
-    hit: u32,
-    /// Active lanes with an exactly zero edge function: the scalar test decides them.
-    scalar: u32,
+    u: [f32; L],
+    v: [f32; L],
+    /// Triangle list positions as `f32` bit patterns (`u32::MAX`: none).
+    tri: [f32; L],
+    /// Occlusion: lanes found blocked.
+    blocked: u32,
 }
 
 impl PacketScene {
-    /// The scene of `triangles` (each with the caller's index in `ids`).
+    /// The scene of `triangles` (each with the caller's index in `ids`), all hittable.
     pub(crate) fn new(triangles: impl Iterator<Item = ([Vec3; 3], u32)>) -> PacketScene {
-        let (tris, ids) = triangles
-            .map(|(t, id)| (t.map(|p| p.to_array()), id))
-            .unzip();
-        PacketScene { tris, ids }
+        let (tris, ids): (Vec<[Vec3; 3]>, Vec<u32>) = triangles.unzip();
+        let mut vertex_of: HashMap<[u32; 3], u32> = HashMap::new();
+        let mut verts: Vec<[f32; 3]> = Vec::new();
+        let tri_verts: Vec<[u32; 3]> = tris
+            .iter()
+            .map(|t| {
+                t.map(|p| {
+                    let key = p.to_array().map(f32::to_bits);
+                    *vertex_of.entry(key).or_insert_with(|| {
+                        verts.push(p.to_array());
+                        verts.len() as u32 - 1
+                    })
+                })
+            })
+            .collect();
+        let mut edge_of: HashMap<[u32; 2], u32> = HashMap::new();
+        let mut edges: Vec<[u32; 2]> = Vec::new();
+        let mut slot = |p: u32, q: u32| {
+            let key = [p.min(q), p.max(q)];
+            let k = *edge_of.entry(key).or_insert_with(|| {
+                edges.push(key);
+                edges.len() as u32 - 1
+            });
+            2 * k + (p > q) as u32
+        };
+        let tri_edges = tri_verts
+            .iter()
+            .map(|&[a, b, c]| [slot(b, c), slot(c, a), slot(a, b)])
+            .collect();
+        let verts = std::array::from_fn(|c| {
+            let [kx, ky, kz] = permutation(c);
+            verts.iter().map(|p| [p[kx], p[ky], p[kz]]).collect()
+        });
+        PacketScene {
+            verts,
+            edges,
+            tri_edges,
+            tri_verts,
+            tris,
+            ids,
+        }
     }
 
     /// Bytes held.
     pub(crate) fn memory_bytes(&self) -> usize {
-        self.tris.len() * (36 + 4)
+        6 * self.verts[0].len() * 12 + self.edges.len() * 8 + self.tris.len() * (36 + 24 + 4)
     }
 
-    /// Tests triangle `j` (axes permuted by `k`) against the active lanes of `l`: the AVX2
-    /// form of the portable test below (same operations, same results).
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    #[inline(always)]
-    fn test(&self, j: usize, k: [usize; 3], l: &Lanes) -> TriangleLanes {
-        use super::simd::{distances, edge_functions};
-        use crate::geometry::spawn::gamma;
-        use std::arch::x86_64::*;
-        const _: () = assert!(L == 8, "the AVX2 packet test is written for 8 lanes");
-        let p = &self.tris[j];
-        let [kx, ky, kz] = k;
-        // SAFETY: `avx2` is enabled at compile time (this function only exists then); every
-        // load and store covers one whole `[f32; 8]` lane array.
-        unsafe {
-            let ld = |a: &[f32; L]| _mm256_loadu_ps(a.as_ptr());
-            let (ox, oy, oz) = (ld(&l.ox), ld(&l.oy), ld(&l.oz));
-            let (sx, sy) = (ld(&l.sx), ld(&l.sy));
-            let shear = |v: usize| {
-                let az = _mm256_sub_ps(_mm256_set1_ps(p[v][kz]), oz);
-                let x = _mm256_sub_ps(
-                    _mm256_sub_ps(_mm256_set1_ps(p[v][kx]), ox),
-                    _mm256_mul_ps(sx, az),
-                );
-                let y = _mm256_sub_ps(
-                    _mm256_sub_ps(_mm256_set1_ps(p[v][ky]), oy),
-                    _mm256_mul_ps(sy, az),
-                );
-                (x, y, az)
-            };
-            let (ax, ay, a_dz) = shear(0);
-            let (bx, by, b_dz) = shear(1);
-            let (cx, cy, c_dz) = shear(2);
-            let ([e0, e1, e2], zero_mask, outside) = edge_functions((ax, ay), (bx, by), (cx, cy));
-            let mut out = TriangleLanes {
-                e: [[0.0; L]; 3],
-                inv_det: [0.0; L],
-                t: [0.0; L],
-                hit: 0,
-                scalar: zero_mask & l.active,
-            };
-            let cand = l.active & !zero_mask & !outside;
-            if cand == 0 {
-                return out;
-            }
-            let sz = ld(&l.sz);
-            let (az, bz, cz) = (
-                _mm256_mul_ps(sz, a_dz),
-                _mm256_mul_ps(sz, b_dz),
-                _mm256_mul_ps(sz, c_dz),
-            );
-            let (t, id, in_range) = distances([e0, e1, e2], [az, bz, cz], ld(&l.tmin), ld(&l.tmax));
-            let cand = in_range & cand;
-            if cand == 0 {
-                return out;
-            }
-            let abs = |v: __m256| _mm256_andnot_ps(_mm256_set1_ps(-0.0), v);
-            let c = |x: f32| _mm256_set1_ps(x);
-            // The error bound of `triangle::t_error_bound`, operation for operation.
-            let max3 = |a: __m256, b: __m256, c: __m256| {
-                _mm256_max_ps(_mm256_max_ps(abs(a), abs(b)), abs(c))
-            };
-            let max_zt = max3(az, bz, cz);
-            let max_xt = max3(ax, bx, cx);
-            let max_yt = max3(ay, by, cy);
-            let delta_z = _mm256_mul_ps(c(gamma(3)), max_zt);
-            let delta_x = _mm256_mul_ps(c(gamma(5)), _mm256_add_ps(max_xt, max_zt));
-            let delta_y = _mm256_mul_ps(c(gamma(5)), _mm256_add_ps(max_yt, max_zt));
-            let delta_e = _mm256_mul_ps(
-                c(2.0),
-                _mm256_add_ps(
-                    _mm256_add_ps(
-                        _mm256_mul_ps(_mm256_mul_ps(c(gamma(2)), max_xt), max_yt),
-                        _mm256_mul_ps(delta_y, max_xt),
-                    ),
-                    _mm256_mul_ps(delta_x, max_yt),
-                ),
-            );
-            let max_e = max3(e0, e1, e2);
-            let bound = _mm256_mul_ps(
-                _mm256_mul_ps(
-                    c(3.0),
-                    _mm256_add_ps(
-                        _mm256_add_ps(
-                            _mm256_mul_ps(_mm256_mul_ps(c(gamma(3)), max_e), max_zt),
-                            _mm256_mul_ps(delta_e, max_zt),
-                        ),
-                        _mm256_mul_ps(delta_z, max_e),
-                    ),
-                ),
-                abs(id),
-            );
-            out.hit = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, bound)) as u32 & cand;
-            if out.hit == 0 {
-                return out;
-            }
-            let st = |dst: &mut [f32; L], v: __m256| _mm256_storeu_ps(dst.as_mut_ptr(), v);
-            st(&mut out.t, t);
-            st(&mut out.inv_det, id);
-            st(&mut out.e[1], e1);
-            st(&mut out.e[2], e2);
-            out
+    fn scratch(&self) -> Scratch {
+        let nv = self.verts[0].len();
+        let nt = self.tris.len();
+        Scratch {
+            x: vec![[0.0; L]; nv],
+            y: vec![[0.0; L]; nv],
+            z: vec![[0.0; L]; nv],
+            e: vec![[0.0; L]; 2 * self.edges.len()],
+            list: vec![0; nt],
+            cand: vec![0; nt],
+            scalar: vec![0; nt],
         }
     }
 
-    /// Tests triangle `j` (axes permuted by `k`) against the active lanes of `l`.
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    /// Phases 1–3 of the module docs for one packet: fills `s` and returns the length of the
+    /// triangle list.
     #[inline(always)]
-    fn test(&self, j: usize, k: [usize; 3], l: &Lanes) -> TriangleLanes {
-        let p = &self.tris[j];
-        let [kx, ky, kz] = k;
-        let mut x = [[0.0f32; L]; 3];
-        let mut y = [[0.0f32; L]; 3];
-        let mut z = [[0.0f32; L]; 3];
-        for v in 0..3 {
-            let (px, py, pz) = (p[v][kx], p[v][ky], p[v][kz]);
-            for i in 0..L {
-                let az = pz - l.oz[i];
-                x[v][i] = (px - l.ox[i]) - l.sx[i] * az;
-                y[v][i] = (py - l.oy[i]) - l.sy[i] * az;
-                z[v][i] = az;
+    fn candidates(&self, c: usize, l: &Lanes, s: &mut Scratch) -> usize {
+        let (ox, oy, oz) = (F8::load(&l.ox), F8::load(&l.oy), F8::load(&l.oz));
+        let (sx, sy, sz) = (F8::load(&l.sx), F8::load(&l.sy), F8::load(&l.sz));
+        for (i, p) in self.verts[c].iter().enumerate() {
+            let az = F8::splat(p[2]).sub(oz);
+            F8::splat(p[0]).sub(ox).sub(sx.mul(az)).store(&mut s.x[i]);
+            F8::splat(p[1]).sub(oy).sub(sy.mul(az)).store(&mut s.y[i]);
+            sz.mul(az).store(&mut s.z[i]);
+        }
+        for (k, &[p, q]) in self.edges.iter().enumerate() {
+            let (p, q) = (p as usize, q as usize);
+            let e = F8::load(&s.x[q])
+                .mul(F8::load(&s.y[p]))
+                .sub(F8::load(&s.y[q]).mul(F8::load(&s.x[p])));
+            e.store(&mut s.e[2 * k]);
+            e.neg().store(&mut s.e[2 * k + 1]);
+        }
+        let zero = F8::splat(0.0);
+        let mut n = 0;
+        for (j, te) in self.tri_edges.iter().enumerate() {
+            let e0 = F8::load(&s.e[te[0] as usize]);
+            let e1 = F8::load(&s.e[te[1] as usize]);
+            let e2 = F8::load(&s.e[te[2] as usize]);
+            // Edge functions of both signs: outside (exact for lanes without a zero).
+            let outside = e0.xor(e1).or(e0.xor(e2)).signs();
+            // A zero (or an underflow, or NaN) in the product: the scalar test decides.
+            let scalar = e0.mul(e1).mul(e2).eq_or_nan(zero).signs() & l.active;
+            let cand = l.active & !outside & !scalar;
+            s.list[n] = j as u32;
+            s.cand[n] = cand;
+            s.scalar[n] = scalar;
+            n += ((cand | scalar) != 0) as usize;
+        }
+        n
+    }
+
+    /// Phase 4 of the module docs: distances, error bounds and the answers of one packet.
+    #[inline(always)]
+    fn resolve(
+        &self,
+        q: Query,
+        rays: &[Ray],
+        chunk: &[u32],
+        l: &Lanes,
+        s: &Scratch,
+        n: usize,
+    ) -> Answers {
+        let zero = F8::splat(0.0);
+        let tmin = F8::load(&l.tmin);
+        let mut tmax = F8::load(&l.tmax);
+        let mut bu = zero;
+        let mut bv = zero;
+        let mut btri = F8::splat(f32::from_bits(u32::MAX));
+        let mut blocked = 0u32;
+        let (g2, g3, g5) = (
+            F8::splat(gamma(2)),
+            F8::splat(gamma(3)),
+            F8::splat(gamma(5)),
+        );
+        for at in 0..n {
+            let j = s.list[at] as usize;
+            let mut cand = s.cand[at] & !blocked;
+            let scalar = s.scalar[at] & !blocked;
+            let te = &self.tri_edges[j];
+            let tv = &self.tri_verts[j];
+            if cand != 0 {
+                let e0 = F8::load(&s.e[te[0] as usize]);
+                let e1 = F8::load(&s.e[te[1] as usize]);
+                let e2 = F8::load(&s.e[te[2] as usize]);
+                let [a, b, c] = tv.map(|v| v as usize);
+                let (az, bz, cz) = (F8::load(&s.z[a]), F8::load(&s.z[b]), F8::load(&s.z[c]));
+                let det = e0.add(e1).add(e2);
+                let ts = e0.mul(az).add(e1.mul(bz)).add(e2.mul(cz));
+                let inv_det = F8::splat(1.0).div(det);
+                let t = ts.mul(inv_det);
+                let ok = det
+                    .ne(zero)
+                    .and(det.abs().lt(F8::splat(f32::INFINITY)))
+                    .and(t.gt(tmin))
+                    .and(t.lt(tmax));
+                // The error bound of `triangle::t_error_bound`, operation for operation.
+                let max3 = |a: F8, b: F8, c: F8| a.abs().max(b.abs()).max(c.abs());
+                let max_zt = max3(az, bz, cz);
+                let max_xt = max3(F8::load(&s.x[a]), F8::load(&s.x[b]), F8::load(&s.x[c]));
+                let max_yt = max3(F8::load(&s.y[a]), F8::load(&s.y[b]), F8::load(&s.y[c]));
+                let delta_z = g3.mul(max_zt);
+                let delta_x = g5.mul(max_xt.add(max_zt));
+                let delta_y = g5.mul(max_yt.add(max_zt));
+                let delta_e = F8::splat(2.0).mul(
+                    g2.mul(max_xt)
+                        .mul(max_yt)
+                        .add(delta_y.mul(max_xt))
+                        .add(delta_x.mul(max_yt)),
+                );
+                let max_e = max3(e0, e1, e2);
+                let bound = F8::splat(3.0)
+                    .mul(
+                        g3.mul(max_e)
+                            .mul(max_zt)
+                            .add(delta_e.mul(max_zt))
+                            .add(delta_z.mul(max_e)),
+                    )
+                    .mul(inv_det.abs());
+                let hit = ok.and(t.gt(bound)).and(F8::from_bits(cand));
+                cand &= hit.signs();
+                if q == Query::Closest {
+                    tmax = tmax.select(t, hit);
+                    bu = bu.select(e1.mul(inv_det), hit);
+                    bv = bv.select(e2.mul(inv_det), hit);
+                    btri = btri.select(F8::splat(f32::from_bits(at as u32)), hit);
+                } else {
+                    blocked |= cand;
+                }
+            }
+            if scalar != 0 {
+                // Exact zeros (rare): the scalar test, with its double-precision fallback.
+                let mut a = Answers {
+                    t: [0.0; L],
+                    u: [0.0; L],
+                    v: [0.0; L],
+                    tri: [0.0; L],
+                    blocked,
+                };
+                tmax.store(&mut a.t);
+                bu.store(&mut a.u);
+                bv.store(&mut a.v);
+                btri.store(&mut a.tri);
+                let mut m = scalar;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let mut ray = rays[chunk[i] as usize];
+                    if q == Query::Closest {
+                        ray.tmax = a.t[i];
+                    }
+                    if let Some(h) = WatertightRay::new(&ray).intersect(&ray, &self.tris[j]) {
+                        a.t[i] = h.t;
+                        a.u[i] = h.u;
+                        a.v[i] = h.v;
+                        a.tri[i] = f32::from_bits(at as u32);
+                        a.blocked |= 1 << i;
+                    }
+                }
+                tmax = F8::load(&a.t);
+                bu = F8::load(&a.u);
+                bv = F8::load(&a.v);
+                btri = F8::load(&a.tri);
+                if q == Query::Occlusion {
+                    blocked = a.blocked;
+                }
+            }
+            if q == Query::Occlusion && blocked == l.active {
+                break;
             }
         }
-        let mut e = [[0.0f32; L]; 3];
-        let mut zero = 0u32;
-        let mut outside = 0u32;
-        for i in 0..L {
-            let (ax, ay) = (x[0][i], y[0][i]);
-            let (bx, by) = (x[1][i], y[1][i]);
-            let (cx, cy) = (x[2][i], y[2][i]);
-            let e0 = cx * by - cy * bx;
-            let e1 = ax * cy - ay * cx;
-            let e2 = bx * ay - by * ax;
-            e[0][i] = e0;
-            e[1][i] = e1;
-            e[2][i] = e2;
-            let z0 = (e0 == 0.0) | (e1 == 0.0) | (e2 == 0.0);
-            let neg = (e0 < 0.0) | (e1 < 0.0) | (e2 < 0.0);
-            let pos = (e0 > 0.0) | (e1 > 0.0) | (e2 > 0.0);
-            zero |= (z0 as u32) << i;
-            outside |= ((neg & pos) as u32) << i;
-        }
-        let scalar = zero & l.active;
-        let cand = l.active & !zero & !outside;
-        let mut out = TriangleLanes {
-            e,
-            inv_det: [0.0; L],
+        let mut a = Answers {
             t: [0.0; L],
-            hit: 0,
-            scalar,
+            u: [0.0; L],
+            v: [0.0; L],
+            tri: [0.0; L],
+            blocked,
         };
-        if cand == 0 {
-            return out;
-        }
-        let mut ok = 0u32;
-        for i in 0..L {
-            let (e0, e1, e2) = (e[0][i], e[1][i], e[2][i]);
-            let det = e0 + e1 + e2;
-            let az = l.sz[i] * z[0][i];
-            let bz = l.sz[i] * z[1][i];
-            let cz = l.sz[i] * z[2][i];
-            let t_scaled = e0 * az + e1 * bz + e2 * cz;
-            let inv_det = 1.0 / det;
-            let t = t_scaled * inv_det;
-            let col = |r: &[[f32; L]; 3]| [r[0][i], r[1][i], r[2][i]];
-            let bound = crate::geometry::triangle::t_error_bound(
-                col(&x),
-                col(&y),
-                [az, bz, cz],
-                [e0, e1, e2],
-                inv_det,
-            );
-            let pass = (det != 0.0)
-                & (det.abs() < f32::INFINITY)
-                & (t > l.tmin[i])
-                & (t < l.tmax[i])
-                & (t > bound);
-            out.inv_det[i] = inv_det;
-            out.t[i] = t;
-            ok |= (pass as u32) << i;
-        }
-        out.hit = ok & cand;
-        out
+        tmax.store(&mut a.t);
+        bu.store(&mut a.u);
+        bv.store(&mut a.v);
+        btri.store(&mut a.tri);
+        a
     }
 
     /// Closest hits of `rays` into `hits` (as long as `rays`).
     pub(crate) fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
         let (order, starts) = sort_by_class(rays);
+        let mut s = self.scratch();
         for c in 0..UNTRACEABLE {
             let k = permutation(c);
             for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-                let mut l = Lanes::new(rays, chunk, k);
-                let mut best = [Hit::MISS; L];
-                for j in 0..self.tris.len() {
-                    let h = self.test(j, k, &l);
-                    let mut m = h.hit;
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        l.tmax[i] = h.t[i];
-                        best[i] = Hit {
-                            prim: self.ids[j],
-                            t: h.t[i],
-                            u: h.e[1][i] * h.inv_det[i],
-                            v: h.e[2][i] * h.inv_det[i],
-                        };
-                    }
-                    let mut m = h.scalar;
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let mut ray = rays[chunk[i] as usize];
-                        ray.tmax = l.tmax[i];
-                        let tri = self.tris[j].map(Vec3::from_array);
-                        if let Some(th) = WatertightRay::new(&ray).intersect(&ray, &tri) {
-                            l.tmax[i] = th.t;
-                            best[i] = Hit {
-                                prim: self.ids[j],
-                                t: th.t,
-                                u: th.u,
-                                v: th.v,
-                            };
-                        }
-                    }
-                }
+                let l = Lanes::new(rays, chunk, k);
+                let n = self.candidates(c, &l, &mut s);
+                let a = self.resolve(Query::Closest, rays, chunk, &l, &s, n);
                 for (i, &r) in chunk.iter().enumerate() {
-                    hits[r as usize] = best[i];
+                    let at = a.tri[i].to_bits();
+                    hits[r as usize] = if at == u32::MAX {
+                        Hit::MISS
+                    } else {
+                        Hit {
+                            prim: self.ids[s.list[at as usize] as usize],
+                            t: a.t[i],
+                            u: a.u[i],
+                            v: a.v[i],
+                        }
+                    };
                 }
             }
         }
         for &r in &order[starts[UNTRACEABLE]..] {
             hits[r as usize] = Hit::MISS;
+        }
+    }
+
+    /// Occlusion answers (1 blocked, 0 free) of `rays` into `out` (as long as `rays`).
+    pub(crate) fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
+        let (order, starts) = sort_by_class(rays);
+        let mut s = self.scratch();
+        for c in 0..UNTRACEABLE {
+            let k = permutation(c);
+            for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
+                let l = Lanes::new(rays, chunk, k);
+                let n = self.candidates(c, &l, &mut s);
+                let a = self.resolve(Query::Occlusion, rays, chunk, &l, &s, n);
+                for (i, &r) in chunk.iter().enumerate() {
+                    out[r as usize] = (a.blocked >> i) & 1;
+                }
+            }
+        }
+        for &r in &order[starts[UNTRACEABLE]..] {
+            out[r as usize] = 0;
         }
     }
 }
