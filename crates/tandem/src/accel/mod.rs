@@ -278,8 +278,12 @@ impl Bvh {
                 })
             }
         };
-        let packet = (options.kind == BvhKind::Wide8 && valid.len() <= options.packet_triangles)
-            .then(|| packet::PacketScene::new(valid.iter().map(|&i| (triangles[i as usize], i))));
+        let packet = match &layout {
+            Layout::Wide8(w) if valid.len() <= options.packet_triangles => {
+                Some(packet::PacketScene::new(triangles, &valid, &w.leaves()))
+            }
+            _ => None,
+        };
         Bvh {
             cwbvh,
             tris,

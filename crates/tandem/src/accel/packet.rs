@@ -46,10 +46,11 @@ use crate::geometry::{Hit, Ray};
 /// Rays per packet.
 const L: usize = 8;
 
-/// The triangles of a small scene, with their shared vertices and edges.
+/// The triangles of a small scene in groups (the Wide8 tree's leaves), each with its shared
+/// vertices and edges and a bounding box.
 pub(crate) struct PacketScene {
-    /// Distinct vertices (equal bit patterns merged), per permutation class in permuted axis
-    /// order `[p_kx, p_ky, p_kz]`: `verts[class][vertex]`.
+    /// Distinct vertices of each group (equal bit patterns merged), per permutation class in
+    /// permuted axis order `[p_kx, p_ky, p_kz]`: `verts[class][vertex]`.
     verts: [Vec<[f32; 3]>; 6],
     /// Distinct undirected edges `(p, q)`, `p < q` (vertex indices): edge `k`'s function
     /// `E(p, q)` goes to slot `2k` of the edge scratch, `−E(p, q) = E(q, p)` to slot `2k + 1`.
@@ -63,6 +64,20 @@ pub(crate) struct PacketScene {
     tris: Vec<[Vec3; 3]>,
     /// The caller's index of each triangle.
     ids: Vec<u32>,
+    /// The groups: consecutive ranges of vertices, edges and triangles.
+    groups: Vec<Group>,
+    /// Each group's box per permutation class, axes permuted like the vertices:
+    /// `boxes[class][group] = [lo_kx, lo_ky, lo_kz, hi_kx, hi_ky, hi_kz]`.
+    boxes: [Vec<[f32; 6]>; 6],
+}
+
+/// One group of triangles: ends (exclusive) of its vertex, edge and triangle ranges, which
+/// start where the previous group's end.
+#[derive(Clone, Copy)]
+struct Group {
+    verts: u32,
+    edges: u32,
+    tris: u32,
 }
 
 /// The permutation class of a ray, `2 kz + swapped` in 0..6: `kz` is the axis of the largest
@@ -137,6 +152,11 @@ mod f8 {
             pub(crate) fn max(self, b: F8) -> F8 {
                 unsafe { F8(_mm256_max_ps(self.0, b.0)) }
             }
+            /// `a < b ? a : b` per lane (`minps`).
+            #[inline(always)]
+            pub(crate) fn min(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_min_ps(self.0, b.0)) }
+            }
             #[inline(always)]
             pub(crate) fn abs(self) -> F8 {
                 unsafe { F8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0)) }
@@ -166,6 +186,10 @@ mod f8 {
             pub(crate) fn lt(self, b: F8) -> F8 {
                 unsafe { F8(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, b.0)) }
             }
+            #[inline(always)]
+            pub(crate) fn le(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_cmp_ps::<_CMP_LE_OQ>(self.0, b.0)) }
+            }
             /// Lanes `a != b`, ordered (false for NaN).
             #[inline(always)]
             pub(crate) fn ne(self, b: F8) -> F8 {
@@ -175,6 +199,21 @@ mod f8 {
             #[inline(always)]
             pub(crate) fn eq_or_nan(self, b: F8) -> F8 {
                 unsafe { F8(_mm256_cmp_ps::<_CMP_EQ_UQ>(self.0, b.0)) }
+            }
+            /// Lanes `a == b`, ordered.
+            #[inline(always)]
+            pub(crate) fn eq(self, b: F8) -> F8 {
+                unsafe { F8(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, b.0)) }
+            }
+            /// Lanes where the bits of `a` are less than those of `b`, as `i32`.
+            #[inline(always)]
+            pub(crate) fn lt_i32(self, b: F8) -> F8 {
+                unsafe {
+                    F8(_mm256_castsi256_ps(_mm256_cmpgt_epi32(
+                        _mm256_castps_si256(b.0),
+                        _mm256_castps_si256(self.0),
+                    )))
+                }
             }
             /// The sign bits as a lane mask.
             #[inline(always)]
@@ -250,6 +289,11 @@ mod f8 {
             pub(crate) fn max(self, b: F8) -> F8 {
                 map2(self, b, |x, y| if x > y { x } else { y })
             }
+            /// `a < b ? a : b` per lane (`minps`).
+            #[inline(always)]
+            pub(crate) fn min(self, b: F8) -> F8 {
+                map2(self, b, |x, y| if x < y { x } else { y })
+            }
             #[inline(always)]
             pub(crate) fn abs(self) -> F8 {
                 F8(self.0.map(f32::abs))
@@ -279,6 +323,10 @@ mod f8 {
             pub(crate) fn lt(self, b: F8) -> F8 {
                 map2(self, b, |x, y| mask(x < y))
             }
+            #[inline(always)]
+            pub(crate) fn le(self, b: F8) -> F8 {
+                map2(self, b, |x, y| mask(x <= y))
+            }
             /// Lanes `a != b`, ordered (false for NaN).
             #[inline(always)]
             pub(crate) fn ne(self, b: F8) -> F8 {
@@ -288,6 +336,18 @@ mod f8 {
             #[inline(always)]
             pub(crate) fn eq_or_nan(self, b: F8) -> F8 {
                 map2(self, b, |x, y| mask(!(x < y || x > y)))
+            }
+            /// Lanes `a == b`, ordered.
+            #[inline(always)]
+            pub(crate) fn eq(self, b: F8) -> F8 {
+                map2(self, b, |x, y| mask(x == y))
+            }
+            /// Lanes where the bits of `a` are less than those of `b`, as `i32`.
+            #[inline(always)]
+            pub(crate) fn lt_i32(self, b: F8) -> F8 {
+                map2(self, b, |x, y| {
+                    mask((x.to_bits() as i32) < (y.to_bits() as i32))
+                })
             }
             /// The sign bits as a lane mask.
             #[inline(always)]
@@ -318,6 +378,28 @@ mod f8 {
 
 use f8::F8;
 
+/// Lane row `i` of `rows`, unchecked.
+///
+/// # Safety
+/// `i < rows.len()`.
+#[inline(always)]
+unsafe fn ld(rows: &[[f32; L]], i: usize) -> F8 {
+    debug_assert!(i < rows.len());
+    F8::load(rows.get_unchecked(i))
+}
+
+/// Lanes where `t` is closer than the closest hit so far (`tmax`, triangle `best`), or ties
+/// it with a lower caller index `id`: exact ties go to the lowest index whatever the order of
+/// the tests. `best` is `u32::MAX` (−1 as `i32`) before any hit, so `t == tmax` (the ray's own
+/// bound) never passes; indices are below 2³¹.
+#[inline(always)]
+fn closer(t: F8, tmax: F8, id: F8, best: F8) -> F8 {
+    t.lt(tmax).or(t.eq(tmax).and(id.lt_i32(best)))
+}
+
+/// `γ`-widening of the far slab distance of the group boxes, as in the Wide8 node test.
+const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3);
+
 /// The per-lane constants of one packet: origin in permuted axes, shear, bounds.
 struct Lanes {
     ox: [f32; L],
@@ -326,6 +408,11 @@ struct Lanes {
     sx: [f32; L],
     sy: [f32; L],
     sz: [f32; L],
+    /// Inverse permuted directions for the box tests, zero components made tiny (±10⁻³⁵) as
+    /// in the Wide8 traversal.
+    ix: [f32; L],
+    iy: [f32; L],
+    iz: [f32; L],
     tmin: [f32; L],
     tmax: [f32; L],
     /// Lanes that hold a ray.
@@ -341,6 +428,9 @@ impl Lanes {
             sx: [0.0; L],
             sy: [0.0; L],
             sz: [0.0; L],
+            ix: [0.0; L],
+            iy: [0.0; L],
+            iz: [0.0; L],
             tmin: [0.0; L],
             tmax: [f32::NEG_INFINITY; L],
             active: 0,
@@ -367,6 +457,16 @@ impl Lanes {
             l.sx[i] = dx[i] * sz;
             l.sy[i] = dy[i] * sz;
             l.sz[i] = sz;
+            let inv = |c: f32| {
+                1.0 / if c.abs() < 1e-35 {
+                    1e-35f32.copysign(c)
+                } else {
+                    c
+                }
+            };
+            l.ix[i] = inv(dx[i]);
+            l.iy[i] = inv(dy[i]);
+            l.iz[i] = inv(dz[i]);
         }
         l
     }
@@ -399,55 +499,95 @@ struct Answers {
     t: [f32; L],
     u: [f32; L],
     v: [f32; L],
-    /// Triangle list positions as `f32` bit patterns (`u32::MAX`: none).
+    /// The caller's index of the triangle hit, as `f32` bit patterns (`u32::MAX`: none).
     tri: [f32; L],
     /// Occlusion: lanes found blocked.
     blocked: u32,
 }
 
 impl PacketScene {
-    /// The scene of `triangles` (each with the caller's index in `ids`), all hittable.
-    pub(crate) fn new(triangles: impl Iterator<Item = ([Vec3; 3], u32)>) -> PacketScene {
-        let (tris, ids): (Vec<[Vec3; 3]>, Vec<u32>) = triangles.unzip();
-        let mut vertex_of: HashMap<[u32; 3], u32> = HashMap::new();
-        let mut verts: Vec<[f32; 3]> = Vec::new();
-        let tri_verts: Vec<[u32; 3]> = tris
+    /// The scene of the hittable triangles `valid` (indices into `triangles`), grouped as
+    /// `groups` (the Wide8 leaves: caller's indices; a triangle in several groups is kept in
+    /// the first, one in none gets a group of its own).
+    pub(crate) fn new(triangles: &[[Vec3; 3]], valid: &[u32], groups: &[Vec<u32>]) -> PacketScene {
+        let mut seen = std::collections::HashSet::new();
+        let mut lists: Vec<Vec<u32>> = groups
             .iter()
-            .map(|t| {
-                t.map(|p| {
+            .map(|g| g.iter().copied().filter(|&i| seen.insert(i)).collect())
+            .collect();
+        let rest: Vec<u32> = valid.iter().copied().filter(|&i| seen.insert(i)).collect();
+        lists.push(rest);
+        lists.retain(|g| !g.is_empty());
+
+        let mut verts: Vec<[f32; 3]> = Vec::new();
+        let mut edges: Vec<[u32; 2]> = Vec::new();
+        let mut tri_edges = Vec::new();
+        let mut tri_verts = Vec::new();
+        let mut tris = Vec::new();
+        let mut ids = Vec::new();
+        let mut out_groups = Vec::new();
+        let mut world_boxes = Vec::new();
+        for list in &lists {
+            let mut vertex_of: HashMap<[u32; 3], u32> = HashMap::new();
+            let mut edge_of: HashMap<[u32; 2], u32> = HashMap::new();
+            let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+            for &i in list {
+                assert!(i < i32::MAX as u32, "triangle indices are below 2^31");
+                let t = triangles[i as usize];
+                let tv = t.map(|p| {
+                    lo = lo.min(p);
+                    hi = hi.max(p);
                     let key = p.to_array().map(f32::to_bits);
                     *vertex_of.entry(key).or_insert_with(|| {
                         verts.push(p.to_array());
                         verts.len() as u32 - 1
                     })
-                })
-            })
-            .collect();
-        let mut edge_of: HashMap<[u32; 2], u32> = HashMap::new();
-        let mut edges: Vec<[u32; 2]> = Vec::new();
-        let mut slot = |p: u32, q: u32| {
-            let key = [p.min(q), p.max(q)];
-            let k = *edge_of.entry(key).or_insert_with(|| {
-                edges.push(key);
-                edges.len() as u32 - 1
+                });
+                let mut slot = |p: u32, q: u32| {
+                    let key = [p.min(q), p.max(q)];
+                    let k = *edge_of.entry(key).or_insert_with(|| {
+                        edges.push(key);
+                        edges.len() as u32 - 1
+                    });
+                    2 * k + (p > q) as u32
+                };
+                let [a, b, c] = tv;
+                tri_edges.push([slot(b, c), slot(c, a), slot(a, b)]);
+                tri_verts.push(tv);
+                tris.push(t);
+                ids.push(i);
+            }
+            out_groups.push(Group {
+                verts: verts.len() as u32,
+                edges: edges.len() as u32,
+                tris: tris.len() as u32,
             });
-            2 * k + (p > q) as u32
-        };
-        let tri_edges = tri_verts
-            .iter()
-            .map(|&[a, b, c]| [slot(b, c), slot(c, a), slot(a, b)])
-            .collect();
-        let verts = std::array::from_fn(|c| {
+            world_boxes.push((lo, hi));
+        }
+        let perm = |c: usize| {
             let [kx, ky, kz] = permutation(c);
-            verts.iter().map(|p| [p[kx], p[ky], p[kz]]).collect()
-        });
+            (
+                verts.iter().map(|p| [p[kx], p[ky], p[kz]]).collect(),
+                world_boxes
+                    .iter()
+                    .map(|(lo, hi)| [lo[kx], lo[ky], lo[kz], hi[kx], hi[ky], hi[kz]])
+                    .collect(),
+            )
+        };
+        let mut pv: [Vec<[f32; 3]>; 6] = Default::default();
+        let mut pb: [Vec<[f32; 6]>; 6] = Default::default();
+        for c in 0..6 {
+            (pv[c], pb[c]) = perm(c);
+        }
         PacketScene {
-            verts,
+            verts: pv,
             edges,
             tri_edges,
             tri_verts,
             tris,
             ids,
+            groups: out_groups,
+            boxes: pb,
         }
     }
 
@@ -474,37 +614,90 @@ impl PacketScene {
     /// triangle list.
     #[inline(always)]
     fn candidates(&self, c: usize, l: &Lanes, s: &mut Scratch) -> usize {
+        // The unchecked accesses below stay inside these arrays: every index stored in the
+        // scene is smaller than the counts `scratch()` sized them with.
+        assert!(
+            s.x.len() == self.verts[c].len()
+                && s.e.len() == 2 * self.edges.len()
+                && s.list.len() == self.tris.len()
+        );
         let (ox, oy, oz) = (F8::load(&l.ox), F8::load(&l.oy), F8::load(&l.oz));
         let (sx, sy, sz) = (F8::load(&l.sx), F8::load(&l.sy), F8::load(&l.sz));
-        for (i, p) in self.verts[c].iter().enumerate() {
-            let az = F8::splat(p[2]).sub(oz);
-            F8::splat(p[0]).sub(ox).sub(sx.mul(az)).store(&mut s.x[i]);
-            F8::splat(p[1]).sub(oy).sub(sy.mul(az)).store(&mut s.y[i]);
-            sz.mul(az).store(&mut s.z[i]);
-        }
-        for (k, &[p, q]) in self.edges.iter().enumerate() {
-            let (p, q) = (p as usize, q as usize);
-            let e = F8::load(&s.x[q])
-                .mul(F8::load(&s.y[p]))
-                .sub(F8::load(&s.y[q]).mul(F8::load(&s.x[p])));
-            e.store(&mut s.e[2 * k]);
-            e.neg().store(&mut s.e[2 * k + 1]);
-        }
+        let (ix, iy, iz) = (F8::load(&l.ix), F8::load(&l.iy), F8::load(&l.iz));
+        let (tmin, tmax) = (F8::load(&l.tmin), F8::load(&l.tmax));
+        let far_scale = F8::splat(FAR_SCALE);
         let zero = F8::splat(0.0);
         let mut n = 0;
-        for (j, te) in self.tri_edges.iter().enumerate() {
-            let e0 = F8::load(&s.e[te[0] as usize]);
-            let e1 = F8::load(&s.e[te[1] as usize]);
-            let e2 = F8::load(&s.e[te[2] as usize]);
-            // Edge functions of both signs: outside (exact for lanes without a zero).
-            let outside = e0.xor(e1).or(e0.xor(e2)).signs();
-            // A zero (or an underflow, or NaN) in the product: the scalar test decides.
-            let scalar = e0.mul(e1).mul(e2).eq_or_nan(zero).signs() & l.active;
-            let cand = l.active & !outside & !scalar;
-            s.list[n] = j as u32;
-            s.cand[n] = cand;
-            s.scalar[n] = scalar;
-            n += ((cand | scalar) != 0) as usize;
+        let (mut v0, mut k0, mut j0) = (0usize, 0usize, 0usize);
+        for (g, b) in self.groups.iter().zip(&self.boxes[c]) {
+            let (v1, k1, j1) = (g.verts as usize, g.edges as usize, g.tris as usize);
+            // The group's box against every lane's segment: the slab test of the Wide8 nodes
+            // (far distance widened by 1 + 2γ(3)), so no lane is culled that could hit.
+            let slab = |lo: f32, hi: f32, o: F8, inv: F8| {
+                let t0 = F8::splat(lo).sub(o).mul(inv);
+                let t1 = F8::splat(hi).sub(o).mul(inv);
+                (t0.min(t1), t0.max(t1))
+            };
+            let (nx, fx) = slab(b[0], b[3], ox, ix);
+            let (ny, fy) = slab(b[1], b[4], oy, iy);
+            let (nz, fz) = slab(b[2], b[5], oz, iz);
+            let near = nx.max(ny).max(nz.max(tmin));
+            let far = fx.min(fy).min(fz).mul(far_scale).min(tmax);
+            let overlap = near.le(far).signs() & l.active;
+            if overlap != 0 {
+                for i in v0..v1 {
+                    let p = &self.verts[c][i];
+                    let az = F8::splat(p[2]).sub(oz);
+                    // SAFETY: see the assertion above.
+                    unsafe {
+                        F8::splat(p[0])
+                            .sub(ox)
+                            .sub(sx.mul(az))
+                            .store(s.x.get_unchecked_mut(i));
+                        F8::splat(p[1])
+                            .sub(oy)
+                            .sub(sy.mul(az))
+                            .store(s.y.get_unchecked_mut(i));
+                        sz.mul(az).store(s.z.get_unchecked_mut(i));
+                    }
+                }
+                for k in k0..k1 {
+                    let [p, q] = self.edges[k];
+                    let (p, q) = (p as usize, q as usize);
+                    // SAFETY: see the assertion above.
+                    unsafe {
+                        let e = ld(&s.x, q)
+                            .mul(ld(&s.y, p))
+                            .sub(ld(&s.y, q).mul(ld(&s.x, p)));
+                        e.store(s.e.get_unchecked_mut(2 * k));
+                        e.neg().store(s.e.get_unchecked_mut(2 * k + 1));
+                    }
+                }
+                for j in j0..j1 {
+                    let te = &self.tri_edges[j];
+                    // SAFETY: see the assertion above.
+                    let (e0, e1, e2) = unsafe {
+                        (
+                            ld(&s.e, te[0] as usize),
+                            ld(&s.e, te[1] as usize),
+                            ld(&s.e, te[2] as usize),
+                        )
+                    };
+                    // Edge functions of both signs: outside (exact for lanes without a zero).
+                    let outside = e0.xor(e1).or(e0.xor(e2)).signs();
+                    // A zero (or an underflow, or NaN) in the product: the scalar test decides.
+                    let scalar = e0.mul(e1).mul(e2).eq_or_nan(zero).signs() & overlap;
+                    let cand = overlap & !outside & !scalar;
+                    // SAFETY: `n <= j` < the list's length (see the assertion above).
+                    unsafe {
+                        *s.list.get_unchecked_mut(n) = j as u32;
+                        *s.cand.get_unchecked_mut(n) = cand;
+                        *s.scalar.get_unchecked_mut(n) = scalar;
+                    }
+                    n += ((cand | scalar) != 0) as usize;
+                }
+            }
+            (v0, k0, j0) = (v1, k1, j1);
         }
         n
     }
@@ -520,6 +713,11 @@ impl PacketScene {
         s: &Scratch,
         n: usize,
     ) -> Answers {
+        assert!(
+            s.x.len() == self.verts[0].len()
+                && s.e.len() == 2 * self.edges.len()
+                && n <= s.list.len()
+        );
         let zero = F8::splat(0.0);
         let tmin = F8::load(&l.tmin);
         let mut tmax = F8::load(&l.tmax);
@@ -539,11 +737,22 @@ impl PacketScene {
             let te = &self.tri_edges[j];
             let tv = &self.tri_verts[j];
             if cand != 0 {
-                let e0 = F8::load(&s.e[te[0] as usize]);
-                let e1 = F8::load(&s.e[te[1] as usize]);
-                let e2 = F8::load(&s.e[te[2] as usize]);
+                let id = F8::splat(f32::from_bits(self.ids[j]));
                 let [a, b, c] = tv.map(|v| v as usize);
-                let (az, bz, cz) = (F8::load(&s.z[a]), F8::load(&s.z[b]), F8::load(&s.z[c]));
+                // SAFETY: the indices stored in the scene are below the scratch sizes
+                // (asserted above).
+                let (e0, e1, e2, az, bz, cz, x, y) = unsafe {
+                    (
+                        ld(&s.e, te[0] as usize),
+                        ld(&s.e, te[1] as usize),
+                        ld(&s.e, te[2] as usize),
+                        ld(&s.z, a),
+                        ld(&s.z, b),
+                        ld(&s.z, c),
+                        [ld(&s.x, a), ld(&s.x, b), ld(&s.x, c)],
+                        [ld(&s.y, a), ld(&s.y, b), ld(&s.y, c)],
+                    )
+                };
                 let det = e0.add(e1).add(e2);
                 let ts = e0.mul(az).add(e1.mul(bz)).add(e2.mul(cz));
                 let inv_det = F8::splat(1.0).div(det);
@@ -552,12 +761,12 @@ impl PacketScene {
                     .ne(zero)
                     .and(det.abs().lt(F8::splat(f32::INFINITY)))
                     .and(t.gt(tmin))
-                    .and(t.lt(tmax));
+                    .and(closer(t, tmax, id, btri));
                 // The error bound of `triangle::t_error_bound`, operation for operation.
                 let max3 = |a: F8, b: F8, c: F8| a.abs().max(b.abs()).max(c.abs());
                 let max_zt = max3(az, bz, cz);
-                let max_xt = max3(F8::load(&s.x[a]), F8::load(&s.x[b]), F8::load(&s.x[c]));
-                let max_yt = max3(F8::load(&s.y[a]), F8::load(&s.y[b]), F8::load(&s.y[c]));
+                let max_xt = max3(x[0], x[1], x[2]);
+                let max_yt = max3(y[0], y[1], y[2]);
                 let delta_z = g3.mul(max_zt);
                 let delta_x = g5.mul(max_xt.add(max_zt));
                 let delta_y = g5.mul(max_yt.add(max_zt));
@@ -582,7 +791,7 @@ impl PacketScene {
                     tmax = tmax.select(t, hit);
                     bu = bu.select(e1.mul(inv_det), hit);
                     bv = bv.select(e2.mul(inv_det), hit);
-                    btri = btri.select(F8::splat(f32::from_bits(at as u32)), hit);
+                    btri = btri.select(id, hit);
                 } else {
                     blocked |= cand;
                 }
@@ -605,14 +814,20 @@ impl PacketScene {
                     let i = m.trailing_zeros() as usize;
                     m &= m - 1;
                     let mut ray = rays[chunk[i] as usize];
+                    let (best_t, best_id) = (a.t[i], a.tri[i].to_bits());
+                    let has = best_id != u32::MAX;
                     if q == Query::Closest {
-                        ray.tmax = a.t[i];
+                        // A tie with the closest hit so far counts too (`t <= best`): the
+                        // lower caller index wins it, as in the vector lanes.
+                        ray.tmax = if has { best_t.next_up() } else { best_t };
                     }
                     if let Some(h) = WatertightRay::new(&ray).intersect(&ray, &self.tris[j]) {
-                        a.t[i] = h.t;
-                        a.u[i] = h.u;
-                        a.v[i] = h.v;
-                        a.tri[i] = f32::from_bits(at as u32);
+                        if !has || h.t < best_t || self.ids[j] < best_id {
+                            a.t[i] = h.t;
+                            a.u[i] = h.u;
+                            a.v[i] = h.v;
+                            a.tri[i] = f32::from_bits(self.ids[j]);
+                        }
                         a.blocked |= 1 << i;
                     }
                 }
@@ -653,12 +868,12 @@ impl PacketScene {
                 let n = self.candidates(c, &l, &mut s);
                 let a = self.resolve(Query::Closest, rays, chunk, &l, &s, n);
                 for (i, &r) in chunk.iter().enumerate() {
-                    let at = a.tri[i].to_bits();
-                    hits[r as usize] = if at == u32::MAX {
+                    let prim = a.tri[i].to_bits();
+                    hits[r as usize] = if prim == u32::MAX {
                         Hit::MISS
                     } else {
                         Hit {
-                            prim: self.ids[s.list[at as usize] as usize],
+                            prim,
                             t: a.t[i],
                             u: a.u[i],
                             v: a.v[i],

@@ -567,6 +567,35 @@ impl Wide8 {
         let _ = (node, mask);
     }
 
+    /// The caller's triangle indices of every leaf, leaves in depth-first order (with
+    /// pre-splits a triangle can appear in several leaves).
+    pub(crate) fn leaves(&self) -> Vec<Vec<u32>> {
+        let mut out = Vec::new();
+        let mut stack = vec![self.root];
+        while let Some(c) = stack.pop() {
+            if c == EMPTY {
+                continue;
+            }
+            if c & LEAF_BIT != 0 {
+                let first = ((c & !LEAF_BIT) >> 2) as usize;
+                let n = (c & 3) as usize + 1;
+                let mut ids: Vec<u32> = Vec::with_capacity(n * P);
+                for p in &self.packets[first..first + n] {
+                    for &id in &p.id {
+                        // Unused lanes repeat the packet's last triangle.
+                        if ids.last() != Some(&id) {
+                            ids.push(id);
+                        }
+                    }
+                }
+                out.push(ids);
+            } else {
+                stack.extend(self.nodes[c as usize].child.iter().rev());
+            }
+        }
+        out
+    }
+
     /// Number of wide nodes.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
