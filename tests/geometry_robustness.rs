@@ -3,7 +3,9 @@
 //! - self-intersection after pbrt-v4's `Triangle.Reintersect` test, over coordinates from 1e-8
 //!   to 1e8, and shadow rays between two surfaces;
 //! - watertightness: rays aimed exactly at shared edges and vertices of closed meshes;
-//! - BVH against brute force on the Stanford bunny and a random soup.
+//! - BVH against brute force on the Stanford bunny and a random soup;
+//! - the ray packets of tiny scenes (closest hits and occlusion) against brute force and the
+//!   tree on the Cornell box, spawned and shadow rays included, and their tie rule.
 
 use glam::{DVec3, Vec3};
 use tandem::accel::{BuildPreset, Bvh, BvhKind, BvhOptions};
@@ -121,6 +123,9 @@ fn spawned_rays_never_reintersect_their_triangle() {
         let mut hits = vec![Hit::MISS; rays.len()];
         packets.intersect_batch(&rays, &mut hits);
         packet_failures += hits.iter().filter(|h| h.is_hit()).count();
+        let mut occ = vec![0u32; rays.len()];
+        packets.occluded_batch(&rays, &mut occ);
+        packet_failures += occ.iter().filter(|&&o| o != 0).count();
     }
     assert!(bvh_checked > 0);
     assert!(
@@ -132,7 +137,7 @@ fn spawned_rays_never_reintersect_their_triangle() {
     );
     assert_eq!(
         packet_failures, 0,
-        "{packet_failures} spawned rays re-hit their triangle through ray packets"
+        "{packet_failures} spawned rays re-hit (or were occluded by) their triangle through ray packets"
     );
 }
 
@@ -530,4 +535,126 @@ fn bvh_matches_brute_force_on_bunny() {
         &rays,
         &[BuildPreset::Medium, BuildPreset::Slow],
     );
+}
+
+/// The Cornell box (36 triangles, so traced by ray packets by default): closest hits and
+/// occlusion of random rays, of rays spawned off every surface and of shadow rays between
+/// surface points agree with brute force and with the tree walk (packets off).
+#[test]
+fn tiny_scene_packets_match_brute_force_and_tree_on_cornell_box() {
+    let Some(path) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
+        return;
+    };
+    let tris = tandem::rayfile::read_obj_triangles(&path).unwrap();
+    assert_eq!(tris.len(), 36);
+    let packets = Bvh::build(&tris, BvhKind::Wide8);
+    let tree = Bvh::build_with(
+        &tris,
+        BvhOptions {
+            packet_triangles: 0,
+            ..Default::default()
+        },
+    );
+    let mut rng = Rng(0xc0b0);
+    let mut rays = random_rays(&mut rng, &tris, 3000);
+    // Rays spawned off random surface points in random directions, and shadow rays between
+    // two surface points (finite tmax just short of the target).
+    let hittable: Vec<usize> = (0..tris.len())
+        .filter(|&i| Triangle { p: tris[i] }.is_valid())
+        .collect();
+    let pick = |rng: &mut Rng| {
+        let i = hittable[(rng.next_u64() % hittable.len() as u64) as usize];
+        let t = Triangle { p: tris[i] };
+        let (u, v) = rng.bary();
+        let (p, e) = barycentric_point(&t.p, u, v);
+        (p, e, normal(&t))
+    };
+    for _ in 0..3000 {
+        let (p, e, n) = pick(&mut rng);
+        rays.push(spawn_ray(p, e, n, rng.sphere()));
+        let (q, qe, qn) = pick(&mut rng);
+        if p != q {
+            rays.push(spawn_ray_to(p, e, n, q, qe, qn));
+        }
+    }
+    let mut hits = vec![Hit::MISS; rays.len()];
+    let mut tree_hits = vec![Hit::MISS; rays.len()];
+    packets.intersect_batch(&rays, &mut hits);
+    tree.intersect_batch(&rays, &mut tree_hits);
+    let mut occ = vec![0u32; rays.len()];
+    let mut tree_occ = vec![0u32; rays.len()];
+    packets.occluded_batch(&rays, &mut occ);
+    tree.occluded_batch(&rays, &mut tree_occ);
+    let (mut hit_count, mut blocked) = (0, 0);
+    for (i, r) in rays.iter().enumerate() {
+        let (want, ties) = brute_force(&tris, r);
+        let got = hits[i];
+        assert_eq!(want.t, got.t, "ray {i} {r:?}: t ({want:?} vs {got:?})");
+        assert_eq!(tree_hits[i].t, got.t, "ray {i} {r:?}: t against the tree");
+        if ties == 1 {
+            assert_eq!(want, got, "ray {i} {r:?}");
+            assert_eq!(tree_hits[i], got, "ray {i} {r:?}: against the tree");
+        } else if want.is_hit() {
+            // Coincident triangles (the tall box repeats a face): the lowest index wins.
+            assert_eq!(want.prim, got.prim, "ray {i} {r:?}: tie rule");
+        }
+        assert_eq!(occ[i] == 1, want.is_hit(), "ray {i} {r:?}: occlusion");
+        assert_eq!(occ[i], tree_occ[i], "ray {i} {r:?}: occlusion against the tree");
+        hit_count += want.is_hit() as usize;
+        blocked += (occ[i] == 1 && r.tmax.is_finite()) as usize;
+    }
+    // Enough of both answers to test anything.
+    assert!(hit_count > rays.len() / 2 && hit_count < rays.len());
+    assert!(blocked > 100, "{blocked} shadow rays blocked");
+}
+
+/// Packets pick the lowest caller index among triangles hit at exactly the same `t`, whatever
+/// the order their groups are tested in, and never let a ray's own `tmax` count as a tie.
+#[test]
+fn tiny_scene_packets_break_exact_ties_by_lowest_index() {
+    let quad = |z: f32| {
+        [
+            [
+                Vec3::new(-1.0, -1.0, z),
+                Vec3::new(1.0, -1.0, z),
+                Vec3::new(1.0, 1.0, z),
+            ],
+            [
+                Vec3::new(-1.0, -1.0, z),
+                Vec3::new(1.0, 1.0, z),
+                Vec3::new(-1.0, 1.0, z),
+            ],
+        ]
+    };
+    // Far quad first, then the near quad twice (coincident), then a far copy again.
+    let mut tris: Vec<[Vec3; 3]> = Vec::new();
+    tris.extend(quad(3.0));
+    tris.extend(quad(1.0));
+    tris.extend(quad(2.0));
+    tris.extend(quad(1.0));
+    let bvh = Bvh::build(&tris, BvhKind::Wide8);
+    let mut rng = Rng(0x7e5);
+    let rays: Vec<Ray> = (0..4000)
+        .map(|i| {
+            let o = Vec3::new(rng.range(-0.9, 0.9), rng.range(-0.9, 0.9), -1.0);
+            // Every fourth ray ends exactly at the near quad (tmax = its t): a miss.
+            let tmax = if i % 4 == 0 { 2.0 } else { f32::INFINITY };
+            Ray::new(o, Vec3::Z, 0.0, tmax)
+        })
+        .collect();
+    let mut hits = vec![Hit::MISS; rays.len()];
+    bvh.intersect_batch(&rays, &mut hits);
+    let mut occ = vec![0u32; rays.len()];
+    bvh.occluded_batch(&rays, &mut occ);
+    for (i, r) in rays.iter().enumerate() {
+        let (want, ties) = brute_force(&tris, r);
+        if i % 4 == 0 {
+            assert!(!hits[i].is_hit() && occ[i] == 0, "ray {i}: {:?}", hits[i]);
+            continue;
+        }
+        assert!(want.is_hit() && ties >= 2, "ray {i}: {want:?} {ties}");
+        assert_eq!(hits[i], want, "ray {i} {r:?}");
+        assert!(hits[i].prim == 2 || hits[i].prim == 3, "ray {i}: {:?}", hits[i]);
+        assert_eq!(occ[i], 1);
+    }
 }
