@@ -599,7 +599,10 @@ fn tiny_scene_packets_match_brute_force_and_tree_on_cornell_box() {
             assert_eq!(want.prim, got.prim, "ray {i} {r:?}: tie rule");
         }
         assert_eq!(occ[i] == 1, want.is_hit(), "ray {i} {r:?}: occlusion");
-        assert_eq!(occ[i], tree_occ[i], "ray {i} {r:?}: occlusion against the tree");
+        assert_eq!(
+            occ[i], tree_occ[i],
+            "ray {i} {r:?}: occlusion against the tree"
+        );
         hit_count += want.is_hit() as usize;
         blocked += (occ[i] == 1 && r.tmax.is_finite()) as usize;
     }
@@ -626,13 +629,22 @@ fn tiny_scene_packets_break_exact_ties_by_lowest_index() {
             ],
         ]
     };
-    // Far quad first, then the near quad twice (coincident), then a far copy again.
-    let mut tris: Vec<[Vec3; 3]> = Vec::new();
-    tris.extend(quad(3.0));
-    tris.extend(quad(1.0));
-    tris.extend(quad(2.0));
-    tris.extend(quad(1.0));
-    let bvh = Bvh::build(&tris, BvhKind::Wide8);
+    // The near quad (z = 1) twice, coincident, among far ones, in several orders: the
+    // groups (tree leaves) need not follow the caller's order.
+    let layouts: [&[f32]; 4] = [
+        &[3.0, 1.0, 2.0, 1.0],
+        &[1.0, 5.0, 4.0, 3.0, 2.0, 1.0],
+        &[2.0, 3.0, 1.0, 4.0, 1.0, 6.0, 5.0],
+        &[1.0, 1.0, 7.0, 6.0, 5.0, 4.0, 3.0, 2.0],
+    ];
+    for zs in layouts {
+        let tris: Vec<[Vec3; 3]> = zs.iter().flat_map(|&z| quad(z)).collect();
+        check_ties(&tris);
+    }
+}
+
+fn check_ties(tris: &[[Vec3; 3]]) {
+    let bvh = Bvh::build(tris, BvhKind::Wide8);
     let mut rng = Rng(0x7e5);
     let rays: Vec<Ray> = (0..4000)
         .map(|i| {
@@ -647,14 +659,13 @@ fn tiny_scene_packets_break_exact_ties_by_lowest_index() {
     let mut occ = vec![0u32; rays.len()];
     bvh.occluded_batch(&rays, &mut occ);
     for (i, r) in rays.iter().enumerate() {
-        let (want, ties) = brute_force(&tris, r);
+        let (want, ties) = brute_force(tris, r);
         if i % 4 == 0 {
             assert!(!hits[i].is_hit() && occ[i] == 0, "ray {i}: {:?}", hits[i]);
             continue;
         }
         assert!(want.is_hit() && ties >= 2, "ray {i}: {want:?} {ties}");
-        assert_eq!(hits[i], want, "ray {i} {r:?}");
-        assert!(hits[i].prim == 2 || hits[i].prim == 3, "ray {i}: {:?}", hits[i]);
+        assert_eq!(hits[i], want, "ray {i} {r:?} in {tris:?}");
         assert_eq!(occ[i], 1);
     }
 }
