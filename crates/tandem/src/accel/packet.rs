@@ -3,33 +3,38 @@
 //!
 //! In a closed room of a few dozen triangles (the Cornell box) a ray's segment overlaps most leaf
 //! boxes, so a BVH walk spends its time on node tests, sorting and mispredicted branches for
-//! about one and a half leaf packets per ray. Here eight rays are tested against every triangle
-//! instead, with almost no branches that depend on the geometry.
+//! about one and a half leaf packets per ray. Here eight rays at a time are tested against the
+//! triangles, with few branches that depend on the geometry.
 //!
 //! The watertight test needs each ray's axis permutation (`kz` the largest direction component,
 //! `kx`/`ky` swapped when it is negative), so the batch is first sorted into the six permutation
-//! classes; within a packet every lane shares the permutation and only the shear differs. The
-//! test of one packet then runs in four phases over the scene's *shared* data:
+//! classes; within a packet every lane shares the permutation and only the shear differs.
+//!
+//! The triangles are grouped by the Wide8 tree's leaves, each group with its bounding box and
+//! its own distinct vertices and edges. A packet first tests each group's box against its eight
+//! segments (the Wide8 node's conservative slab test) and skips the groups no lane reaches; lanes
+//! that miss a box are masked out of its triangles. In every group still needed:
 //!
 //! 1. every distinct vertex is sheared once (`x = (p_kx − o_kx) − Sx·(p_kz − o_kz)`, …), not
-//!    once per triangle that uses it (the Cornell box has 36 triangles but 30 distinct vertices
-//!    against 108 corners);
+//!    once per triangle that uses it (the Cornell box has 28 distinct vertices for 108
+//!    corners);
 //! 2. every distinct edge's function `E(p, q) = q_x·p_y − q_y·p_x` is computed once; the
 //!    triangle on the other side uses `E(q, p) = −E(p, q)`, which is exact in floating point
 //!    (the two products are the same numbers, and `a − b = −(b − a)`);
 //! 3. every triangle's three edge functions give its lanes inside the triangle (all signs equal)
 //!    and those with an exact zero (any product zero: the scalar test decides them); triangles
-//!    with any such lane are appended to a list without a branch;
-//! 4. only the listed triangles get the distance, the range test and the `t` error bound, and
-//!    the closest hit is kept by blends in registers, in list order.
+//!    with any such lane are appended to a list without a branch.
+//!
+//! Then (4.) only the listed triangles get the distance, the range test and the `t` error
+//! bound, and the closest hit is kept by blends in registers.
 //!
 //! Every value is produced by exactly the floating-point operations of
 //! [`WatertightRay::intersect`] in the same order (only shared), lanes whose edge functions
 //! are exactly zero (or whose product of edge functions underflows or is NaN, a superset) are
 //! decided by that scalar test itself, and the `t` error bound is the same formula, so hits are
 //! bit-identical to the tree traversals'. Among hits at exactly the same `t` (coincident
-//! triangles) the first in the list wins, where the tree may pick another. Occlusion answers
-//! are exactly the tree's.
+//! triangles) the lowest caller index wins, whatever the order of the groups, where the tree
+//! may pick another. Occlusion answers are exactly the tree's.
 
 // Lane loops index several lane arrays at once; iterators would hide that.
 #![allow(clippy::needless_range_loop)]
