@@ -426,11 +426,13 @@ impl Bvh {
         }
     }
 
-    /// Closest hits for a batch of rays, in the calling thread. `hits` must be as long as
-    /// `rays` (extra entries on either side are left alone).
+    /// Closest hits for a batch of rays, in the calling thread. `hits` should be as long as
+    /// `rays` (only the common length is answered; extra entries on either side are left
+    /// alone).
     pub fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
         if let Some(p) = &self.packet {
-            p.intersect_batch(rays, &mut hits[..rays.len()]);
+            let n = rays.len().min(hits.len());
+            p.intersect_batch(&rays[..n], &mut hits[..n]);
             return;
         }
         if let Layout::Wide8(w) = &self.layout {
@@ -449,10 +451,12 @@ impl Bvh {
         }
     }
 
-    /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread.
+    /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread. `out`
+    /// should be as long as `rays` (only the common length is answered).
     pub fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
         if let Some(p) = &self.packet {
-            p.occluded_batch(rays, &mut out[..rays.len()]);
+            let n = rays.len().min(out.len());
+            p.occluded_batch(&rays[..n], &mut out[..n]);
             return;
         }
         if let Layout::Wide8(w) = &self.layout {
@@ -616,6 +620,41 @@ mod tests {
                         assert_eq!(h.is_hit(), o, "{kind:?} {r:?}");
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn batches_answer_the_common_length_of_rays_and_answers() {
+        let tris = [tri_at(1.0), tri_at(2.0)];
+        let rays: Vec<Ray> = (0..20)
+            .map(|i| {
+                Ray::new(
+                    Vec3::new(0.0, 0.0, -(i as f32)),
+                    Vec3::Z,
+                    0.0,
+                    f32::INFINITY,
+                )
+            })
+            .collect();
+        for packet_triangles in [0, PACKET_TRIANGLES] {
+            let options = BvhOptions {
+                packet_triangles,
+                ..Default::default()
+            };
+            let bvh = Bvh::build_with(&tris, options);
+            for n in [5, 20, 30] {
+                let mut hits = vec![Hit::MISS; n];
+                let mut occ = vec![7u32; n];
+                bvh.intersect_batch(&rays, &mut hits);
+                bvh.occluded_batch(&rays, &mut occ);
+                let m = n.min(rays.len());
+                assert!(
+                    hits[..m].iter().all(|h| h.prim == 0),
+                    "{packet_triangles} {n}"
+                );
+                assert!(occ[..m].iter().all(|&o| o == 1));
+                assert!(hits[m..].iter().all(|h| !h.is_hit()) && occ[m..].iter().all(|&o| o == 7));
             }
         }
     }
