@@ -105,10 +105,10 @@ pub struct BvhOptions {
     /// The obvhs build preset.
     pub preset: BuildPreset,
     /// With [`BvhKind::Wide8`], scenes of at most this many hittable triangles answer batches of
-    /// closest-hit queries ([`Bvh::intersect_batch`]) by testing packets of eight rays against
-    /// every triangle instead of walking the tree (the same `t`, `u`, `v`, bit for bit; the
-    /// `accel::packet` module). Occlusion queries always walk the tree, which stops at the first blocker and
-    /// measured faster. 0 turns packets off.
+    /// closest-hit and occlusion queries ([`Bvh::intersect_batch`], [`Bvh::occluded_batch`]) by
+    /// testing packets of eight rays against every triangle instead of walking the tree (the
+    /// same `t`, `u`, `v`, bit for bit, and the same occlusion answers; the `accel::packet`
+    /// module). Single-ray queries always walk the tree. 0 turns packets off.
     pub packet_triangles: usize,
 }
 
@@ -278,8 +278,12 @@ impl Bvh {
                 })
             }
         };
-        let packet = (options.kind == BvhKind::Wide8 && valid.len() <= options.packet_triangles)
-            .then(|| packet::PacketScene::new(valid.iter().map(|&i| (triangles[i as usize], i))));
+        let packet = match &layout {
+            Layout::Wide8(w) if valid.len() <= options.packet_triangles => {
+                Some(packet::PacketScene::new(triangles, &valid, &w.leaves()))
+            }
+            _ => None,
+        };
         Bvh {
             cwbvh,
             tris,
@@ -422,11 +426,13 @@ impl Bvh {
         }
     }
 
-    /// Closest hits for a batch of rays, in the calling thread. `hits` must be as long as
-    /// `rays` (extra entries on either side are left alone).
+    /// Closest hits for a batch of rays, in the calling thread. `hits` should be as long as
+    /// `rays` (only the common length is answered; extra entries on either side are left
+    /// alone).
     pub fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
         if let Some(p) = &self.packet {
-            p.intersect_batch(rays, &mut hits[..rays.len()]);
+            let n = rays.len().min(hits.len());
+            p.intersect_batch(&rays[..n], &mut hits[..n]);
             return;
         }
         if let Layout::Wide8(w) = &self.layout {
@@ -445,8 +451,14 @@ impl Bvh {
         }
     }
 
-    /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread.
+    /// Occlusion answers (1 occluded, 0 free) for a batch of rays, in the calling thread. `out`
+    /// should be as long as `rays` (only the common length is answered).
     pub fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
+        if let Some(p) = &self.packet {
+            let n = rays.len().min(out.len());
+            p.occluded_batch(&rays[..n], &mut out[..n]);
+            return;
+        }
         if let Layout::Wide8(w) = &self.layout {
             let mut stack = w.new_stack();
             for (r, o) in rays.iter().zip(out.iter_mut()) {
@@ -608,6 +620,41 @@ mod tests {
                         assert_eq!(h.is_hit(), o, "{kind:?} {r:?}");
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn batches_answer_the_common_length_of_rays_and_answers() {
+        let tris = [tri_at(1.0), tri_at(2.0)];
+        let rays: Vec<Ray> = (0..20)
+            .map(|i| {
+                Ray::new(
+                    Vec3::new(0.0, 0.0, -(i as f32)),
+                    Vec3::Z,
+                    0.0,
+                    f32::INFINITY,
+                )
+            })
+            .collect();
+        for packet_triangles in [0, PACKET_TRIANGLES] {
+            let options = BvhOptions {
+                packet_triangles,
+                ..Default::default()
+            };
+            let bvh = Bvh::build_with(&tris, options);
+            for n in [5, 20, 30] {
+                let mut hits = vec![Hit::MISS; n];
+                let mut occ = vec![7u32; n];
+                bvh.intersect_batch(&rays, &mut hits);
+                bvh.occluded_batch(&rays, &mut occ);
+                let m = n.min(rays.len());
+                assert!(
+                    hits[..m].iter().all(|h| h.prim == 0),
+                    "{packet_triangles} {n}"
+                );
+                assert!(occ[..m].iter().all(|&o| o == 1));
+                assert!(hits[m..].iter().all(|h| !h.is_hit()) && occ[m..].iter().all(|&o| o == 7));
             }
         }
     }
