@@ -49,10 +49,19 @@ pub enum FilmError {
 pub struct Film {
     width: u32,
     height: u32,
-    sum: Vec<AtomicI64>,
-    count: Vec<AtomicU32>,
+    /// Per pixel: the sums and the count in one aligned 32-byte block, so that a sample touches
+    /// one cache line.
+    pixels: Vec<PixelSum>,
     splat: Vec<AtomicI64>,
     light_paths: AtomicU64,
+}
+
+/// One pixel's accumulated samples: fixed-point RGB sums and the sample count.
+#[derive(Debug, Default)]
+#[repr(C, align(32))]
+struct PixelSum {
+    sum: [AtomicI64; 3],
+    count: AtomicU32,
 }
 
 #[inline]
@@ -67,8 +76,7 @@ impl Film {
         Film {
             width,
             height,
-            sum: (0..3 * n).map(|_| AtomicI64::new(0)).collect(),
-            count: (0..n).map(|_| AtomicU32::new(0)).collect(),
+            pixels: (0..n).map(|_| PixelSum::default()).collect(),
             splat: (0..3 * n).map(|_| AtomicI64::new(0)).collect(),
             light_paths: AtomicU64::new(0),
         }
@@ -88,10 +96,11 @@ impl Film {
     #[inline]
     pub fn add_sample(&self, pixel: u32, l: Vec3) {
         let i = pixel as usize;
-        self.sum[3 * i].fetch_add(to_fixed(l.x), Ordering::Relaxed);
-        self.sum[3 * i + 1].fetch_add(to_fixed(l.y), Ordering::Relaxed);
-        self.sum[3 * i + 2].fetch_add(to_fixed(l.z), Ordering::Relaxed);
-        self.count[i].fetch_add(1, Ordering::Relaxed);
+        let p = &self.pixels[i];
+        p.sum[0].fetch_add(to_fixed(l.x), Ordering::Relaxed);
+        p.sum[1].fetch_add(to_fixed(l.y), Ordering::Relaxed);
+        p.sum[2].fetch_add(to_fixed(l.z), Ordering::Relaxed);
+        p.count.fetch_add(1, Ordering::Relaxed);
     }
 
     /// Adds a light-path contribution at continuous film position `(x, y)` in pixels.
@@ -113,14 +122,14 @@ impl Film {
 
     /// Samples accumulated in pixel `pixel`.
     pub fn sample_count(&self, pixel: u32) -> u32 {
-        self.count[pixel as usize].load(Ordering::Relaxed)
+        self.pixels[pixel as usize].count.load(Ordering::Relaxed)
     }
 
     /// Total samples accumulated over all pixels.
     pub fn total_samples(&self) -> u64 {
-        self.count
+        self.pixels
             .iter()
-            .map(|c| c.load(Ordering::Relaxed) as u64)
+            .map(|p| p.count.load(Ordering::Relaxed) as u64)
             .sum()
     }
 
@@ -131,16 +140,19 @@ impl Film {
         let n = self.width as usize * self.height as usize;
         (0..n)
             .map(|i| {
-                let c = self.count[i].load(Ordering::Relaxed);
+                let c = self.pixels[i].count.load(Ordering::Relaxed);
+                let sum = |i: usize, k: usize| {
+                    self.pixels[i].sum[k].load(Ordering::Relaxed) as f64 / SCALE
+                };
                 let get = |buf: &[AtomicI64], k: usize| {
                     buf[3 * i + k].load(Ordering::Relaxed) as f64 / SCALE
                 };
                 let mut v = Vec3::ZERO;
                 if c > 0 {
                     v += Vec3::new(
-                        (get(&self.sum, 0) / c as f64) as f32,
-                        (get(&self.sum, 1) / c as f64) as f32,
-                        (get(&self.sum, 2) / c as f64) as f32,
+                        (sum(i, 0) / c as f64) as f32,
+                        (sum(i, 1) / c as f64) as f32,
+                        (sum(i, 2) / c as f64) as f32,
                     );
                 }
                 if lp > 0 {
@@ -163,6 +175,76 @@ impl Film {
     /// Writes a tone-mapped 8-bit sRGB PNG preview (exposure `2^stops`, clamped, sRGB curve).
     pub fn write_png(&self, path: &Path, stops: f32) -> Result<(), FilmError> {
         write_png(path, self.width, self.height, &self.image(), stops)
+    }
+}
+
+/// Where one worker adds its samples: straight into the shared [`Film`] with atomic adds, or into
+/// the worker's own copy of the sums with plain adds, merged into the film by
+/// [`FilmWriter::flush`] (and when dropped).
+///
+/// Both add the same integers, so the image is bit for bit the same; the own copy avoids four
+/// locked read-modify-writes per sample, each of which stalls the core, at the price of
+/// 32 bytes per pixel per worker.
+pub enum FilmWriter<'a> {
+    /// Atomic adds into the film.
+    Shared(&'a Film),
+    /// Plain adds into `sums` (per pixel: fixed-point red, green, blue, sample count).
+    Own {
+        /// The film the sums go to.
+        film: &'a Film,
+        /// The worker's sums.
+        sums: Vec<[i64; 4]>,
+    },
+}
+
+impl<'a> FilmWriter<'a> {
+    /// Bytes of an own copy of the sums of `film`.
+    pub fn own_bytes(film: &Film) -> u64 {
+        film.pixels.len() as u64 * 32
+    }
+
+    /// A writer with its own copy of the sums of `film` (zero pages until written).
+    pub fn own(film: &'a Film) -> FilmWriter<'a> {
+        FilmWriter::Own {
+            film,
+            sums: vec![[0; 4]; film.pixels.len()],
+        }
+    }
+
+    /// Adds one finite sample of radiance `l` to pixel `pixel`, as [`Film::add_sample`] does.
+    #[inline]
+    pub fn add_sample(&mut self, pixel: u32, l: Vec3) {
+        match self {
+            FilmWriter::Shared(film) => film.add_sample(pixel, l),
+            FilmWriter::Own { sums, .. } => {
+                let s = &mut sums[pixel as usize];
+                s[0] += to_fixed(l.x);
+                s[1] += to_fixed(l.y);
+                s[2] += to_fixed(l.z);
+                s[3] += 1;
+            }
+        }
+    }
+
+    /// Adds what the own copy holds to the film and clears it (nothing to do when shared).
+    pub fn flush(&mut self) {
+        if let FilmWriter::Own { film, sums } = self {
+            for (p, s) in film.pixels.iter().zip(sums.iter_mut()) {
+                if s[3] != 0 {
+                    for (acc, v) in p.sum.iter().zip(&s[..3]) {
+                        acc.fetch_add(*v, Ordering::Relaxed);
+                    }
+                    p.count.fetch_add(s[3] as u32, Ordering::Relaxed);
+                    *s = [0; 4];
+                }
+            }
+        }
+    }
+}
+
+impl Drop for FilmWriter<'_> {
+    fn drop(&mut self) {
+        self.flush();
     }
 }
 
@@ -251,6 +333,35 @@ mod tests {
         assert!((f1.image()[0].x - mean).abs() < 1e-6);
         assert_eq!(f1.image()[1], Vec3::ZERO);
         assert_eq!(f1.total_samples(), 5);
+    }
+
+    #[test]
+    fn own_sums_merge_to_the_shared_image() {
+        let (w, h) = (37u32, 23u32);
+        let direct = Film::new(w, h);
+        let merged = Film::new(w, h);
+        {
+            let mut own = FilmWriter::own(&merged);
+            let mut x = 12345u32;
+            for s in 0..5000u32 {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let l = Vec3::new((x >> 8) as f32 * 1e-6, 0.5, s as f32 * 0.01);
+                direct.add_sample(x % (w * h), l);
+                own.add_sample(x % (w * h), l);
+            }
+            assert_eq!(
+                merged.total_samples(),
+                0,
+                "nothing reaches the film before a flush"
+            );
+            own.flush();
+            assert_eq!(direct.image(), merged.image());
+            own.add_sample(3, Vec3::ONE);
+            direct.add_sample(3, Vec3::ONE);
+            // Dropping the writer flushes it.
+        }
+        assert_eq!(direct.image(), merged.image());
+        assert_eq!(direct.total_samples(), merged.total_samples());
     }
 
     #[test]

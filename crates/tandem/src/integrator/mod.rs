@@ -12,7 +12,7 @@ pub mod wide;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::film::Film;
+use crate::film::{Film, FilmWriter};
 use crate::interaction::ShadingScene;
 use crate::scene::RenderSettings;
 use crate::tracer::{RayBatch, TraceQueue, Tracer};
@@ -300,6 +300,7 @@ pub fn render(
     let kind = WaveKind {
         diffuse: diffuse.as_ref(),
         size: wave_size,
+        own_film: FilmWriter::own_bytes(film) * threads as u64 <= OWN_FILM_BUDGET,
     };
     let mut totals = WorkerStats::default();
     std::thread::scope(|s| {
@@ -325,12 +326,18 @@ pub fn render(
     }
 }
 
-/// Which waves a worker runs: eight-wide ones when the scene allows, and their size.
+/// Which waves a worker runs (eight-wide ones when the scene allows, and their size), and
+/// whether it keeps its own copy of the film's sums.
 #[derive(Clone, Copy)]
 struct WaveKind<'a> {
     diffuse: Option<&'a DiffuseScene>,
     size: usize,
+    own_film: bool,
 }
+
+/// Workers keep their own copies of the film's sums (plain adds instead of atomic ones, merged
+/// when they end) while all copies together take at most this many bytes.
+const OWN_FILM_BUDGET: u64 = 256 << 20;
 
 /// A worker's wave of either kind.
 enum Wave<'a> {
@@ -351,11 +358,12 @@ impl Wave<'_> {
         ctx: &PathContext,
         batch: RayBatch,
         source: &mut SampleSource,
+        film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         match self {
-            Wave::Scalar(w) => w.advance(ctx, batch, source, stats),
-            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, stats),
+            Wave::Scalar(w) => w.advance(ctx, batch, source, film, stats),
+            Wave::Wide(w, d) => w.advance(ctx, d, batch, source, film, stats),
         }
     }
 }
@@ -375,6 +383,11 @@ fn worker(
         control,
         item: None,
         done_unreported: 0,
+    };
+    let mut film = if kind.own_film {
+        FilmWriter::own(ctx.film)
+    } else {
+        FilmWriter::Shared(ctx.film)
     };
     let mut q = tracer.queue();
     let mut wave: Vec<Wave> = (0..waves)
@@ -407,10 +420,11 @@ fn worker(
         };
         stats.wait_time += t.elapsed();
         let t = Instant::now();
-        let next = wave[tag].advance(ctx, batch, &mut source, &mut stats);
+        let next = wave[tag].advance(ctx, batch, &mut source, &mut film, &mut stats);
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, next, &mut stats);
     }
+    film.flush();
     source.flush();
     stats
 }
@@ -447,11 +461,12 @@ pub fn replay_sample(
     };
     let ctx = PathContext::new(scene, settings, &film);
     let mut stats = WorkerStats::default();
+    let mut writer = FilmWriter::Shared(&film);
     let mut wave = PathWave::new(1);
     let mut batch = wave.start(&ctx, &mut source);
     while !batch.is_empty() || !wave.is_empty() {
         tracer.trace(&mut batch);
-        batch = wave.advance(&ctx, batch, &mut source, &mut stats);
+        batch = wave.advance(&ctx, batch, &mut source, &mut writer, &mut stats);
     }
     if stats.nonfinite > 0 {
         return glam::Vec3::NAN;

@@ -18,7 +18,7 @@ use glam::Vec3;
 
 use super::{SampleSource, WorkerStats};
 use crate::bsdf::TransportMode;
-use crate::film::Film;
+use crate::film::{Film, FilmWriter};
 use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
@@ -125,6 +125,7 @@ impl PathWave {
         ctx: &PathContext,
         batch: RayBatch,
         source: &mut SampleSource,
+        film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
@@ -142,7 +143,7 @@ impl PathWave {
             }
             path.shadow = NONE;
             if path.ray == NONE {
-                self.finish(ctx, path, source, stats);
+                self.finish(path, source, film, stats);
                 continue;
             }
             let ray = batch.closest[path.ray as usize];
@@ -159,7 +160,7 @@ impl PathWave {
                     };
                     path.radiance += path.throughput * le * w;
                 }
-                self.finish(ctx, path, source, stats);
+                self.finish(path, source, film, stats);
                 continue;
             }
             let sp = scene.surface(&hit);
@@ -177,7 +178,7 @@ impl PathWave {
                 path.radiance += path.throughput * le * w;
             }
             if path.depth >= settings.max_depth {
-                self.finish(ctx, path, source, stats);
+                self.finish(path, source, film, stats);
                 continue;
             }
             let key = path.key;
@@ -212,7 +213,7 @@ impl PathWave {
                 key.uniform2(base + 4),
                 TransportMode::Radiance,
             ) else {
-                self.finish(ctx, path, source, stats);
+                self.finish(path, source, film, stats);
                 continue;
             };
             path.throughput *= weight;
@@ -222,14 +223,14 @@ impl PathWave {
                 if path.depth >= rr {
                     let q = path.throughput.max_element().min(0.95);
                     if !(key.uniform(base + 6) < q) {
-                        self.finish(ctx, path, source, stats);
+                        self.finish(path, source, film, stats);
                         continue;
                     }
                     path.throughput /= q;
                 }
             }
             if path.throughput == Vec3::ZERO {
-                self.finish(ctx, path, source, stats);
+                self.finish(path, source, film, stats);
                 continue;
             }
             path.depth += 1;
@@ -255,9 +256,9 @@ impl PathWave {
     #[inline]
     fn finish(
         &mut self,
-        ctx: &PathContext,
         path: Path,
         source: &mut SampleSource,
+        film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) {
         if path.shadow != NONE {
@@ -266,7 +267,7 @@ impl PathWave {
         }
         let l = path.radiance;
         if l.is_finite() {
-            ctx.film.add_sample(path.pixel, l);
+            film.add_sample(path.pixel, l);
         } else {
             stats.record_nonfinite(path.pixel, path.sample);
         }

@@ -31,6 +31,7 @@ use std::f32::consts::FRAC_1_PI;
 use super::path::{camera_ray, PathContext, CAMERA_DIMS, VERTEX_DIMS};
 use super::{SampleSource, WorkerStats};
 use crate::bsdf::Bsdf;
+use crate::film::FilmWriter;
 use crate::geometry::spawn::gamma;
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
@@ -157,6 +158,7 @@ impl WideWave {
         diffuse: &DiffuseScene,
         batch: RayBatch,
         source: &mut SampleSource,
+        film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
@@ -164,6 +166,7 @@ impl WideWave {
         let mut sink = Sink {
             source,
             out: &mut out,
+            film,
             stats,
         };
         for g in &mut self.groups {
@@ -174,11 +177,12 @@ impl WideWave {
     }
 }
 
-/// Where a step's results go besides the film: new samples come from `source`, rays go to
-/// `out`, counts to `stats`.
-struct Sink<'s, 'a> {
+/// Where a step's results go: new samples come from `source`, rays go to `out`, finished
+/// samples to `film` and `stats`.
+struct Sink<'s, 'a, 'f> {
     source: &'s mut SampleSource<'a>,
     out: &'s mut RayBatch,
+    film: &'s mut FilmWriter<'f>,
     stats: &'s mut WorkerStats,
 }
 
@@ -221,7 +225,7 @@ fn end(g: &mut Group, l: usize, ctx: &PathContext, sink: &mut Sink) {
     }
     let radiance = g.radiance.get(l);
     if radiance.is_finite() {
-        ctx.film.add_sample(g.pixel[l], radiance);
+        sink.film.add_sample(g.pixel[l], radiance);
     } else {
         sink.stats.record_nonfinite(g.pixel[l], g.sample[l]);
     }
