@@ -5,35 +5,24 @@ mod common;
 use common::*;
 use glam::Vec3;
 use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
-use tandem::integrator::{render, RenderControl, RenderOptions};
+use tandem::integrator::RenderOptions;
 use tandem::interaction::ShadingScene;
 use tandem::scene::{Camera, Environment, RenderSettings, Scene};
-use tandem::tracer::{CpuTracer, Tracer};
+use tandem::tracer::CpuTracer;
 
 fn render_scene(scene: &Scene, threads: usize) -> Vec<Vec3> {
-    let shading = ShadingScene::new(scene);
-    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
-    let film = Film::new(scene.settings.width, scene.settings.height);
     let options = RenderOptions {
         threads,
         wave_size: 256,
         ..RenderOptions::default()
     };
-    let stats = render(
-        &shading,
-        &scene.settings,
-        &tracer as &dyn Tracer,
-        &film,
-        &options,
-        &RenderControl::default(),
-    );
+    let (image, stats) = render_cpu(scene, &options);
     assert_eq!(stats.totals.nonfinite, 0);
     assert_eq!(
         stats.totals.samples,
         (scene.settings.width * scene.settings.height * scene.settings.spp) as u64
     );
-    film.image()
+    image
 }
 
 fn furnace_scene(spp: u32, rr_depth: Option<u32>, max_depth: u32) -> Scene {

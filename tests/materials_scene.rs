@@ -7,12 +7,9 @@ use std::path::Path;
 
 use common::*;
 use glam::Vec3;
-use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
-use tandem::integrator::{render, RenderControl, RenderOptions};
+use tandem::integrator::RenderOptions;
 use tandem::interaction::ShadingScene;
 use tandem::scene::{Camera, Material, RenderSettings, SurfaceModel};
-use tandem::tracer::CpuTracer;
 
 #[test]
 fn sphere_cornell_box_has_a_mirror_and_a_glass_sphere_and_renders_finite() {
@@ -42,22 +39,12 @@ fn sphere_cornell_box_has_a_mirror_and_a_glass_sphere_and_renders_finite() {
     scene.settings.spp = 8;
     let shading = ShadingScene::new(&scene);
     assert!(shading.plan.mirror && shading.plan.dielectric);
-    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
-    let film = Film::new(48, 48);
-    let stats = render(
-        &shading,
-        &scene.settings,
-        &tracer,
-        &film,
-        &RenderOptions::default(),
-        &RenderControl::default(),
-    );
+    let (img, stats) = render_cpu(&scene, &RenderOptions::default());
     assert_eq!(
         stats.totals.nonfinite, 0,
         "first non-finite sample: {:?}",
         stats.totals.first_nonfinite
     );
-    let img = film.image();
     assert!(img.iter().all(|p| p.is_finite() && p.min_element() >= 0.0));
     assert!(img.iter().fold(Vec3::ZERO, |a, p| a + *p).max_element() > 0.0);
 }
@@ -95,19 +82,9 @@ fn a_closed_emitting_mirror_is_a_furnace_too() {
             ..RenderSettings::default()
         },
     );
-    let shading = ShadingScene::new(&scene);
-    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
-    let film = Film::new(16, 16);
-    render(
-        &shading,
-        &scene.settings,
-        &tracer,
-        &film,
-        &RenderOptions::default(),
-        &RenderControl::default(),
-    );
+    let (img, _) = render_cpu(&scene, &RenderOptions::default());
     // Deterministic: Σ_{k<64} 0.5^k · 0.5 = 1 − 2⁻⁶⁴, no variance at all.
-    for p in film.image() {
+    for p in img {
         assert!((p - Vec3::ONE).abs().max_element() < 1e-5, "pixel {p}");
     }
 }

@@ -13,9 +13,7 @@ use common::*;
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use glam::Vec3;
 use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
-use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
-use tandem::interaction::ShadingScene;
+use tandem::integrator::{RenderOptions, RenderStats};
 use tandem::scene::{Camera, RenderSettings};
 use tandem::tracer::{CpuTracer, RayBatch, TraceQueue, Tracer};
 
@@ -113,7 +111,6 @@ fn run(waves: usize) -> (RenderStats, Duration, Vec<Vec3>) {
             ..RenderSettings::default()
         },
     );
-    let shading = ShadingScene::new(&scene);
     let busy = Arc::new(AtomicU64::new(0));
     let tracer = SlowTracer {
         cpu: Arc::new(CpuTracer::new(Bvh::build(
@@ -123,25 +120,17 @@ fn run(waves: usize) -> (RenderStats, Duration, Vec<Vec3>) {
         delay: Duration::from_millis(1),
         busy_ns: Arc::clone(&busy),
     };
-    let film = Film::new(64, 64);
     let options = RenderOptions {
         threads: 1,
         wave_size: 8192,
         waves_per_worker: waves,
         ..RenderOptions::default()
     };
-    let stats = render(
-        &shading,
-        &scene.settings,
-        &tracer,
-        &film,
-        &options,
-        &RenderControl::default(),
-    );
+    let (image, stats) = render_with(&scene, &tracer, &options);
     (
         stats,
         Duration::from_nanos(busy.load(Ordering::Relaxed)),
-        film.image(),
+        image,
     )
 }
 

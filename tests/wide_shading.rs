@@ -8,32 +8,17 @@ use std::path::{Path, PathBuf};
 
 use common::*;
 use glam::Vec3;
-use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
-use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
-use tandem::interaction::ShadingScene;
+use tandem::integrator::{RenderOptions, RenderStats};
 use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene, SurfaceModel};
-use tandem::tracer::CpuTracer;
 
 fn run(scene: &Scene, wide: bool, wave_size: usize, threads: usize) -> (Vec<Vec3>, RenderStats) {
-    let shading = ShadingScene::new(scene);
-    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
-    let film = Film::new(scene.settings.width, scene.settings.height);
     let options = RenderOptions {
         threads,
         wave_size,
         wide_shading: wide,
         ..RenderOptions::default()
     };
-    let stats = render(
-        &shading,
-        &scene.settings,
-        &tracer,
-        &film,
-        &options,
-        &RenderControl::default(),
-    );
-    (film.image(), stats)
+    render_cpu(scene, &options)
 }
 
 /// Renders `scene` both ways and requires identical images, sample counts and ray counts.

@@ -4,7 +4,37 @@
 use std::path::PathBuf;
 
 use glam::Vec3;
+use tandem::accel::{Bvh, BvhKind};
+use tandem::film::Film;
+use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
+use tandem::interaction::ShadingScene;
 use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene};
+use tandem::tracer::{CpuTracer, Tracer};
+
+/// Renders `scene` through `tracer` with `options`; returns the image and the statistics.
+pub fn render_with(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    options: &RenderOptions,
+) -> (Vec<Vec3>, RenderStats) {
+    let shading = ShadingScene::new(scene);
+    let film = Film::new(scene.settings.width, scene.settings.height);
+    let stats = render(
+        &shading,
+        &scene.settings,
+        tracer,
+        &film,
+        options,
+        &RenderControl::default(),
+    );
+    (film.image(), stats)
+}
+
+/// Renders `scene` with the CPU tracer (default BVH) and `options`.
+pub fn render_cpu(scene: &Scene, options: &RenderOptions) -> (Vec<Vec3>, RenderStats) {
+    let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    render_with(scene, &tracer, options)
+}
 
 /// Triangles of an icosphere of radius `r` around `c`, subdivided `levels` times, wound so the
 /// geometric normal points outward (or inward when `inward`).
