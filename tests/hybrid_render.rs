@@ -1,37 +1,27 @@
 //! A hybrid render (GPU traversal) of the Cornell box equals the CPU-only render of the same
 //! seed, except in pixels whose paths were traced differently, which are counted.
 
-use std::path::Path;
+mod common;
+
 use std::sync::Arc;
 
+use common::*;
 use glam::Vec3;
 use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
-use tandem::integrator::{render, RenderControl, RenderOptions};
-use tandem::interaction::ShadingScene;
-use tandem::scene::Camera;
+use tandem::integrator::RenderOptions;
 use tandem::tracer::{CpuTracer, Tracer};
 use tandem_gpu::{GpuError, GpuOptions, GpuTracer};
 
 #[test]
 fn hybrid_cornell_box_equals_cpu_render() {
-    let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
+    let Some(mut scene) = cornell_box_original() else {
         return;
     };
-    let mut scene = tandem::scene::load(Path::new(&obj)).unwrap();
-    scene.camera = Camera::look_at(
-        Vec3::new(0.0, 1.0, 3.9),
-        Vec3::new(0.0, 1.0, 0.0),
-        Vec3::Y,
-        40.0,
-    )
-    .unwrap();
     scene.settings.width = 96;
     scene.settings.height = 96;
     scene.settings.spp = 8;
     scene.settings.max_depth = 8;
     scene.settings.rr_depth = None;
-    let shading = ShadingScene::new(&scene);
     let bvh = Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
     let gpu = match GpuTracer::new(
         Arc::clone(&bvh),
@@ -57,18 +47,7 @@ fn hybrid_cornell_box_equals_cpu_render() {
         wave_size: 2048,
         ..RenderOptions::default()
     };
-    let run = |t: &dyn Tracer| {
-        let film = Film::new(scene.settings.width, scene.settings.height);
-        let stats = render(
-            &shading,
-            &scene.settings,
-            t,
-            &film,
-            &options,
-            &RenderControl::default(),
-        );
-        (film.image(), stats)
-    };
+    let run = |t: &dyn Tracer| render_with(&scene, t, &options);
     let (a, sa) = run(&cpu);
     let (b, sb) = run(&gpu);
     assert!(

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use common::*;
 use glam::Vec3;
@@ -201,17 +201,9 @@ fn furnace_wide_equals_scalar() {
 
 #[test]
 fn cornell_box_wide_equals_scalar() {
-    let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
+    let Some(mut scene) = cornell_box_original() else {
         return;
     };
-    let mut scene = tandem::scene::load(Path::new(&obj)).unwrap();
-    scene.camera = Camera::look_at(
-        Vec3::new(0.0, 1.0, 3.9),
-        Vec3::new(0.0, 1.0, 0.0),
-        Vec3::Y,
-        40.0,
-    )
-    .unwrap();
     for rr in [None, Some(3)] {
         scene.settings = RenderSettings {
             width: 64,

@@ -11,6 +11,22 @@ use tandem::interaction::ShadingScene;
 use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene};
 use tandem::tracer::{CpuTracer, Tracer};
 
+/// McGuire's `CornellBox-Original.obj` from the shared data, seen by the camera of the Mitsuba
+/// reference (`tests/scenes/cornell-original-mitsuba.toml`); `None` (skipping loudly) when the
+/// data is absent.
+pub fn cornell_box_original() -> Option<Scene> {
+    let obj = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj")?;
+    let mut scene = tandem::scene::load(std::path::Path::new(&obj)).unwrap();
+    scene.camera = Camera::look_at(
+        Vec3::new(0.0, 1.0, 3.9),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::Y,
+        40.0,
+    )
+    .unwrap();
+    Some(scene)
+}
+
 /// Renders `scene` through `tracer` with `options`; returns the image and the statistics.
 pub fn render_with(
     scene: &Scene,

@@ -141,18 +141,16 @@ impl Film {
         (0..n)
             .map(|i| {
                 let c = self.pixels[i].count.load(Ordering::Relaxed);
-                let sum = |i: usize, k: usize| {
-                    self.pixels[i].sum[k].load(Ordering::Relaxed) as f64 / SCALE
-                };
+                let sum = |k: usize| self.pixels[i].sum[k].load(Ordering::Relaxed) as f64 / SCALE;
                 let get = |buf: &[AtomicI64], k: usize| {
                     buf[3 * i + k].load(Ordering::Relaxed) as f64 / SCALE
                 };
                 let mut v = Vec3::ZERO;
                 if c > 0 {
                     v += Vec3::new(
-                        (sum(i, 0) / c as f64) as f32,
-                        (sum(i, 1) / c as f64) as f32,
-                        (sum(i, 2) / c as f64) as f32,
+                        (sum(0) / c as f64) as f32,
+                        (sum(1) / c as f64) as f32,
+                        (sum(2) / c as f64) as f32,
                     );
                 }
                 if lp > 0 {
@@ -200,7 +198,7 @@ pub enum FilmWriter<'a> {
 impl<'a> FilmWriter<'a> {
     /// Bytes of an own copy of the sums of `film`.
     pub fn own_bytes(film: &Film) -> u64 {
-        film.pixels.len() as u64 * 32
+        (film.pixels.len() * std::mem::size_of::<[i64; 4]>()) as u64
     }
 
     /// A writer with its own copy of the sums of `film` (zero pages until written).

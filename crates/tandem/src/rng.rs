@@ -5,6 +5,8 @@
 //! shared or carried between samples. The mixing function is SplitMix64's finaliser applied to
 //! a Weyl sequence over the dimension, which passes BigCrush as a counter-based generator.
 
+use crate::lanes::{F8, W};
+
 /// The key of one sample: seed, pixel and sample index folded into 64 bits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SampleKey(pub u64);
@@ -56,15 +58,12 @@ impl SampleKey {
 /// [`SampleKey::uniform`] for eight keys at once, lane `i` for key `keys[i]` and dimension
 /// `dims[i]`: the same numbers, computed as one vectorisable loop.
 #[inline(always)]
-pub fn uniform_lanes(
-    keys: &[u64; crate::lanes::W],
-    dims: [u32; crate::lanes::W],
-) -> crate::lanes::F8 {
-    let mut u = [0.0; crate::lanes::W];
-    for i in 0..crate::lanes::W {
+pub fn uniform_lanes(keys: &[u64; W], dims: [u32; W]) -> F8 {
+    let mut u = [0.0; W];
+    for i in 0..W {
         u[i] = SampleKey(keys[i]).uniform(dims[i]);
     }
-    crate::lanes::F8(u)
+    F8(u)
 }
 
 #[cfg(test)]
@@ -97,7 +96,7 @@ mod tests {
         let keys = std::array::from_fn(|i| SampleKey::new(3, i as u32 * 77, 5).0);
         let dims = std::array::from_fn(|i| i as u32 * 9 + 2);
         let u = uniform_lanes(&keys, dims);
-        for i in 0..crate::lanes::W {
+        for i in 0..W {
             assert_eq!(u.0[i], SampleKey(keys[i]).uniform(dims[i]));
         }
     }

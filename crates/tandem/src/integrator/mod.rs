@@ -145,6 +145,26 @@ impl RenderStats {
     }
 }
 
+/// A finished sample of pixel `pixel`: its radiance goes to the film when finite and is counted
+/// as non-finite otherwise; either way the sample is done.
+#[inline]
+fn record_sample(
+    film: &mut FilmWriter,
+    source: &mut SampleSource,
+    stats: &mut WorkerStats,
+    pixel: u32,
+    sample: u32,
+    radiance: glam::Vec3,
+) {
+    if radiance.is_finite() {
+        film.add_sample(pixel, radiance);
+    } else {
+        stats.record_nonfinite(pixel, sample);
+    }
+    stats.samples += 1;
+    source.sample_done();
+}
+
 /// The work items of a render and the shared counter that hands them out.
 struct WorkQueue {
     next: AtomicU64,

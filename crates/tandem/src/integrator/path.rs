@@ -16,7 +16,7 @@
 
 use glam::Vec3;
 
-use super::{SampleSource, WorkerStats};
+use super::{record_sample, SampleSource, WorkerStats};
 use crate::bsdf::TransportMode;
 use crate::film::{Film, FilmWriter};
 use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
@@ -265,14 +265,7 @@ impl PathWave {
             self.next.push(path);
             return;
         }
-        let l = path.radiance;
-        if l.is_finite() {
-            film.add_sample(path.pixel, l);
-        } else {
-            stats.record_nonfinite(path.pixel, path.sample);
-        }
-        stats.samples += 1;
-        source.sample_done();
+        record_sample(film, source, stats, path.pixel, path.sample, path.radiance);
     }
 
     /// Whether the wave has no path left.

@@ -29,7 +29,7 @@ use glam::{Vec2, Vec3};
 use std::f32::consts::FRAC_1_PI;
 
 use super::path::{camera_ray, PathContext, CAMERA_DIMS, VERTEX_DIMS};
-use super::{SampleSource, WorkerStats};
+use super::{record_sample, SampleSource, WorkerStats};
 use crate::bsdf::Bsdf;
 use crate::film::FilmWriter;
 use crate::geometry::spawn::gamma;
@@ -37,7 +37,7 @@ use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
 use crate::lanes::{F8, M8, V8, W};
 use crate::rng::{uniform_lanes, SampleKey};
-use crate::sampling::{cosine_hemisphere, power_heuristic};
+use crate::sampling::{cosine_hemisphere, power_heuristic, Frame};
 use crate::tracer::RayBatch;
 
 const NONE: u32 = u32::MAX;
@@ -223,14 +223,14 @@ fn end(g: &mut Group, l: usize, ctx: &PathContext, sink: &mut Sink) {
     if g.shadow[l] != NONE {
         return;
     }
-    let radiance = g.radiance.get(l);
-    if radiance.is_finite() {
-        sink.film.add_sample(g.pixel[l], radiance);
-    } else {
-        sink.stats.record_nonfinite(g.pixel[l], g.sample[l]);
-    }
-    sink.stats.samples += 1;
-    sink.source.sample_done();
+    record_sample(
+        sink.film,
+        sink.source,
+        sink.stats,
+        g.pixel[l],
+        g.sample[l],
+        g.radiance.get(l),
+    );
     begin(g, l, ctx, sink.source, sink.out);
 }
 
@@ -250,7 +250,8 @@ fn offset_ray_origin(p: V8, p_error: V8, n: V8, w: V8) -> V8 {
 }
 
 /// `b0 p0 + b1 p1 + b2 p2` with `b0 = 1 − b1 − b2`, and its error bound, per lane, as
-/// `geometry::spawn::barycentric_point`.
+/// `geometry::spawn::barycentric_point` (written out: a lane loop over that function does not
+/// vectorise).
 #[inline(always)]
 fn barycentric_point(p: &[V8; 3], b1: F8, b2: F8) -> (V8, V8) {
     let b0 = 1.0 - b1 - b2;
@@ -451,19 +452,13 @@ fn shade_group(
 
     // The next direction: cosine-weighted on the side of `wo`, in the frame of the geometric
     // normal (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
-    let sign = ng.z.sign();
-    let a = -1.0 / (sign + ng.z);
-    let b = ng.x * ng.y * a;
-    let s = V8 {
-        x: 1.0 + sign * ng.x * ng.x * a,
-        y: sign * b,
-        z: -sign * ng.x,
-    };
-    let t = V8 {
-        x: b,
-        y: sign + ng.y * ng.y * a,
-        z: -ng.y,
-    };
+    // A lane loop over the scalar frame: the compiler vectorises it (branch-free).
+    let (mut s, mut t) = (V8::ZERO, V8::ZERO);
+    for l in 0..W {
+        let frame = Frame::from_normal(ng.get(l));
+        s.set(l, frame.s);
+        t.set(l, frame.t);
+    }
     let mut local = V8::ZERO;
     for l in 0..W {
         local.set(l, cosine_hemisphere(Vec2::new(u_d1.0[l], u_d2.0[l])));
@@ -476,7 +471,6 @@ fn shade_group(
     let sample_weight = f_sample.scale(local.z.abs()).div_scalar(pdf);
     let mut cont = hit
         & cos_o.abs().gt(zero)
-        & !pdf.le(zero)
         & pdf.is_finite()
         & local.is_finite()
         & f_sample.is_finite()
@@ -487,8 +481,10 @@ fn shade_group(
         & sample_weight.is_finite();
     let mut throughput = g.throughput * sample_weight;
     if let Some(rr) = settings.rr_depth {
-        let depth_f = F8::from_fn(|l| g.depth[l] as f32);
-        let roulette = cont & depth_f.ge(F8::splat(rr as f32));
+        let mut roulette = cont;
+        for l in 0..W {
+            roulette.set(l, roulette.get(l) && g.depth[l] >= rr);
+        }
         if roulette.any() {
             let q = throughput.max_element().min(F8::splat(0.95));
             let survive = u_rr.lt(q);

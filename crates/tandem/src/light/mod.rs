@@ -162,8 +162,7 @@ impl LightSet {
     /// Samples a light as seen from `p` with numbers `u_choice` and `u`.
     #[inline]
     pub fn sample(&self, p: Vec3, u_choice: f32, u: Vec2) -> Option<LightSample> {
-        let table = self.choice.as_ref()?;
-        let (k, pick) = table.sample(u_choice);
+        let (k, pick) = self.choose(u_choice)?;
         if k == self.area.len() {
             let env = self.environment?;
             let wi = uniform_sphere(u);
