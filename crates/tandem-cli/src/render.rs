@@ -60,12 +60,13 @@ fn default_out(scene: &Path) -> PathBuf {
     PathBuf::from("out").join(format!("{stem}.exr"))
 }
 
-/// How paths were shaded, in words.
-pub fn shading_note(wide: bool) -> &'static str {
+/// How paths were shaded, in words, with the instruction set of the hot loops.
+pub fn shading_note(wide: bool) -> String {
+    let isa = tandem::isa::active().name();
     if wide {
-        "eight paths per instruction (Lambertian surfaces, area lights only)"
+        format!("eight paths per instruction (Lambertian surfaces, area lights only), {isa}")
     } else {
-        "one path at a time"
+        format!("one path at a time, {isa}")
     }
 }
 

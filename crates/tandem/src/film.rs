@@ -247,13 +247,22 @@ impl Drop for FilmWriter<'_> {
 }
 
 /// Writes linear RGB pixels (row-major from the top-left) as a 32-bit float EXR.
+///
+/// Blocks are stored in increasing order (RLE-compressed 64×64 tiles), so the same pixels give
+/// the same file bytes whatever the number of threads compressing them.
 pub fn write_exr(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<(), FilmError> {
     use exr::prelude::*;
     let w = width as usize;
-    let result = write_rgb_file(path, w, height as usize, |x, y| {
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
         let p = pixels[y * w + x];
         (p.x, p.y, p.z)
     });
+    let encoding = Encoding {
+        line_order: LineOrder::Increasing,
+        ..Encoding::FAST_LOSSLESS
+    };
+    let image = Image::from_encoded_channels((w, height as usize), encoding, channels);
+    let result = image.write().to_file(path);
     result.map_err(|e| FilmError::Exr {
         path: path.display().to_string(),
         message: e.to_string(),
@@ -314,6 +323,32 @@ pub fn write_png(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exr_bytes_do_not_depend_on_the_thread_count() {
+        // 300×200 pixels are 5×4 tiles: enough blocks for the compressing threads to finish
+        // out of order.
+        let (w, h) = (300u32, 200u32);
+        let pixels: Vec<Vec3> = (0..w * h)
+            .map(|i| Vec3::new(i as f32 * 1e-3, (i % 7) as f32, ((i * 31) % 1000) as f32))
+            .collect();
+        let dir = std::env::temp_dir().join(format!("tandem-exr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |threads: usize| {
+            let path = dir.join(format!("t{threads}.exr"));
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| write_exr(&path, w, h, &pixels)).unwrap();
+            std::fs::read(&path).unwrap()
+        };
+        let one = write(1);
+        for threads in [2, 4, 8] {
+            assert!(one == write(threads), "{threads} threads wrote other bytes");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn accumulation_is_exact_and_order_independent() {

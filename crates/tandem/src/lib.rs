@@ -13,6 +13,7 @@ pub mod film;
 pub mod geometry;
 pub mod integrator;
 pub mod interaction;
+pub mod isa;
 pub mod lanes;
 pub mod light;
 pub mod plan;

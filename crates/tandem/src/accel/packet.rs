@@ -47,6 +47,7 @@ use super::ray_is_traceable;
 use crate::geometry::spawn::gamma;
 use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
+use crate::isa;
 
 /// Rays per packet.
 const L: usize = 8;
@@ -425,6 +426,7 @@ struct Lanes {
 }
 
 impl Lanes {
+    #[inline(always)]
     fn new(rays: &[Ray], idx: &[u32], k: [usize; 3]) -> Lanes {
         let mut l = Lanes {
             ox: [0.0; L],
@@ -864,52 +866,72 @@ impl PacketScene {
 
     /// Closest hits of `rays` into `hits` (as long as `rays`).
     pub(crate) fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
-        let (order, starts) = sort_by_class(rays);
-        let mut s = self.scratch();
-        for c in 0..UNTRACEABLE {
-            let k = permutation(c);
-            for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-                let l = Lanes::new(rays, chunk, k);
-                let n = self.candidates(c, &l, &mut s);
-                let a = self.resolve(Query::Closest, rays, chunk, &l, &s, n);
-                for (i, &r) in chunk.iter().enumerate() {
-                    let prim = a.tri[i].to_bits();
-                    hits[r as usize] = if prim == u32::MAX {
-                        Hit::MISS
-                    } else {
-                        Hit {
-                            prim,
-                            t: a.t[i],
-                            u: a.u[i],
-                            v: a.v[i],
-                        }
-                    };
-                }
-            }
-        }
-        for &r in &order[starts[UNTRACEABLE]..] {
-            hits[r as usize] = Hit::MISS;
-        }
+        closest_batch(self, rays, hits);
     }
 
     /// Occlusion answers (1 blocked, 0 free) of `rays` into `out` (as long as `rays`).
     pub(crate) fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
-        let (order, starts) = sort_by_class(rays);
-        let mut s = self.scratch();
-        for c in 0..UNTRACEABLE {
-            let k = permutation(c);
-            for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-                let l = Lanes::new(rays, chunk, k);
-                let n = self.candidates(c, &l, &mut s);
-                let a = self.resolve(Query::Occlusion, rays, chunk, &l, &s, n);
-                for (i, &r) in chunk.iter().enumerate() {
-                    out[r as usize] = (a.blocked >> i) & 1;
-                }
+        occlusion_batch(self, rays, out);
+    }
+}
+
+isa::dispatch! {
+    /// [`PacketScene::intersect_batch`] (the AVX-512 build where the processor has it).
+    fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) => closest_batch_in
+}
+
+isa::dispatch! {
+    /// [`PacketScene::occluded_batch`] (the AVX-512 build where the processor has it).
+    fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) => occlusion_batch_in
+}
+
+#[inline(always)]
+fn closest_batch_in(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
+    let (order, starts) = sort_by_class(rays);
+    let mut s = scene.scratch();
+    for c in 0..UNTRACEABLE {
+        let k = permutation(c);
+        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
+            let l = Lanes::new(rays, chunk, k);
+            let n = scene.candidates(c, &l, &mut s);
+            let a = scene.resolve(Query::Closest, rays, chunk, &l, &s, n);
+            for (i, &r) in chunk.iter().enumerate() {
+                let prim = a.tri[i].to_bits();
+                hits[r as usize] = if prim == u32::MAX {
+                    Hit::MISS
+                } else {
+                    Hit {
+                        prim,
+                        t: a.t[i],
+                        u: a.u[i],
+                        v: a.v[i],
+                    }
+                };
             }
         }
-        for &r in &order[starts[UNTRACEABLE]..] {
-            out[r as usize] = 0;
+    }
+    for &r in &order[starts[UNTRACEABLE]..] {
+        hits[r as usize] = Hit::MISS;
+    }
+}
+
+#[inline(always)]
+fn occlusion_batch_in(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
+    let (order, starts) = sort_by_class(rays);
+    let mut s = scene.scratch();
+    for c in 0..UNTRACEABLE {
+        let k = permutation(c);
+        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
+            let l = Lanes::new(rays, chunk, k);
+            let n = scene.candidates(c, &l, &mut s);
+            let a = scene.resolve(Query::Occlusion, rays, chunk, &l, &s, n);
+            for (i, &r) in chunk.iter().enumerate() {
+                out[r as usize] = (a.blocked >> i) & 1;
+            }
         }
+    }
+    for &r in &order[starts[UNTRACEABLE]..] {
+        out[r as usize] = 0;
     }
 }
 
@@ -919,6 +941,7 @@ const UNTRACEABLE: usize = 6;
 
 /// Indices of all rays sorted by class (a counting sort): the six permutation classes, then
 /// [`UNTRACEABLE`]. Class `c` is `order[starts[c]..starts[c + 1]]`.
+#[inline(always)]
 fn sort_by_class(rays: &[Ray]) -> (Vec<u32>, [usize; 8]) {
     let mut count = [0usize; 7];
     let classes: Vec<u8> = rays

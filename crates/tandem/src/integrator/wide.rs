@@ -35,6 +35,7 @@ use crate::film::FilmWriter;
 use crate::geometry::spawn::gamma;
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
+use crate::isa;
 use crate::lanes::{F8, M8, V8, W};
 use crate::rng::{uniform_lanes, SampleKey};
 use crate::sampling::{cosine_hemisphere, power_heuristic, Frame};
@@ -169,9 +170,7 @@ impl WideWave {
             film,
             stats,
         };
-        for g in &mut self.groups {
-            shade_group(g, ctx, diffuse, &batch, &mut sink);
-        }
+        shade_groups(&mut self.groups, ctx, diffuse, &batch, &mut sink);
         self.spare = batch;
         out
     }
@@ -278,8 +277,32 @@ fn finite_or_zero(v: V8) -> V8 {
     V8::select(v.is_finite(), v, V8::ZERO)
 }
 
+isa::dispatch! {
+    /// Shades every group of a wave (the AVX-512 build where the processor has it).
+    fn shade_groups(
+        groups: &mut [Group],
+        ctx: &PathContext,
+        diffuse: &DiffuseScene,
+        batch: &RayBatch,
+        sink: &mut Sink,
+    ) => shade_groups_in
+}
+
+#[inline(always)]
+fn shade_groups_in(
+    groups: &mut [Group],
+    ctx: &PathContext,
+    diffuse: &DiffuseScene,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    for g in groups {
+        shade_group(g, ctx, diffuse, batch, sink);
+    }
+}
+
 /// One step of one group: the answers to its rays in `batch`, its next rays onto `out`.
-#[inline]
+#[inline(always)]
 fn shade_group(
     g: &mut Group,
     ctx: &PathContext,

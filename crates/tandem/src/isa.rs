@@ -1,0 +1,99 @@
+//! Instruction-set dispatch: whether the hot loops run their AVX-512 build.
+//!
+//! The crate is compiled for x86-64-v3 (AVX2 and FMA, see `.cargo/config.toml`), which every
+//! machine the project targets has. The eight-wide shading and the small-scene ray packets are
+//! compiled a second time with AVX-512 (`avx512f`, `vl`, `bw`, `dq`: 32 vector registers, mask
+//! registers, EVEX forms of the same 256-bit operations) and that copy runs when the processor
+//! has it. Both copies perform the same IEEE operations in the same order, so images are bit
+//! for bit the same whichever runs; `tests/wide_shading.rs` checks this.
+//!
+//! `TANDEM_ISA=avx2` in the environment (read once) keeps the AVX2 build, for comparisons.
+
+use std::sync::OnceLock;
+
+/// The instruction sets the hot loops can be run with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// The build's own target: AVX2 and FMA on x86-64, plain code elsewhere.
+    Baseline,
+    /// AVX-512 F, VL, BW and DQ (Skylake-SP, Ice Lake, Sapphire Rapids, Zen 4 and later).
+    Avx512,
+}
+
+impl Isa {
+    /// A short name for logs and benchmark reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Baseline if cfg!(target_feature = "avx2") => "avx2",
+            Isa::Baseline => "baseline",
+            Isa::Avx512 => "avx512",
+        }
+    }
+}
+
+/// What the processor supports, regardless of `TANDEM_ISA`.
+pub fn detected() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("avx512bw")
+            && std::is_x86_feature_detected!("avx512dq")
+        {
+            return Isa::Avx512;
+        }
+    }
+    Isa::Baseline
+}
+
+/// The instruction set the hot loops run with: [`detected`], unless `TANDEM_ISA=avx2` (or
+/// `baseline`) asks for the baseline build. Decided once per process.
+pub fn active() -> Isa {
+    static ACTIVE: OnceLock<Isa> = OnceLock::new();
+    *ACTIVE.get_or_init(|| match std::env::var("TANDEM_ISA").as_deref() {
+        Ok("avx2") | Ok("baseline") => Isa::Baseline,
+        _ => detected(),
+    })
+}
+
+/// Defines `$name` as a dispatcher to two builds of `$body`: one for the baseline target and
+/// one with AVX-512 enabled, chosen by [`active`] at each call. The body is an ordinary
+/// function marked `#[inline(always)]`, so it (and the `#[inline]` helpers it calls) is
+/// compiled into both.
+macro_rules! dispatch {
+    (
+        $(#[$meta:meta])*
+        $vis:vis fn $name:ident$(<$($lt:lifetime),*>)?($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?
+        => $body:ident
+    ) => {
+        $(#[$meta])*
+        $vis fn $name$(<$($lt),*>)?($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+                fn wide$(<$($lt),*>)?($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                if $crate::isa::active() == $crate::isa::Isa::Avx512 {
+                    // SAFETY: `active` is `Avx512` only when the processor reports all four
+                    // features enabled above.
+                    return unsafe { wide($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use dispatch;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn active_is_supported() {
+        let a = active();
+        assert!(a == Isa::Baseline || a == detected());
+        assert!(!a.name().is_empty());
+    }
+}
