@@ -1,6 +1,6 @@
-//! The eight-wide path tracer (`integrator::wide`) computes the scalar path tracer's image bit
-//! for bit, with the same rays traced, on every scene the render plan gives it; scenes it cannot
-//! shade go to the scalar wave.
+//! The wide path tracer (`integrator::wide`, eight lanes and, where the processor has AVX-512,
+//! sixteen) computes the scalar path tracer's image bit for bit, with the same rays traced, on
+//! every scene the render plan gives it; scenes it cannot shade go to the scalar wave.
 
 mod common;
 
@@ -9,41 +9,64 @@ use std::path::PathBuf;
 use common::*;
 use glam::Vec3;
 use tandem::integrator::{RenderOptions, RenderStats};
+use tandem::isa::{self, Isa};
 use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene, SurfaceModel};
 
-fn run(scene: &Scene, wide: bool, wave_size: usize, threads: usize) -> (Vec<Vec3>, RenderStats) {
+fn run(
+    scene: &Scene,
+    wide: bool,
+    isa: Isa,
+    wave_size: usize,
+    threads: usize,
+) -> (Vec<Vec3>, RenderStats) {
     let options = RenderOptions {
         threads,
         wave_size,
         wide_shading: wide,
+        isa,
         ..RenderOptions::default()
     };
     render_cpu(scene, &options)
 }
 
-/// Renders `scene` both ways and requires identical images, sample counts and ray counts.
+/// Renders `scene` with the scalar wave and with the wide wave at both widths (eight lanes, and
+/// sixteen where the processor has AVX-512), and requires identical images, sample counts and
+/// ray counts.
 fn assert_wide_equals_scalar(scene: &Scene, wave_size: usize, threads: usize) {
-    let (a, sa) = run(scene, false, wave_size, threads);
-    let (b, sb) = run(scene, true, wave_size, threads);
+    let (a, sa) = run(scene, false, Isa::Baseline, wave_size, threads);
     assert!(!sa.wide_shading, "the scalar render used the wide wave");
-    assert!(sb.wide_shading, "the plan did not choose the wide wave");
-    assert_eq!(sa.totals.samples, sb.totals.samples);
-    assert_eq!(sa.totals.nonfinite, sb.totals.nonfinite);
-    assert_eq!(
-        sa.totals.closest_rays, sb.totals.closest_rays,
-        "closest rays"
-    );
-    assert_eq!(sa.totals.shadow_rays, sb.totals.shadow_rays, "shadow rays");
-    let differing: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
-    assert!(
-        differing.is_empty(),
-        "{} of {} pixels differ; first {}: scalar {} wide {}",
-        differing.len(),
-        a.len(),
-        differing[0],
-        a[differing[0]],
-        b[differing[0]]
-    );
+    assert_eq!(sa.lanes, 1);
+    let mut widths = vec![(Isa::Baseline, 8)];
+    if isa::detected() == Isa::Avx512 {
+        widths.push((Isa::Avx512, 16));
+    } else {
+        eprintln!("NOTE: no AVX-512 on this processor; the sixteen-lane wave is not tested");
+    }
+    for (isa, lanes) in widths {
+        let (b, sb) = run(scene, true, isa, wave_size, threads);
+        assert!(sb.wide_shading, "the plan did not choose the wide wave");
+        assert_eq!(sb.lanes, lanes, "lanes for {isa:?}");
+        assert_eq!(sa.totals.samples, sb.totals.samples);
+        assert_eq!(sa.totals.nonfinite, sb.totals.nonfinite);
+        assert_eq!(
+            sa.totals.closest_rays, sb.totals.closest_rays,
+            "closest rays ({lanes} lanes)"
+        );
+        assert_eq!(
+            sa.totals.shadow_rays, sb.totals.shadow_rays,
+            "shadow rays ({lanes} lanes)"
+        );
+        let differing: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
+        assert!(
+            differing.is_empty(),
+            "{} of {} pixels differ with {lanes} lanes; first {}: scalar {} wide {}",
+            differing.len(),
+            a.len(),
+            differing[0],
+            a[differing[0]],
+            b[differing[0]]
+        );
+    }
     let sum: f32 = a.iter().map(|p| p.x + p.y + p.z).sum();
     assert!(
         sum > 0.0,
@@ -244,7 +267,7 @@ fn scenes_the_wide_wave_cannot_shade_use_the_scalar_wave() {
         ("environment", dome),
         ("normals", normals),
     ] {
-        let (_, stats) = run(&scene, true, 256, 2);
+        let (_, stats) = run(&scene, true, isa::active(), 256, 2);
         assert!(
             !stats.wide_shading,
             "{name}: the wide wave cannot shade this"
@@ -253,6 +276,6 @@ fn scenes_the_wide_wave_cannot_shade_use_the_scalar_wave() {
     // A mirror material that no triangle uses does not matter.
     let mut unused = base;
     unused.materials.push(mirror_material("unused"));
-    let (_, stats) = run(&unused, true, 256, 2);
+    let (_, stats) = run(&unused, true, isa::active(), 256, 2);
     assert!(stats.wide_shading);
 }

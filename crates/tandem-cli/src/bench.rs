@@ -134,6 +134,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     "mode": r.mode,
                     "tracer": s.tracer,
                     "wide_shading": s.wide_shading,
+                    "lanes": s.lanes,
+                    "isa": tandem::isa::active().name(),
                     "threads": s.threads,
                     "seconds": s.wall.as_secs_f64(),
                     "samples": s.totals.samples,
@@ -173,10 +175,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         options.threads,
         args.repeat
     );
-    println!(
-        "shading: {}",
-        crate::render::shading_note(base.wide_shading)
-    );
+    println!("shading: {}", crate::render::shading_note(base.lanes));
     println!(
         "{:<8} {:>10} {:>12} {:>14} {:>12} {:>9} {:>8} {:>8} {:>9}",
         "mode",

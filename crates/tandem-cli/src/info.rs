@@ -109,7 +109,11 @@ pub fn run(args: InfoArgs) -> Result<()> {
     println!(
         "  shading            {}",
         crate::render::shading_note(
-            tandem::integrator::wide::DiffuseScene::new(&shading).is_some()
+            if tandem::integrator::wide::DiffuseScene::new(&shading).is_some() {
+                tandem::integrator::wide::WideWave::new(1, tandem::isa::active()).lanes()
+            } else {
+                1
+            }
         )
     );
     Ok(())

@@ -60,11 +60,12 @@ fn default_out(scene: &Path) -> PathBuf {
     PathBuf::from("out").join(format!("{stem}.exr"))
 }
 
-/// How paths were shaded, in words, with the instruction set of the hot loops.
-pub fn shading_note(wide: bool) -> String {
+/// How paths were shaded, in words: `lanes` paths per instruction (1: the scalar wave), with
+/// the instruction set of the hot loops.
+pub fn shading_note(lanes: usize) -> String {
     let isa = tandem::isa::active().name();
-    if wide {
-        format!("eight paths per instruction (Lambertian surfaces, area lights only), {isa}")
+    if lanes > 1 {
+        format!("{lanes} paths per instruction (Lambertian surfaces, area lights only), {isa}")
     } else {
         format!("one path at a time, {isa}")
     }
@@ -256,7 +257,7 @@ fn print_summary(
         stats.tracer,
         stats.threads
     );
-    println!("  shading: {}", shading_note(stats.wide_shading));
+    println!("  shading: {}", shading_note(stats.lanes));
     if stats.stopped_early {
         println!(
             "  stopped early: the image holds the {} samples finished",

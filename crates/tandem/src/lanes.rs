@@ -1,6 +1,6 @@
 //! Eight-lane vectors for shading several paths per instruction.
 //!
-//! [`F8`], [`M8`] and [`V8`] are plain arrays whose operations are loops over the eight lanes;
+//! [`Fx<N>`], [`Mx<N>`] and [`Vx<N>`] are plain arrays whose operations are loops over the eight lanes;
 //! with AVX2 enabled (`.cargo/config.toml` builds for x86-64-v3) each loop compiles to one vector
 //! instruction, and without it the same code runs lane by lane. Every operation is the IEEE
 //! operation of the scalar code it mirrors, in the same order, so a lane computes bit for bit
@@ -16,34 +16,41 @@ use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
 use glam::Vec3;
 
-/// Lanes per vector.
+/// Lanes per vector of the AVX2 build (eight `f32` in a 256-bit register).
 pub const W: usize = 8;
 
-/// Eight `f32` lanes.
+/// `N` `f32` lanes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
-pub struct F8(pub [f32; W]);
+pub struct Fx<const N: usize>(pub [f32; N]);
 
-/// Eight lane flags, each all ones (set) or all zeros, as vector comparisons produce them.
+/// `N` lane flags, each all ones (set) or all zeros, as vector comparisons produce them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C, align(32))]
-pub struct M8([i32; W]);
+pub struct Mx<const N: usize>([i32; N]);
 
-/// Eight 3-vectors, one per lane, stored by component.
+/// `N` 3-vectors, one per lane, stored by component.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct V8 {
+pub struct Vx<const N: usize> {
     /// x components.
-    pub x: F8,
+    pub x: Fx<N>,
     /// y components.
-    pub y: F8,
+    pub y: Fx<N>,
     /// z components.
-    pub z: F8,
+    pub z: Fx<N>,
 }
+
+/// Eight `f32` lanes.
+pub type F8 = Fx<8>;
+/// Eight lane flags.
+pub type M8 = Mx<8>;
+/// Eight 3-vectors.
+pub type V8 = Vx<8>;
 
 macro_rules! lanewise {
     ($a:expr, |$i:ident| $e:expr) => {{
         let mut r = $a;
-        for $i in 0..W {
+        for $i in 0..N {
             r[$i] = $e;
         }
         r
@@ -52,25 +59,25 @@ macro_rules! lanewise {
 
 macro_rules! f8_binop {
     ($tr:ident, $f:ident, $op:tt) => {
-        impl $tr for F8 {
-            type Output = F8;
+        impl<const N: usize> $tr for Fx<N> {
+            type Output = Fx<N>;
             #[inline(always)]
-            fn $f(self, o: F8) -> F8 {
-                F8(lanewise!([0.0; W], |i| self.0[i] $op o.0[i]))
+            fn $f(self, o: Fx<N>) -> Fx<N> {
+                Fx(lanewise!([0.0; N], |i| self.0[i] $op o.0[i]))
             }
         }
-        impl $tr<f32> for F8 {
-            type Output = F8;
+        impl<const N: usize> $tr<f32> for Fx<N> {
+            type Output = Fx<N>;
             #[inline(always)]
-            fn $f(self, o: f32) -> F8 {
-                F8(lanewise!([0.0; W], |i| self.0[i] $op o))
+            fn $f(self, o: f32) -> Fx<N> {
+                Fx(lanewise!([0.0; N], |i| self.0[i] $op o))
             }
         }
-        impl $tr<F8> for f32 {
-            type Output = F8;
+        impl<const N: usize> $tr<Fx<N>> for f32 {
+            type Output = Fx<N>;
             #[inline(always)]
-            fn $f(self, o: F8) -> F8 {
-                F8(lanewise!([0.0; W], |i| self $op o.0[i]))
+            fn $f(self, o: Fx<N>) -> Fx<N> {
+                Fx(lanewise!([0.0; N], |i| self $op o.0[i]))
             }
         }
     };
@@ -81,11 +88,11 @@ f8_binop!(Sub, sub, -);
 f8_binop!(Mul, mul, *);
 f8_binop!(Div, div, /);
 
-impl Neg for F8 {
-    type Output = F8;
+impl<const N: usize> Neg for Fx<N> {
+    type Output = Fx<N>;
     #[inline(always)]
-    fn neg(self) -> F8 {
-        F8(lanewise!([0.0; W], |i| -self.0[i]))
+    fn neg(self) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| -self.0[i]))
     }
 }
 
@@ -93,65 +100,65 @@ macro_rules! f8_cmp {
     ($f:ident, $op:tt) => {
         #[doc = concat!("Lanes where `self ", stringify!($op), " o`.")]
         #[inline(always)]
-        pub fn $f(self, o: F8) -> M8 {
-            M8(lanewise!([0; W], |i| -((self.0[i] $op o.0[i]) as i32)))
+        pub fn $f(self, o: Fx<N>) -> Mx<N> {
+            Mx(lanewise!([0; N], |i| -((self.0[i] $op o.0[i]) as i32)))
         }
     };
 }
 
-impl F8 {
+impl<const N: usize> Fx<N> {
     /// Every lane `v`.
     #[inline(always)]
-    pub fn splat(v: f32) -> F8 {
-        F8([v; W])
+    pub fn splat(v: f32) -> Fx<N> {
+        Fx([v; N])
     }
 
     /// Lane `i` is `f(i)`.
     #[inline(always)]
-    pub fn from_fn(f: impl FnMut(usize) -> f32) -> F8 {
-        F8(std::array::from_fn(f))
+    pub fn from_fn(f: impl FnMut(usize) -> f32) -> Fx<N> {
+        Fx(std::array::from_fn(f))
     }
 
     /// Square root.
     #[inline(always)]
-    pub fn sqrt(self) -> F8 {
-        F8(lanewise!([0.0; W], |i| self.0[i].sqrt()))
+    pub fn sqrt(self) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| self.0[i].sqrt()))
     }
 
     /// Absolute value.
     #[inline(always)]
-    pub fn abs(self) -> F8 {
-        F8(lanewise!([0.0; W], |i| self.0[i].abs()))
+    pub fn abs(self) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| self.0[i].abs()))
     }
 
     /// `f32::max` per lane (a NaN lane takes the other operand).
     #[inline(always)]
-    pub fn max(self, o: F8) -> F8 {
-        F8(lanewise!([0.0; W], |i| self.0[i].max(o.0[i])))
+    pub fn max(self, o: Fx<N>) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| self.0[i].max(o.0[i])))
     }
 
     /// `f32::min` per lane (a NaN lane takes the other operand).
     #[inline(always)]
-    pub fn min(self, o: F8) -> F8 {
-        F8(lanewise!([0.0; W], |i| self.0[i].min(o.0[i])))
+    pub fn min(self, o: Fx<N>) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| self.0[i].min(o.0[i])))
     }
 
     /// `1.0` with the sign of each lane (`f32::copysign`).
     #[inline(always)]
-    pub fn sign(self) -> F8 {
-        F8(lanewise!([0.0; W], |i| 1.0f32.copysign(self.0[i])))
+    pub fn sign(self) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| 1.0f32.copysign(self.0[i])))
     }
 
     /// Lanes that are neither infinite nor NaN.
     #[inline(always)]
-    pub fn is_finite(self) -> M8 {
-        M8(lanewise!([0; W], |i| -(self.0[i].is_finite() as i32)))
+    pub fn is_finite(self) -> Mx<N> {
+        Mx(lanewise!([0; N], |i| -(self.0[i].is_finite() as i32)))
     }
 
     /// `a` where `m` is set, else `b`.
     #[inline(always)]
-    pub fn select(m: M8, a: F8, b: F8) -> F8 {
-        F8(lanewise!([0.0; W], |i| if m.0[i] < 0 {
+    pub fn select(m: Mx<N>, a: Fx<N>, b: Fx<N>) -> Fx<N> {
+        Fx(lanewise!([0.0; N], |i| if m.0[i] < 0 {
             a.0[i]
         } else {
             b.0[i]
@@ -162,14 +169,14 @@ impl F8 {
     /// is set (pbrt's `NextFloatUp`/`NextFloatDown`: infinities stay, zeros of either sign step
     /// to the smallest subnormal), else unchanged.
     #[inline(always)]
-    pub fn step(self, up: M8, down: M8) -> F8 {
+    pub fn step(self, up: Mx<N>, down: Mx<N>) -> Fx<N> {
         // Integer masks only (no branches, no selects of bools), so the loop vectorises.
         #[inline(always)]
         fn m(c: bool) -> i32 {
             -(c as i32)
         }
         let (up, down) = (up.0, down.0);
-        F8(lanewise!([0.0; W], |i| {
+        Fx(lanewise!([0.0; N], |i| {
             let v = self.0[i];
             let b = v.to_bits() as i32;
             let (u, d) = (up[i], down[i] & !up[i]);
@@ -193,12 +200,12 @@ impl F8 {
     f8_cmp!(ne, !=);
 }
 
-impl M8 {
+impl<const N: usize> Mx<N> {
     /// No lane set.
-    pub const NONE: M8 = M8([0; W]);
+    pub const NONE: Mx<N> = Mx([0; N]);
 
     /// Every lane set.
-    pub const ALL: M8 = M8([-1; W]);
+    pub const ALL: Mx<N> = Mx([-1; N]);
 
     /// Whether any lane is set.
     #[inline(always)]
@@ -217,55 +224,124 @@ impl M8 {
     pub fn set(&mut self, i: usize, on: bool) {
         self.0[i] = -(on as i32);
     }
-}
 
-impl BitAnd for M8 {
-    type Output = M8;
+    /// Lane `i` set where `f(i)` (a branch-free loop when `f` is).
     #[inline(always)]
-    fn bitand(self, o: M8) -> M8 {
-        M8(lanewise!([0; W], |i| self.0[i] & o.0[i]))
+    pub fn from_fn(mut f: impl FnMut(usize) -> bool) -> Mx<N> {
+        Mx(lanewise!([0; N], |i| -(f(i) as i32)))
+    }
+
+    /// The set lanes as bits (lane `i` is bit `i`), for visiting them with [`Bits`].
+    #[inline(always)]
+    pub fn bits(self) -> Bits {
+        let mut b = 0u32;
+        for i in 0..N {
+            b |= ((self.0[i] as u32) >> 31) << i;
+        }
+        Bits(b)
     }
 }
 
-impl BitOr for M8 {
-    type Output = M8;
-    #[inline(always)]
-    fn bitor(self, o: M8) -> M8 {
-        M8(lanewise!([0; W], |i| self.0[i] | o.0[i]))
+/// Column `k` of the rows `idx` of a table: lane `i` is `rows[idx[i]][k]`, an index past the
+/// end reading the last row. The loop has no branch, so with AVX2 or AVX-512 it compiles to a
+/// vector gather instead of one scalar load and lane insert per lane.
+///
+/// # Panics
+/// If `rows` is empty or `k >= S`.
+#[inline(always)]
+pub fn gather<const N: usize, const S: usize>(
+    rows: &[[f32; S]],
+    idx: &[u32; N],
+    k: usize,
+) -> Fx<N> {
+    assert!(!rows.is_empty() && k < S);
+    let last = rows.len() - 1;
+    Fx(lanewise!([0.0; N], |l| {
+        let i = (idx[l] as usize).min(last);
+        // SAFETY: `i <= last < rows.len()` and `k < S`, both checked above.
+        unsafe { *rows.get_unchecked(i).get_unchecked(k) }
+    }))
+}
+
+/// [`gather`] of the three columns `k..k + 3` as vectors.
+#[inline(always)]
+pub fn gather3<const N: usize, const S: usize>(
+    rows: &[[f32; S]],
+    idx: &[u32; N],
+    k: usize,
+) -> Vx<N> {
+    Vx {
+        x: gather(rows, idx, k),
+        y: gather(rows, idx, k + 1),
+        z: gather(rows, idx, k + 2),
     }
 }
 
-impl Not for M8 {
-    type Output = M8;
+/// The set lanes of a mask, lowest first: one loop exit per set of lanes instead of a branch
+/// per lane, for the rare events handled lane by lane.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Bits(pub u32);
+
+impl Iterator for Bits {
+    type Item = usize;
     #[inline(always)]
-    fn not(self) -> M8 {
-        M8(lanewise!([0; W], |i| !self.0[i]))
+    fn next(&mut self) -> Option<usize> {
+        if self.0 == 0 {
+            return None;
+        }
+        let i = self.0.trailing_zeros() as usize;
+        self.0 &= self.0 - 1;
+        Some(i)
     }
 }
 
-impl V8 {
+impl<const N: usize> BitAnd for Mx<N> {
+    type Output = Mx<N>;
+    #[inline(always)]
+    fn bitand(self, o: Mx<N>) -> Mx<N> {
+        Mx(lanewise!([0; N], |i| self.0[i] & o.0[i]))
+    }
+}
+
+impl<const N: usize> BitOr for Mx<N> {
+    type Output = Mx<N>;
+    #[inline(always)]
+    fn bitor(self, o: Mx<N>) -> Mx<N> {
+        Mx(lanewise!([0; N], |i| self.0[i] | o.0[i]))
+    }
+}
+
+impl<const N: usize> Not for Mx<N> {
+    type Output = Mx<N>;
+    #[inline(always)]
+    fn not(self) -> Mx<N> {
+        Mx(lanewise!([0; N], |i| !self.0[i]))
+    }
+}
+
+impl<const N: usize> Vx<N> {
     /// Every lane zero.
-    pub const ZERO: V8 = V8 {
-        x: F8([0.0; W]),
-        y: F8([0.0; W]),
-        z: F8([0.0; W]),
+    pub const ZERO: Vx<N> = Vx {
+        x: Fx([0.0; N]),
+        y: Fx([0.0; N]),
+        z: Fx([0.0; N]),
     };
 
     /// Every lane `v`.
     #[inline(always)]
-    pub fn splat(v: Vec3) -> V8 {
-        V8 {
-            x: F8::splat(v.x),
-            y: F8::splat(v.y),
-            z: F8::splat(v.z),
+    pub fn splat(v: Vec3) -> Vx<N> {
+        Vx {
+            x: Fx::<N>::splat(v.x),
+            y: Fx::<N>::splat(v.y),
+            z: Fx::<N>::splat(v.z),
         }
     }
 
     /// Lane `i` is `f(i)`.
     #[inline(always)]
-    pub fn from_fn(mut f: impl FnMut(usize) -> Vec3) -> V8 {
-        let mut r = V8::ZERO;
-        for i in 0..W {
+    pub fn from_fn(mut f: impl FnMut(usize) -> Vec3) -> Vx<N> {
+        let mut r = Vx::<N>::ZERO;
+        for i in 0..N {
             r.set(i, f(i));
         }
         r
@@ -287,61 +363,61 @@ impl V8 {
 
     /// `(x·x' + y·y') + z·z'`, glam's order.
     #[inline(always)]
-    pub fn dot(self, o: V8) -> F8 {
+    pub fn dot(self, o: Vx<N>) -> Fx<N> {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
 
     /// Per-component absolute value.
     #[inline(always)]
-    pub fn abs(self) -> V8 {
-        self.map(F8::abs)
+    pub fn abs(self) -> Vx<N> {
+        self.map(Fx::<N>::abs)
     }
 
     /// Each component times the lane's scalar.
     #[inline(always)]
-    pub fn scale(self, s: F8) -> V8 {
+    pub fn scale(self, s: Fx<N>) -> Vx<N> {
         self.map(|c| c * s)
     }
 
     /// Each component divided by the lane's scalar.
     #[inline(always)]
-    pub fn div_scalar(self, s: F8) -> V8 {
+    pub fn div_scalar(self, s: Fx<N>) -> Vx<N> {
         self.map(|c| c / s)
     }
 
     /// Lanes whose three components are finite.
     #[inline(always)]
-    pub fn is_finite(self) -> M8 {
+    pub fn is_finite(self) -> Mx<N> {
         self.x.is_finite() & self.y.is_finite() & self.z.is_finite()
     }
 
     /// Lanes whose three components are zero (`Vec3 == Vec3::ZERO`).
     #[inline(always)]
-    pub fn is_zero(self) -> M8 {
-        let z = F8::splat(0.0);
+    pub fn is_zero(self) -> Mx<N> {
+        let z = Fx::<N>::splat(0.0);
         self.x.eq(z) & self.y.eq(z) & self.z.eq(z)
     }
 
     /// `a` where `m` is set, else `b`.
     #[inline(always)]
-    pub fn select(m: M8, a: V8, b: V8) -> V8 {
-        V8 {
-            x: F8::select(m, a.x, b.x),
-            y: F8::select(m, a.y, b.y),
-            z: F8::select(m, a.z, b.z),
+    pub fn select(m: Mx<N>, a: Vx<N>, b: Vx<N>) -> Vx<N> {
+        Vx {
+            x: Fx::<N>::select(m, a.x, b.x),
+            y: Fx::<N>::select(m, a.y, b.y),
+            z: Fx::<N>::select(m, a.z, b.z),
         }
     }
 
     /// glam's `max_element`: `max(max(x, y), z)` with `if a > b { a } else { b }`.
     #[inline(always)]
-    pub fn max_element(self) -> F8 {
-        let xy = F8::select(self.x.gt(self.y), self.x, self.y);
-        F8::select(xy.gt(self.z), xy, self.z)
+    pub fn max_element(self) -> Fx<N> {
+        let xy = Fx::<N>::select(self.x.gt(self.y), self.x, self.y);
+        Fx::<N>::select(xy.gt(self.z), xy, self.z)
     }
 
     #[inline(always)]
-    fn map(self, f: impl Fn(F8) -> F8) -> V8 {
-        V8 {
+    fn map(self, f: impl Fn(Fx<N>) -> Fx<N>) -> Vx<N> {
+        Vx {
             x: f(self.x),
             y: f(self.y),
             z: f(self.z),
@@ -349,8 +425,8 @@ impl V8 {
     }
 
     #[inline(always)]
-    fn zip(self, o: V8, f: impl Fn(F8, F8) -> F8) -> V8 {
-        V8 {
+    fn zip(self, o: Vx<N>, f: impl Fn(Fx<N>, Fx<N>) -> Fx<N>) -> Vx<N> {
+        Vx {
             x: f(self.x, o.x),
             y: f(self.y, o.y),
             z: f(self.z, o.z),
@@ -358,34 +434,34 @@ impl V8 {
     }
 }
 
-impl Add for V8 {
-    type Output = V8;
+impl<const N: usize> Add for Vx<N> {
+    type Output = Vx<N>;
     #[inline(always)]
-    fn add(self, o: V8) -> V8 {
+    fn add(self, o: Vx<N>) -> Vx<N> {
         self.zip(o, |a, b| a + b)
     }
 }
 
-impl Sub for V8 {
-    type Output = V8;
+impl<const N: usize> Sub for Vx<N> {
+    type Output = Vx<N>;
     #[inline(always)]
-    fn sub(self, o: V8) -> V8 {
+    fn sub(self, o: Vx<N>) -> Vx<N> {
         self.zip(o, |a, b| a - b)
     }
 }
 
-impl Mul for V8 {
-    type Output = V8;
+impl<const N: usize> Mul for Vx<N> {
+    type Output = Vx<N>;
     #[inline(always)]
-    fn mul(self, o: V8) -> V8 {
+    fn mul(self, o: Vx<N>) -> Vx<N> {
         self.zip(o, |a, b| a * b)
     }
 }
 
-impl Neg for V8 {
-    type Output = V8;
+impl<const N: usize> Neg for Vx<N> {
+    type Output = Vx<N>;
     #[inline(always)]
-    fn neg(self) -> V8 {
+    fn neg(self) -> Vx<N> {
         self.map(|c| -c)
     }
 }
@@ -396,8 +472,8 @@ mod tests {
 
     #[test]
     fn lanes_match_scalar_operations() {
-        let a = F8([1.5, -2.0, 0.0, -0.0, f32::INFINITY, f32::NAN, 3.0, 1e-30]);
-        let b = F8([0.5, 4.0, -1.0, 2.0, 1.0, 1.0, f32::NEG_INFINITY, 7.0]);
+        let a = Fx([1.5, -2.0, 0.0, -0.0, f32::INFINITY, f32::NAN, 3.0, 1e-30]);
+        let b = Fx([0.5, 4.0, -1.0, 2.0, 1.0, 1.0, f32::NEG_INFINITY, 7.0]);
         for i in 0..W {
             let (x, y) = (a.0[i], b.0[i]);
             assert_eq!((a + b).0[i].to_bits(), (x + y).to_bits());
@@ -410,8 +486,17 @@ mod tests {
     }
 
     #[test]
+    fn mask_bits_visit_the_set_lanes() {
+        let m = Mx::<16>::from_fn(|i| i % 3 == 0 || i == 7);
+        let lanes: Vec<usize> = m.bits().collect();
+        assert_eq!(lanes, [0, 3, 6, 7, 9, 12, 15]);
+        assert_eq!(Mx::<8>::NONE.bits().count(), 0);
+        assert_eq!(Mx::<8>::ALL.bits().0, 0xff);
+    }
+
+    #[test]
     fn step_matches_next_float() {
-        let v = F8([
+        let v = Fx([
             0.0,
             -0.0,
             1.0,

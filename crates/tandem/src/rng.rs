@@ -5,7 +5,7 @@
 //! shared or carried between samples. The mixing function is SplitMix64's finaliser applied to
 //! a Weyl sequence over the dimension, which passes BigCrush as a counter-based generator.
 
-use crate::lanes::{F8, W};
+use crate::lanes::Fx;
 
 /// The key of one sample: seed, pixel and sample index folded into 64 bits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,15 +55,15 @@ impl SampleKey {
     }
 }
 
-/// [`SampleKey::uniform`] for eight keys at once, lane `i` for key `keys[i]` and dimension
+/// [`SampleKey::uniform`] for `N` keys at once, lane `i` for key `keys[i]` and dimension
 /// `dims[i]`: the same numbers, computed as one vectorisable loop.
 #[inline(always)]
-pub fn uniform_lanes(keys: &[u64; W], dims: [u32; W]) -> F8 {
-    let mut u = [0.0; W];
-    for i in 0..W {
+pub fn uniform_lanes<const N: usize>(keys: &[u64; N], dims: [u32; N]) -> Fx<N> {
+    let mut u = [0.0; N];
+    for i in 0..N {
         u[i] = SampleKey(keys[i]).uniform(dims[i]);
     }
-    F8(u)
+    Fx(u)
 }
 
 #[cfg(test)]
@@ -93,10 +93,10 @@ mod tests {
 
     #[test]
     fn lanes_equal_scalar_draws() {
-        let keys = std::array::from_fn(|i| SampleKey::new(3, i as u32 * 77, 5).0);
+        let keys: [u64; 16] = std::array::from_fn(|i| SampleKey::new(3, i as u32 * 77, 5).0);
         let dims = std::array::from_fn(|i| i as u32 * 9 + 2);
         let u = uniform_lanes(&keys, dims);
-        for i in 0..W {
+        for i in 0..16 {
             assert_eq!(u.0[i], SampleKey(keys[i]).uniform(dims[i]));
         }
     }

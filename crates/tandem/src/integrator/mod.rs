@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use crate::film::{Film, FilmWriter};
 use crate::interaction::ShadingScene;
+use crate::isa::{self, Isa};
 use crate::scene::RenderSettings;
 use crate::tracer::{RayBatch, TraceQueue, Tracer};
 
@@ -38,6 +39,10 @@ pub struct RenderOptions {
     /// Shade eight paths per instruction ([`wide`]) when the render plan allows it (Lambertian
     /// surfaces, area lights only); the image is the same either way.
     pub wide_shading: bool,
+    /// The instruction set of the wide wave: [`Isa::Avx512`] shades sixteen lanes per group
+    /// where the processor has AVX-512, [`Isa::Baseline`] eight. Defaults to [`isa::active`];
+    /// the image is the same either way.
+    pub isa: Isa,
 }
 
 impl Default for RenderOptions {
@@ -50,6 +55,7 @@ impl Default for RenderOptions {
             tile_size: 16,
             samples_per_pass: 4,
             wide_shading: true,
+            isa: isa::active(),
         }
     }
 }
@@ -122,8 +128,10 @@ pub struct RenderStats {
     pub totals: WorkerStats,
     /// Whether the render stopped before its full sample count.
     pub stopped_early: bool,
-    /// Whether paths were shaded eight at a time ([`wide`]) rather than one at a time.
+    /// Whether paths were shaded several at a time ([`wide`]) rather than one at a time.
     pub wide_shading: bool,
+    /// Paths per instruction: 1 for the scalar wave, else the wide wave's lanes (8 or 16).
+    pub lanes: usize,
 }
 
 impl RenderStats {
@@ -320,6 +328,7 @@ pub fn render(
     let kind = WaveKind {
         diffuse: diffuse.as_ref(),
         size: wave_size,
+        isa: options.isa,
         own_film: FilmWriter::own_bytes(film) * threads as u64 <= OWN_FILM_BUDGET,
     };
     let mut totals = WorkerStats::default();
@@ -343,6 +352,11 @@ pub fn render(
         totals,
         stopped_early,
         wide_shading: diffuse.is_some(),
+        lanes: if diffuse.is_some() {
+            WideWave::new(1, options.isa).lanes()
+        } else {
+            1
+        },
     }
 }
 
@@ -352,6 +366,7 @@ pub fn render(
 struct WaveKind<'a> {
     diffuse: Option<&'a DiffuseScene>,
     size: usize,
+    isa: Isa,
     own_film: bool,
 }
 
@@ -412,7 +427,7 @@ fn worker(
     let mut q = tracer.queue();
     let mut wave: Vec<Wave> = (0..waves)
         .map(|_| match kind.diffuse {
-            Some(d) => Wave::Wide(WideWave::new(kind.size), d),
+            Some(d) => Wave::Wide(WideWave::new(kind.size, kind.isa), d),
             None => Wave::Scalar(PathWave::new(kind.size)),
         })
         .collect();

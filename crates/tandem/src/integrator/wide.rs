@@ -1,15 +1,18 @@
-//! Eight paths per instruction: the path tracer of [`super::path`] for scenes of Lambertian
+//! Several paths per instruction: the path tracer of [`super::path`] for scenes of Lambertian
 //! surfaces lit by area lights only.
 //!
 //! The scalar wave shades one path at a time: per vertex a few hundred dependent floating-point
 //! operations and a dozen branches on random data, which leaves most of a core idle. Here the
-//! wave is a fixed array of slots in groups of eight ([`W`]), each group's state stored by lane,
-//! and every lane of a group that hit a surface is shaded at once: the hit point and its error
-//! bound, a light chosen by power and a point on it, the Lambertian value and both densities,
-//! the power-heuristic weight, the spawned shadow ray, a cosine-weighted direction in the frame
-//! of the geometric normal, Russian roulette and the spawned extension ray. Events that are rare
-//! or need a lookup per lane (a shadow answer, a miss, a hit on an emitter, a path that ends, a
-//! new camera sample) are handled lane by lane with the scalar code.
+//! wave is a fixed array of slots in groups of `N` lanes (sixteen where the processor has
+//! AVX-512, see [`crate::isa`], eight otherwise), each group's state stored by lane, and every
+//! lane of a group that hit a surface is shaded at once: the hit point and its error bound, a
+//! light chosen by power and a point on it, the Lambertian value and both densities, the
+//! power-heuristic weight, the spawned shadow ray, a cosine-weighted direction in the frame of
+//! the geometric normal, Russian roulette and the spawned extension ray. The per-lane lookups
+//! (hits, triangles, materials, lights) are branch-free gathers over all lanes, masked
+//! afterwards. Events that are rare or need the scalar code (a hit on an emitter, a path that
+//! ends, a new camera sample, pushing a ray) visit only the lanes of their mask
+//! ([`crate::lanes::Bits`]), so no branch is taken per lane on random data.
 //!
 //! Each lane performs the floating-point operations of [`super::path::PathWave`] in the same
 //! order (see [`crate::lanes`]), so the image is bit for bit the scalar integrator's
@@ -33,10 +36,10 @@ use super::{record_sample, SampleSource, WorkerStats};
 use crate::bsdf::Bsdf;
 use crate::film::FilmWriter;
 use crate::geometry::spawn::gamma;
-use crate::geometry::Ray;
+use crate::geometry::{Hit, Ray};
 use crate::interaction::ShadingScene;
-use crate::isa;
-use crate::lanes::{F8, M8, V8, W};
+use crate::isa::{self, Isa};
+use crate::lanes::{gather3, Fx, Mx, Vx};
 use crate::rng::{uniform_lanes, SampleKey};
 use crate::sampling::{cosine_hemisphere, power_heuristic, Frame};
 use crate::tracer::RayBatch;
@@ -47,7 +50,9 @@ const NONE: u32 = u32::MAX;
 #[derive(Clone, Debug)]
 pub struct DiffuseScene {
     /// Lambertian albedo per material (zero for materials no triangle uses).
-    albedo: Vec<Vec3>,
+    albedo: Vec<[f32; 3]>,
+    /// Emitted radiance per material (`ShadingScene::emission`).
+    emission: Vec<[f32; 3]>,
 }
 
 impl DiffuseScene {
@@ -70,86 +75,130 @@ impl DiffuseScene {
         for &m in &scene.scene.mesh.material {
             *used.get_mut(m as usize)? = true;
         }
-        let mut albedo = vec![Vec3::ZERO; scene.bsdfs.len()];
+        let mut albedo = vec![[0.0; 3]; scene.bsdfs.len()];
         for (i, b) in scene.bsdfs.iter().enumerate() {
             match b {
-                Bsdf::Lambertian(l) => albedo[i] = l.albedo,
+                Bsdf::Lambertian(l) => albedo[i] = l.albedo.to_array(),
                 _ if used[i] => return None,
                 _ => {}
             }
         }
-        Some(DiffuseScene { albedo })
+        if albedo.is_empty() || scene.emission.len() != albedo.len() {
+            return None;
+        }
+        let emission = scene.emission.iter().map(|e| e.to_array()).collect();
+        Some(DiffuseScene { albedo, emission })
     }
 }
 
-/// Eight paths, stored by lane.
+/// `N` paths, stored by lane.
 #[derive(Clone, Copy, Debug)]
-struct Group {
+struct Group<const N: usize> {
     /// Lanes that hold a path (the rest are empty: the render has no sample left for them).
-    live: [bool; W],
-    pixel: [u32; W],
-    sample: [u32; W],
-    key: [u64; W],
+    live: [bool; N],
+    pixel: [u32; N],
+    sample: [u32; N],
+    key: [u64; N],
     /// Segments traced so far, including the one in flight (camera ray = 1).
-    depth: [u32; W],
+    depth: [u32; N],
     /// Index of the extension ray in the batch, or `NONE`.
-    ray: [u32; W],
+    ray: [u32; N],
     /// Index of the shadow ray in the batch, or `NONE`.
-    shadow: [u32; W],
-    throughput: V8,
-    radiance: V8,
+    shadow: [u32; N],
+    throughput: Vx<N>,
+    radiance: Vx<N>,
     /// Light-sample contribution waiting for its shadow ray's answer.
-    pending: V8,
+    pending: Vx<N>,
     /// Solid-angle density of the BSDF sample that produced the ray in flight.
-    prev_pdf: F8,
+    prev_pdf: Fx<N>,
 }
 
-const EMPTY: Group = Group {
-    live: [false; W],
-    pixel: [0; W],
-    sample: [0; W],
-    key: [0; W],
-    depth: [0; W],
-    ray: [NONE; W],
-    shadow: [NONE; W],
-    throughput: V8::ZERO,
-    radiance: V8::ZERO,
-    pending: V8::ZERO,
-    prev_pdf: F8([0.0; W]),
-};
+impl<const N: usize> Group<N> {
+    const EMPTY: Self = Group {
+        live: [false; N],
+        pixel: [0; N],
+        sample: [0; N],
+        key: [0; N],
+        depth: [0; N],
+        ray: [NONE; N],
+        shadow: [NONE; N],
+        throughput: Vx::<N>::ZERO,
+        radiance: Vx::<N>::ZERO,
+        pending: Vx::<N>::ZERO,
+        prev_pdf: Fx([0.0; N]),
+    };
+}
 
-/// A wave of paths shaded eight at a time.
+/// A wave of paths shaded a group of lanes at a time: sixteen with AVX-512, eight otherwise.
 pub struct WideWave {
-    groups: Vec<Group>,
+    groups: Groups,
     spare: RayBatch,
 }
 
+/// The wave's groups, at the width of the instruction set it runs with.
+enum Groups {
+    /// Eight lanes: 256-bit vectors (AVX2).
+    Eight(Vec<Group<8>>),
+    /// Sixteen lanes: 512-bit vectors, only built when the processor has AVX-512.
+    Sixteen(Vec<Group<16>>),
+}
+
 impl WideWave {
-    /// An empty wave of `capacity` paths, rounded up to a multiple of eight.
-    pub fn new(capacity: usize) -> Self {
+    /// An empty wave of `capacity` paths for the instruction set `isa` (sixteen lanes per group
+    /// for [`Isa::Avx512`] when the processor has it, eight otherwise), rounded up to a whole
+    /// number of groups.
+    pub fn new(capacity: usize, isa: Isa) -> Self {
+        let capacity = capacity.max(1);
+        let groups = if isa == Isa::Avx512 && isa::detected() == Isa::Avx512 {
+            Groups::Sixteen(vec![Group::EMPTY; capacity.div_ceil(16)])
+        } else {
+            Groups::Eight(vec![Group::EMPTY; capacity.div_ceil(8)])
+        };
         WideWave {
-            groups: vec![EMPTY; capacity.max(1).div_ceil(W)],
+            groups,
             spare: RayBatch::default(),
+        }
+    }
+
+    /// Lanes per group.
+    pub fn lanes(&self) -> usize {
+        match self.groups {
+            Groups::Eight(_) => 8,
+            Groups::Sixteen(_) => 16,
         }
     }
 
     /// Fills the wave with camera paths and returns the first batch (empty when the source is
     /// exhausted).
     pub fn start(&mut self, ctx: &PathContext, source: &mut SampleSource) -> RayBatch {
+        fn fill<const N: usize>(
+            groups: &mut [Group<N>],
+            ctx: &PathContext,
+            source: &mut SampleSource,
+            batch: &mut RayBatch,
+        ) {
+            for g in groups {
+                *g = Group::EMPTY;
+                for l in 0..N {
+                    begin(g, l, ctx, source, batch);
+                }
+            }
+        }
         let mut batch = std::mem::take(&mut self.spare);
         batch.clear();
-        for g in &mut self.groups {
-            *g = EMPTY;
-            for l in 0..W {
-                begin(g, l, ctx, source, &mut batch);
-            }
+        match &mut self.groups {
+            Groups::Eight(g) => fill(g, ctx, source, &mut batch),
+            Groups::Sixteen(g) => fill(g, ctx, source, &mut batch),
         }
         batch
     }
 
     /// Whether the wave has no path left.
     pub fn is_empty(&self) -> bool {
-        self.groups.iter().all(|g| !g.live.iter().any(|&b| b))
+        match &self.groups {
+            Groups::Eight(g) => g.iter().all(|g| !g.live.iter().any(|&b| b)),
+            Groups::Sixteen(g) => g.iter().all(|g| !g.live.iter().any(|&b| b)),
+        }
     }
 
     /// Shades the traced `batch`, ends and regenerates paths, and returns the next batch.
@@ -170,7 +219,11 @@ impl WideWave {
             film,
             stats,
         };
-        shade_groups(&mut self.groups, ctx, diffuse, &batch, &mut sink);
+        match &mut self.groups {
+            Groups::Eight(g) => shade_groups8(g, ctx, diffuse, &batch, &mut sink),
+            // SAFETY: `new` builds sixteen-lane groups only when the processor has AVX-512.
+            Groups::Sixteen(g) => unsafe { shade_groups16(g, ctx, diffuse, &batch, &mut sink) },
+        }
         self.spare = batch;
         out
     }
@@ -187,8 +240,8 @@ struct Sink<'s, 'a, 'f> {
 
 /// Starts the next sample of the source in lane `l`, or leaves the lane empty.
 #[inline]
-fn begin(
-    g: &mut Group,
+fn begin<const N: usize>(
+    g: &mut Group<N>,
     l: usize,
     ctx: &PathContext,
     source: &mut SampleSource,
@@ -217,7 +270,7 @@ fn begin(
 /// Ends the path in lane `l`: it waits one more batch if its shadow ray is in flight, else its
 /// radiance goes to the film and the lane starts the next sample.
 #[inline]
-fn end(g: &mut Group, l: usize, ctx: &PathContext, sink: &mut Sink) {
+fn end<const N: usize>(g: &mut Group<N>, l: usize, ctx: &PathContext, sink: &mut Sink) {
     g.ray[l] = NONE;
     if g.shadow[l] != NONE {
         return;
@@ -235,13 +288,13 @@ fn end(g: &mut Group, l: usize, ctx: &PathContext, sink: &mut Sink) {
 
 /// pbrt-v4's `OffsetRayOrigin` per lane, as `geometry::spawn::offset_ray_origin`.
 #[inline(always)]
-fn offset_ray_origin(p: V8, p_error: V8, n: V8, w: V8) -> V8 {
+fn offset_ray_origin<const N: usize>(p: Vx<N>, p_error: Vx<N>, n: Vx<N>, w: Vx<N>) -> Vx<N> {
     let d = n.abs().dot(p_error);
     let offset = n.scale(d);
-    let offset = V8::select(w.dot(n).lt(F8::splat(0.0)), -offset, offset);
+    let offset = Vx::<N>::select(w.dot(n).lt(Fx::<N>::splat(0.0)), -offset, offset);
     let po = p + offset;
-    let zero = F8::splat(0.0);
-    V8 {
+    let zero = Fx::<N>::splat(0.0);
+    Vx {
         x: po.x.step(offset.x.gt(zero), offset.x.lt(zero)),
         y: po.y.step(offset.y.gt(zero), offset.y.lt(zero)),
         z: po.z.step(offset.z.gt(zero), offset.z.lt(zero)),
@@ -252,35 +305,36 @@ fn offset_ray_origin(p: V8, p_error: V8, n: V8, w: V8) -> V8 {
 /// `geometry::spawn::barycentric_point` (written out: a lane loop over that function does not
 /// vectorise).
 #[inline(always)]
-fn barycentric_point(p: &[V8; 3], b1: F8, b2: F8) -> (V8, V8) {
+fn barycentric_point<const N: usize>(p: &[Vx<N>; 3], b1: Fx<N>, b2: Fx<N>) -> (Vx<N>, Vx<N>) {
     let b0 = 1.0 - b1 - b2;
     let (a, b, c) = (p[0].scale(b0), p[1].scale(b1), p[2].scale(b2));
     let point = a + b + c;
-    let error = (a.abs() + b.abs() + c.abs()).scale(F8::splat(gamma(7)));
+    let error = (a.abs() + b.abs() + c.abs()).scale(Fx::<N>::splat(gamma(7)));
     (point, error)
 }
 
 /// The power heuristic per lane, as `sampling::power_heuristic`.
 #[inline(always)]
-fn power_heuristic8(pdf_a: F8, pdf_b: F8) -> F8 {
+fn power_heuristic_lanes<const N: usize>(pdf_a: Fx<N>, pdf_b: Fx<N>) -> Fx<N> {
     let a = pdf_a * pdf_a;
     let b = pdf_b * pdf_b;
     let w = a / (a + b);
-    let w = F8::select(a.is_finite(), w, F8::splat(1.0));
-    let w = F8::select(b.is_finite(), w, F8::splat(0.0));
-    F8::select(a.eq(F8::splat(0.0)), F8::splat(0.0), w)
+    let w = Fx::<N>::select(a.is_finite(), w, Fx::<N>::splat(1.0));
+    let w = Fx::<N>::select(b.is_finite(), w, Fx::<N>::splat(0.0));
+    Fx::<N>::select(a.eq(Fx::<N>::splat(0.0)), Fx::<N>::splat(0.0), w)
 }
 
 /// Lanes where `v` is finite keep it; the others become zero (`bsdf::finite_or_zero`).
 #[inline(always)]
-fn finite_or_zero(v: V8) -> V8 {
-    V8::select(v.is_finite(), v, V8::ZERO)
+fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
+    Vx::<N>::select(v.is_finite(), v, Vx::<N>::ZERO)
 }
 
 isa::dispatch! {
-    /// Shades every group of a wave (the AVX-512 build where the processor has it).
-    fn shade_groups(
-        groups: &mut [Group],
+    /// Shades every eight-lane group of a wave (with the AVX-512 build of the same code where
+    /// [`isa::active`] says so).
+    fn shade_groups8(
+        groups: &mut [Group<8>],
         ctx: &PathContext,
         diffuse: &DiffuseScene,
         batch: &RayBatch,
@@ -288,9 +342,38 @@ isa::dispatch! {
     ) => shade_groups_in
 }
 
+/// Shades every sixteen-lane group of a wave: the same code as [`shade_groups8`], compiled with
+/// AVX-512 so that each lane loop is one 512-bit instruction.
+///
+/// # Safety
+/// The processor must have AVX-512 F, VL, BW and DQ ([`isa::detected`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn shade_groups16(
+    groups: &mut [Group<16>],
+    ctx: &PathContext,
+    diffuse: &DiffuseScene,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    shade_groups_in(groups, ctx, diffuse, batch, sink)
+}
+
+/// Elsewhere sixteen-lane groups are never built; this runs the portable lane loops.
+#[cfg(not(target_arch = "x86_64"))]
+unsafe fn shade_groups16(
+    groups: &mut [Group<16>],
+    ctx: &PathContext,
+    diffuse: &DiffuseScene,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    shade_groups_in(groups, ctx, diffuse, batch, sink)
+}
+
 #[inline(always)]
-fn shade_groups_in(
-    groups: &mut [Group],
+fn shade_groups_in<const N: usize>(
+    groups: &mut [Group<N>],
     ctx: &PathContext,
     diffuse: &DiffuseScene,
     batch: &RayBatch,
@@ -303,8 +386,8 @@ fn shade_groups_in(
 
 /// One step of one group: the answers to its rays in `batch`, its next rays onto `out`.
 #[inline(always)]
-fn shade_group(
-    g: &mut Group,
+fn shade_group<const N: usize>(
+    g: &mut Group<N>,
     ctx: &PathContext,
     diffuse: &DiffuseScene,
     batch: &RayBatch,
@@ -314,89 +397,77 @@ fn shade_group(
     let settings = ctx.settings;
     let mesh = &scene.scene.mesh;
     let lights = &scene.lights;
-    let zero = F8::splat(0.0);
+    let zero = Fx::<N>::splat(0.0);
 
-    // Shadow answers, misses and paths that only waited for their shadow ray, lane by lane.
-    let mut hit = M8::NONE;
-    let mut prim = [0u32; W];
+    // Shadow answers and the closest hits, gathered for every lane without branches on the
+    // answers (an empty lane or one without a ray reads entry 0, or a miss, and is masked).
+    let live = Mx::<N>::from_fn(|l| g.live[l]);
+    let visible = Mx::<N>::from_fn(|l| {
+        let s = g.shadow[l];
+        let i = if s == NONE { 0 } else { s as usize };
+        s != NONE && batch.occluded.get(i).is_some_and(|&o| o == 0)
+    });
+    g.radiance = Vx::select(visible, g.radiance + g.pending, g.radiance);
+    g.shadow = [NONE; N];
+    let mut prim = [0u32; N];
     let (mut b1, mut b2) = (zero, zero);
-    let (mut o, mut d) = (V8::ZERO, V8::ZERO);
-    for l in 0..W {
-        if !g.live[l] {
-            continue;
-        }
-        if g.shadow[l] != NONE {
-            if batch.occluded[g.shadow[l] as usize] == 0 {
-                g.radiance.set(l, g.radiance.get(l) + g.pending.get(l));
-            }
-            g.shadow[l] = NONE;
-        }
-        if g.ray[l] == NONE {
-            end(g, l, ctx, sink);
-            continue;
-        }
-        let i = g.ray[l] as usize;
-        let (ray, h) = (batch.closest[i], batch.hits[i]);
-        if !h.is_hit() {
-            end(g, l, ctx, sink);
-            continue;
-        }
-        hit.set(l, true);
-        prim[l] = h.prim;
+    let (mut o, mut d) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
+    for l in 0..N {
+        let r = g.ray[l];
+        let i = if r == NONE { 0 } else { r as usize };
+        let h = batch.hits.get(i).copied().unwrap_or(Hit::MISS);
+        let ray = batch
+            .closest
+            .get(i)
+            .copied()
+            .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 0.0));
+        prim[l] = if r == NONE { u32::MAX } else { h.prim };
         b1.0[l] = h.u;
         b2.0[l] = h.v;
         o.set(l, ray.o());
         d.set(l, ray.d());
+    }
+    let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
+    // Misses and paths that only waited for their shadow ray end, lane by lane.
+    for l in (live & !hit).bits() {
+        end(g, l, ctx, sink);
     }
     if !hit.any() {
         return;
     }
 
     // The surface points.
-    let mut tri = [V8::ZERO; 3];
-    let mut ng = V8::ZERO;
-    let mut albedo = V8::ZERO;
-    let mut material = [0u32; W];
-    for l in 0..W {
-        if hit.get(l) {
-            let t = prim[l] as usize;
-            let p = &mesh.positions[t];
-            for k in 0..3 {
-                tri[k].set(l, p[k]);
-            }
-            ng.set(l, scene.geometric_normals[t]);
-            material[l] = mesh.material[t];
-            albedo.set(l, diffuse.albedo[material[l] as usize]);
-        }
-    }
+    // Lanes that did not hit read triangle 0 (there is one: some lane hit) and are masked.
+    let t: [u32; N] = std::array::from_fn(|l| if hit.get(l) { prim[l] } else { 0 });
+    let positions: &[[f32; 9]] = bytemuck::cast_slice(&mesh.positions);
+    let normals: &[[f32; 3]] = bytemuck::cast_slice(&scene.geometric_normals);
+    let tri = [0, 3, 6].map(|k| gather3(positions, &t, k));
+    let ng = gather3(normals, &t, 0);
+    let material: [u32; N] = std::array::from_fn(|l| mesh.material[t[l] as usize]);
+    let albedo = gather3(&diffuse.albedo, &material, 0);
+    let emission = gather3(&diffuse.emission, &material, 0);
     let (p, p_error) = barycentric_point(&tri, b1, b2);
     let wo = -d;
     let cos_o = wo.dot(ng);
 
     // Emission found by the ray just traced (rare: lane by lane), then the depth limit.
-    for l in 0..W {
-        if !hit.get(l) {
-            continue;
-        }
-        if cos_o.0[l] > 0.0 {
-            let le = scene.emission[material[l] as usize];
-            if le != Vec3::ZERO {
-                let w = if g.depth[l] == 1 {
-                    1.0
-                } else {
-                    power_heuristic(
-                        g.prev_pdf.0[l],
-                        lights.pdf_area_light(prim[l], o.get(l), p.get(l)),
-                    )
-                };
-                let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
-                g.radiance.set(l, r);
-            }
-        }
-        if g.depth[l] >= settings.max_depth {
-            hit.set(l, false);
-            end(g, l, ctx, sink);
-        }
+    for l in (hit & cos_o.gt(zero) & !emission.is_zero()).bits() {
+        let le = emission.get(l);
+        let w = if g.depth[l] == 1 {
+            1.0
+        } else {
+            power_heuristic(
+                g.prev_pdf.0[l],
+                lights.pdf_area_light(prim[l], o.get(l), p.get(l)),
+            )
+        };
+        let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
+        g.radiance.set(l, r);
+    }
+    let last = hit & Mx::from_fn(|l| g.depth[l] >= settings.max_depth);
+    hit = hit & !last;
+    for l in last.bits() {
+        end(g, l, ctx, sink);
     }
     if !hit.any() {
         return;
@@ -404,7 +475,7 @@ fn shade_group(
 
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
     // each lane samples.
-    let base: [u32; W] =
+    let base: [u32; N] =
         std::array::from_fn(|l| CAMERA_DIMS + g.depth[l].wrapping_sub(1) * VERTEX_DIMS);
     let draw = |k: u32| uniform_lanes(&g.key, base.map(|b| b.wrapping_add(k)));
     let (u_light, u_l1, u_l2, u_d1, u_d2) = (draw(0), draw(1), draw(2), draw(4), draw(5));
@@ -413,15 +484,13 @@ fn shade_group(
     } else {
         zero
     };
-    let mut light_ok = M8::NONE;
-    let mut lp = [V8::ZERO; 3];
-    let (mut ln, mut le) = (V8::ZERO, V8::ZERO);
+    let mut light_ok = Mx::<N>::NONE;
+    let mut lp = [Vx::<N>::ZERO; 3];
+    let (mut ln, mut le) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
     let (mut l_area, mut l_pick) = (zero, zero);
     let area_lights = lights.area_lights();
-    for l in 0..W {
-        if !hit.get(l) {
-            continue;
-        }
+    for l in 0..N {
+        // Every lane picks (a pure function of its number); lanes that did not hit are masked.
         if let Some((k, pick)) = lights.choose(u_light.0[l]) {
             if let Some(light) = area_lights.get(k) {
                 light_ok.set(l, true);
@@ -447,20 +516,20 @@ fn shade_group(
     let pdf_light = (l_pick * dist2) / (l_area * cos_l);
     let cos_i = wi.dot(ng);
     let same_side = (cos_o * cos_i).gt(zero);
-    let f = finite_or_zero(V8::select(
+    let f = finite_or_zero(Vx::<N>::select(
         same_side,
-        albedo.scale(F8::splat(FRAC_1_PI)),
-        V8::ZERO,
+        albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
+        Vx::<N>::ZERO,
     ));
     let both_sides_ok = (cos_o * cos_o).gt(zero) & (cos_i * cos_i).gt(zero);
-    let f = V8::select(
+    let f = Vx::<N>::select(
         both_sides_ok,
         finite_or_zero(f.scale(cos_i.abs())),
-        V8::ZERO,
+        Vx::<N>::ZERO,
     );
-    let pdf_bsdf = F8::select(same_side, cos_i.abs().max(zero) * FRAC_1_PI, zero);
-    let pdf_bsdf = F8::select(pdf_bsdf.is_finite() & pdf_bsdf.gt(zero), pdf_bsdf, zero);
-    let weight = power_heuristic8(pdf_light, pdf_bsdf);
+    let pdf_bsdf = Fx::<N>::select(same_side, cos_i.abs().max(zero) * FRAC_1_PI, zero);
+    let pdf_bsdf = Fx::<N>::select(pdf_bsdf.is_finite() & pdf_bsdf.gt(zero), pdf_bsdf, zero);
+    let weight = power_heuristic_lanes(pdf_light, pdf_bsdf);
     let contribution = (g.throughput * f * le).scale(weight / pdf_light);
     let nee = hit
         & light_ok
@@ -476,19 +545,19 @@ fn shade_group(
     // The next direction: cosine-weighted on the side of `wo`, in the frame of the geometric
     // normal (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
     // A lane loop over the scalar frame: the compiler vectorises it (branch-free).
-    let (mut s, mut t) = (V8::ZERO, V8::ZERO);
-    for l in 0..W {
+    let (mut s, mut t) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
+    for l in 0..N {
         let frame = Frame::from_normal(ng.get(l));
         s.set(l, frame.s);
         t.set(l, frame.t);
     }
-    let mut local = V8::ZERO;
-    for l in 0..W {
+    let mut local = Vx::<N>::ZERO;
+    for l in 0..N {
         local.set(l, cosine_hemisphere(Vec2::new(u_d1.0[l], u_d2.0[l])));
     }
-    local.z = F8::select(cos_o.lt(zero), -local.z, local.z);
+    local.z = Fx::<N>::select(cos_o.lt(zero), -local.z, local.z);
     let pdf = local.z.abs().max(zero) * FRAC_1_PI;
-    let f_sample = albedo.scale(F8::splat(FRAC_1_PI));
+    let f_sample = albedo.scale(Fx::<N>::splat(FRAC_1_PI));
     let dir = s.scale(local.x) + t.scale(local.y) + ng.scale(local.z);
     let gi = dir.dot(ng);
     let sample_weight = f_sample.scale(local.z.abs()).div_scalar(pdf);
@@ -504,42 +573,35 @@ fn shade_group(
         & sample_weight.is_finite();
     let mut throughput = g.throughput * sample_weight;
     if let Some(rr) = settings.rr_depth {
-        let mut roulette = cont;
-        for l in 0..W {
-            roulette.set(l, roulette.get(l) && g.depth[l] >= rr);
-        }
+        let roulette = cont & Mx::from_fn(|l| g.depth[l] >= rr);
         if roulette.any() {
-            let q = throughput.max_element().min(F8::splat(0.95));
+            let q = throughput.max_element().min(Fx::<N>::splat(0.95));
             let survive = u_rr.lt(q);
             cont = cont & (!roulette | survive);
-            throughput = V8::select(roulette, throughput.div_scalar(q), throughput);
+            throughput = Vx::<N>::select(roulette, throughput.div_scalar(q), throughput);
         }
     }
     cont = cont & !throughput.is_zero();
     let next_o = offset_ray_origin(p, p_error, ng, dir);
-    g.throughput = V8::select(hit, throughput, g.throughput);
-    g.prev_pdf = F8::select(hit, pdf, g.prev_pdf);
+    g.throughput = Vx::<N>::select(hit, throughput, g.throughput);
+    g.prev_pdf = Fx::<N>::select(hit, pdf, g.prev_pdf);
 
-    // The rays, lane by lane.
-    for l in 0..W {
-        if !hit.get(l) {
-            continue;
-        }
-        if nee.get(l) {
-            g.pending.set(l, contribution.get(l));
-            g.shadow[l] = sink.out.shadow.len() as u32;
-            sink.out
-                .shadow
-                .push(Ray::new(shadow_o.get(l), shadow_d.get(l), 0.0, 1.0 - 1e-4));
-        }
-        if cont.get(l) {
-            g.depth[l] += 1;
-            g.ray[l] = sink.out.closest.len() as u32;
-            sink.out
-                .closest
-                .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
-        } else {
-            end(g, l, ctx, sink);
-        }
+    // The rays, lane by lane over the lanes that spawn them; then the paths that end.
+    g.pending = Vx::select(nee, contribution, g.pending);
+    for l in nee.bits() {
+        g.shadow[l] = sink.out.shadow.len() as u32;
+        sink.out
+            .shadow
+            .push(Ray::new(shadow_o.get(l), shadow_d.get(l), 0.0, 1.0 - 1e-4));
+    }
+    for l in cont.bits() {
+        g.depth[l] += 1;
+        g.ray[l] = sink.out.closest.len() as u32;
+        sink.out
+            .closest
+            .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
+    }
+    for l in (hit & !cont).bits() {
+        end(g, l, ctx, sink);
     }
 }
