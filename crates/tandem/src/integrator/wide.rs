@@ -267,25 +267,6 @@ fn begin<const N: usize>(
     out.closest.push(camera_ray(ctx, key, pixel));
 }
 
-/// Ends the path in lane `l`: it waits one more batch if its shadow ray is in flight, else its
-/// radiance goes to the film and the lane starts the next sample.
-#[inline]
-fn end<const N: usize>(g: &mut Group<N>, l: usize, ctx: &PathContext, sink: &mut Sink) {
-    g.ray[l] = NONE;
-    if g.shadow[l] != NONE {
-        return;
-    }
-    record_sample(
-        sink.film,
-        sink.source,
-        sink.stats,
-        g.pixel[l],
-        g.sample[l],
-        g.radiance.get(l),
-    );
-    begin(g, l, ctx, sink.source, sink.out);
-}
-
 /// pbrt-v4's `OffsetRayOrigin` per lane, as `geometry::spawn::offset_ray_origin`.
 #[inline(always)]
 fn offset_ray_origin<const N: usize>(p: Vx<N>, p_error: Vx<N>, n: Vx<N>, w: Vx<N>) -> Vx<N> {
@@ -384,7 +365,8 @@ fn shade_groups_in<const N: usize>(
     }
 }
 
-/// One step of one group: the answers to its rays in `batch`, its next rays onto `out`.
+/// One step of one group: the answers to its rays in `batch`, its next rays onto `out`, and
+/// the paths that end replaced by new camera samples.
 #[inline(always)]
 fn shade_group<const N: usize>(
     g: &mut Group<N>,
@@ -393,6 +375,20 @@ fn shade_group<const N: usize>(
     batch: &RayBatch,
     sink: &mut Sink,
 ) {
+    let ending = shade_hits(g, ctx, diffuse, batch, sink.out);
+    finish(g, ending, ctx, sink);
+}
+
+/// Shades the lanes of `g` whose rays hit a surface and pushes their next rays onto `out`;
+/// returns the lanes whose paths end (missed, reached the depth limit, or did not continue).
+#[inline(always)]
+fn shade_hits<const N: usize>(
+    g: &mut Group<N>,
+    ctx: &PathContext,
+    diffuse: &DiffuseScene,
+    batch: &RayBatch,
+    out: &mut RayBatch,
+) -> Mx<N> {
     let scene = ctx.scene;
     let settings = ctx.settings;
     let mesh = &scene.scene.mesh;
@@ -428,12 +424,10 @@ fn shade_group<const N: usize>(
         d.set(l, ray.d());
     }
     let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
-    // Misses and paths that only waited for their shadow ray end, lane by lane.
-    for l in (live & !hit).bits() {
-        end(g, l, ctx, sink);
-    }
+    // Misses and paths that only waited for their shadow ray end.
+    let mut ending = live & !hit;
     if !hit.any() {
-        return;
+        return ending;
     }
 
     // The surface points.
@@ -466,11 +460,9 @@ fn shade_group<const N: usize>(
     }
     let last = hit & Mx::from_fn(|l| g.depth[l] >= settings.max_depth);
     hit = hit & !last;
-    for l in last.bits() {
-        end(g, l, ctx, sink);
-    }
+    ending = ending | last;
     if !hit.any() {
-        return;
+        return ending;
     }
 
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
@@ -589,19 +581,72 @@ fn shade_group<const N: usize>(
     // The rays, lane by lane over the lanes that spawn them; then the paths that end.
     g.pending = Vx::select(nee, contribution, g.pending);
     for l in nee.bits() {
-        g.shadow[l] = sink.out.shadow.len() as u32;
-        sink.out
-            .shadow
+        g.shadow[l] = out.shadow.len() as u32;
+        out.shadow
             .push(Ray::new(shadow_o.get(l), shadow_d.get(l), 0.0, 1.0 - 1e-4));
     }
     for l in cont.bits() {
         g.depth[l] += 1;
+        g.ray[l] = out.closest.len() as u32;
+        out.closest
+            .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
+    }
+    ending | (hit & !cont)
+}
+
+/// Ends the paths of the lanes `ending`: a lane whose shadow ray is in flight waits one more
+/// batch; the others go to the film and take the next camera samples, whose keys and rays are
+/// computed for all lanes at once.
+#[inline(always)]
+fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &PathContext, sink: &mut Sink) {
+    let mut fresh = Mx::<N>::NONE;
+    let (mut px, mut py) = ([0u32; N], [0u32; N]);
+    let width = ctx.settings.width;
+    for l in ending.bits() {
+        g.ray[l] = NONE;
+        if g.shadow[l] != NONE {
+            continue;
+        }
+        record_sample(
+            sink.film,
+            sink.source,
+            sink.stats,
+            g.pixel[l],
+            g.sample[l],
+            g.radiance.get(l),
+        );
+        match sink.source.next_sample() {
+            Some((pixel, sample)) => {
+                fresh.set(l, true);
+                g.pixel[l] = pixel;
+                g.sample[l] = sample;
+                (px[l], py[l]) = (pixel % width, pixel / width);
+            }
+            None => g.live[l] = false,
+        }
+    }
+    if !fresh.any() {
+        return;
+    }
+    // `SampleKey::new` and `camera_ray` for every lane, kept where `fresh`.
+    let seed = ctx.settings.seed;
+    let keys: [u64; N] = std::array::from_fn(|l| SampleKey::new(seed, g.pixel[l], g.sample[l]).0);
+    for l in 0..N {
+        g.key[l] = if fresh.get(l) { keys[l] } else { g.key[l] };
+    }
+    let x = Fx::from_fn(|l| px[l] as f32) + uniform_lanes(&g.key, [0; N]);
+    let y = Fx::from_fn(|l| py[l] as f32) + uniform_lanes(&g.key, [1; N]);
+    let dir = ctx.camera.directions(x, y);
+    let origin = ctx.camera.origin();
+    g.throughput = Vx::select(fresh, Vx::splat(Vec3::ONE), g.throughput);
+    g.radiance = Vx::select(fresh, Vx::ZERO, g.radiance);
+    g.pending = Vx::select(fresh, Vx::ZERO, g.pending);
+    g.prev_pdf = Fx::select(fresh, Fx::splat(0.0), g.prev_pdf);
+    for l in fresh.bits() {
+        g.depth[l] = 1;
         g.ray[l] = sink.out.closest.len() as u32;
         sink.out
             .closest
-            .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
-    }
-    for l in (hit & !cont).bits() {
-        end(g, l, ctx, sink);
+            .push(Ray::new(origin, dir.get(l), 0.0, f32::INFINITY));
     }
 }

@@ -2,6 +2,8 @@
 
 use glam::Vec3;
 
+use crate::lanes::{Fx, Vx};
+
 use crate::geometry::Ray;
 
 /// The camera model.
@@ -122,5 +124,49 @@ impl FilmRays {
         let sy = (1.0 - 2.0 * y / self.height) * self.tan_half;
         let dir = (c.forward + sx * c.right + sy * c.up).normalize();
         Ray::new(c.position, dir, 0.0, f32::INFINITY)
+    }
+
+    /// Where every primary ray starts.
+    #[inline]
+    pub fn origin(&self) -> Vec3 {
+        self.camera.position
+    }
+
+    /// The directions of [`FilmRays::generate`] at `N` film positions at once: lane by lane
+    /// the same floating-point operations, so the same bits. The rays start at
+    /// [`FilmRays::origin`].
+    #[inline(always)]
+    pub fn directions<const N: usize>(&self, x: Fx<N>, y: Fx<N>) -> Vx<N> {
+        let c = &self.camera;
+        let sx = (2.0 * x / self.width - 1.0) * self.tan_half * self.aspect;
+        let sy = (1.0 - 2.0 * y / self.height) * self.tan_half;
+        let v = Vx::splat(c.forward) + Vx::splat(c.right).scale(sx) + Vx::splat(c.up).scale(sy);
+        // glam's `normalize`: `v * (1 / sqrt(v·v))`.
+        v.scale(1.0 / v.dot(v).sqrt())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lane_directions_are_the_rays_directions() {
+        let cam = Camera::look_at(
+            Vec3::new(278.0, 273.0, -800.0),
+            Vec3::new(278.0, 273.0, 0.0),
+            Vec3::Y,
+            39.3077,
+        )
+        .unwrap();
+        let film = cam.film_rays(300, 200);
+        let x = Fx::<16>::from_fn(|i| i as f32 * 18.7 + 0.013);
+        let y = Fx::<16>::from_fn(|i| 199.99 - i as f32 * 12.3);
+        let d = film.directions(x, y);
+        for i in 0..16 {
+            let r = film.generate(x.0[i], y.0[i]);
+            assert_eq!(r.o(), film.origin());
+            assert_eq!(r.d().to_array(), d.get(i).to_array(), "lane {i}");
+        }
     }
 }
