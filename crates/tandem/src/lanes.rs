@@ -244,23 +244,34 @@ impl<const N: usize> Mx<N> {
 
 /// Column `k` of the rows `idx` of a table: lane `i` is `rows[idx[i]][k]`, an index past the
 /// end reading the last row. The loop has no branch, so with AVX2 or AVX-512 it compiles to a
-/// vector gather instead of one scalar load and lane insert per lane.
+/// vector gather instead of one scalar load and lane insert per lane (whose vector reload
+/// would wait for the lane stores to retire).
 ///
 /// # Panics
 /// If `rows` is empty or `k >= S`.
+#[inline(always)]
+pub fn gather_column<T: Copy, const N: usize, const S: usize>(
+    rows: &[[T; S]],
+    idx: &[u32; N],
+    k: usize,
+) -> [T; N] {
+    assert!(!rows.is_empty() && k < S);
+    let last = rows.len() - 1;
+    std::array::from_fn(|l| {
+        let i = (idx[l] as usize).min(last);
+        // SAFETY: `i <= last < rows.len()` and `k < S`, both checked above.
+        unsafe { *rows.get_unchecked(i).get_unchecked(k) }
+    })
+}
+
+/// [`gather_column`] of `f32` rows as lanes.
 #[inline(always)]
 pub fn gather<const N: usize, const S: usize>(
     rows: &[[f32; S]],
     idx: &[u32; N],
     k: usize,
 ) -> Fx<N> {
-    assert!(!rows.is_empty() && k < S);
-    let last = rows.len() - 1;
-    Fx(lanewise!([0.0; N], |l| {
-        let i = (idx[l] as usize).min(last);
-        // SAFETY: `i <= last < rows.len()` and `k < S`, both checked above.
-        unsafe { *rows.get_unchecked(i).get_unchecked(k) }
-    }))
+    Fx(gather_column(rows, idx, k))
 }
 
 /// [`gather`] of the three columns `k..k + 3` as vectors.

@@ -36,10 +36,10 @@ use super::{record_sample, SampleSource, WorkerStats};
 use crate::bsdf::Bsdf;
 use crate::film::FilmWriter;
 use crate::geometry::spawn::gamma;
-use crate::geometry::{Hit, Ray};
+use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
-use crate::lanes::{gather3, Fx, Mx, Vx};
+use crate::lanes::{gather3, gather_column, Fx, Mx, Vx};
 use crate::rng::{uniform_lanes, SampleKey};
 use crate::sampling::{cosine_hemisphere, power_heuristic, Frame};
 use crate::tracer::RayBatch;
@@ -398,31 +398,31 @@ fn shade_hits<const N: usize>(
     // Shadow answers and the closest hits, gathered for every lane without branches on the
     // answers (an empty lane or one without a ray reads entry 0, or a miss, and is masked).
     let live = Mx::<N>::from_fn(|l| g.live[l]);
-    let visible = Mx::<N>::from_fn(|l| {
-        let s = g.shadow[l];
-        let i = if s == NONE { 0 } else { s as usize };
-        s != NONE && batch.occluded.get(i).is_some_and(|&o| o == 0)
-    });
-    g.radiance = Vx::select(visible, g.radiance + g.pending, g.radiance);
-    g.shadow = [NONE; N];
-    let mut prim = [0u32; N];
-    let (mut b1, mut b2) = (zero, zero);
-    let (mut o, mut d) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
-    for l in 0..N {
-        let r = g.ray[l];
-        let i = if r == NONE { 0 } else { r as usize };
-        let h = batch.hits.get(i).copied().unwrap_or(Hit::MISS);
-        let ray = batch
-            .closest
-            .get(i)
-            .copied()
-            .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 0.0));
-        prim[l] = if r == NONE { u32::MAX } else { h.prim };
-        b1.0[l] = h.u;
-        b2.0[l] = h.v;
-        o.set(l, ray.o());
-        d.set(l, ray.d());
+    if !batch.occluded.is_empty() {
+        let occluded: &[[u32; 1]] = bytemuck::cast_slice(&batch.occluded);
+        let answer = gather_column(occluded, &g.shadow, 0);
+        let visible = Mx::from_fn(|l| g.shadow[l] != NONE && answer[l] == 0);
+        g.radiance = Vx::select(visible, g.radiance + g.pending, g.radiance);
     }
+    g.shadow = [NONE; N];
+    if batch.hits.is_empty() || batch.hits.len() != batch.closest.len() {
+        return live;
+    }
+    // Lanes without a ray read the last entry and are masked.
+    let hits: &[[u32; 4]] = bytemuck::cast_slice(&batch.hits);
+    let rays: &[[f32; 8]] = bytemuck::cast_slice(&batch.closest);
+    let hit_prim = gather_column(hits, &g.ray, 0);
+    let prim: [u32; N] = std::array::from_fn(|l| {
+        if g.ray[l] == NONE {
+            u32::MAX
+        } else {
+            hit_prim[l]
+        }
+    });
+    let b1 = Fx(gather_column(hits, &g.ray, 2).map(f32::from_bits));
+    let b2 = Fx(gather_column(hits, &g.ray, 3).map(f32::from_bits));
+    let o = gather3(rays, &g.ray, 0);
+    let d = gather3(rays, &g.ray, 4);
     let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
     // Misses and paths that only waited for their shadow ray end.
     let mut ending = live & !hit;
@@ -437,7 +437,8 @@ fn shade_hits<const N: usize>(
     let normals: &[[f32; 3]] = bytemuck::cast_slice(&scene.geometric_normals);
     let tri = [0, 3, 6].map(|k| gather3(positions, &t, k));
     let ng = gather3(normals, &t, 0);
-    let material: [u32; N] = std::array::from_fn(|l| mesh.material[t[l] as usize]);
+    let materials: &[[u32; 1]] = bytemuck::cast_slice(&mesh.material);
+    let material = gather_column(materials, &t, 0);
     let albedo = gather3(&diffuse.albedo, &material, 0);
     let emission = gather3(&diffuse.emission, &material, 0);
     let (p, p_error) = barycentric_point(&tri, b1, b2);
@@ -483,6 +484,7 @@ fn shade_hits<const N: usize>(
     let area_lights = lights.area_lights();
     for l in 0..N {
         // Every lane picks (a pure function of its number); lanes that did not hit are masked.
+        // (Copied lane by lane: sixteen-column gathers of the light rows measured slower.)
         if let Some((k, pick)) = lights.choose(u_light.0[l]) {
             if let Some(light) = area_lights.get(k) {
                 light_ok.set(l, true);
