@@ -45,12 +45,8 @@ use glam::Vec3;
 
 use super::ray_is_traceable;
 use crate::geometry::spawn::gamma;
-use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
 use crate::isa;
-
-/// Rays per packet.
-const L: usize = 8;
 
 /// The triangles of a small scene in groups (the Wide8 tree's leaves), each with its shared
 /// vertices and edges and a bounding box.
@@ -231,6 +227,11 @@ mod f8 {
             pub(crate) fn select(self, b: F8, mask: F8) -> F8 {
                 unsafe { F8(_mm256_blendv_ps(self.0, b.0, mask.0)) }
             }
+            /// The lanes of an all-ones mask as bits `0..8`.
+            #[inline(always)]
+            pub(crate) fn bits(self) -> u32 {
+                self.signs()
+            }
             /// All-ones lanes where bit `i` of `bits` is set.
             #[inline(always)]
             pub(crate) fn from_bits(bits: u32) -> F8 {
@@ -371,6 +372,11 @@ mod f8 {
                     }
                 }))
             }
+            /// The lanes of an all-ones mask as bits `0..8`.
+            #[inline(always)]
+            pub(crate) fn bits(self) -> u32 {
+                self.signs()
+            }
             /// All-ones lanes where bit `i` of `bits` is set.
             #[inline(always)]
             pub(crate) fn from_bits(bits: u32) -> F8 {
@@ -382,134 +388,159 @@ mod f8 {
     pub(crate) use imp::F8;
 }
 
-use f8::F8;
+/// Sixteen `f32` lanes in a `__m512` and their comparison masks in a `__mmask16`: the same IEEE
+/// operations as [`f8::F8`], lane by lane. Only for code compiled with AVX-512 F and DQ (the
+/// `x16` module's `#[target_feature]` functions): the methods are `#[inline(always)]` so that
+/// they, and the intrinsics they call, inline there.
+#[cfg(target_arch = "x86_64")]
+mod f16 {
+    use std::arch::x86_64::*;
 
-/// Lane row `i` of `rows`, unchecked.
-///
-/// # Safety
-/// `i < rows.len()`.
-#[inline(always)]
-unsafe fn ld(rows: &[[f32; L]], i: usize) -> F8 {
-    debug_assert!(i < rows.len());
-    F8::load(rows.get_unchecked(i))
-}
+    #[derive(Clone, Copy)]
+    pub(crate) struct F16(__m512);
 
-/// Lanes where `t` is closer than the closest hit so far (`tmax`, triangle `best`), or ties
-/// it with a lower caller index `id`: exact ties go to the lowest index whatever the order of
-/// the tests. `best` is `u32::MAX` (−1 as `i32`) before any hit, so `t == tmax` (the ray's own
-/// bound) never passes; indices are below 2³¹.
-#[inline(always)]
-fn closer(t: F8, tmax: F8, id: F8, best: F8) -> F8 {
-    t.lt(tmax).or(t.eq(tmax).and(id.lt_i32(best)))
+    /// A lane mask: bit `i` for lane `i`.
+    #[derive(Clone, Copy)]
+    pub(crate) struct M16(__mmask16);
+
+    // SAFETY (every `unsafe` block below): these are called only from functions compiled with
+    // `avx512f,avx512vl,avx512bw,avx512dq` and run where the processor has them (see `x16`),
+    // and loads and stores cover one whole `[f32; 16]`.
+    impl F16 {
+        #[inline(always)]
+        pub(crate) fn splat(x: f32) -> F16 {
+            unsafe { F16(_mm512_set1_ps(x)) }
+        }
+        #[inline(always)]
+        pub(crate) fn load(a: &[f32; 16]) -> F16 {
+            unsafe { F16(_mm512_loadu_ps(a.as_ptr())) }
+        }
+        #[inline(always)]
+        pub(crate) fn store(self, a: &mut [f32; 16]) {
+            unsafe { _mm512_storeu_ps(a.as_mut_ptr(), self.0) }
+        }
+        #[inline(always)]
+        pub(crate) fn add(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_add_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn sub(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_sub_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn mul(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_mul_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn div(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_div_ps(self.0, b.0)) }
+        }
+        /// `a > b ? a : b` per lane (`vmaxps`, as `maxps`).
+        #[inline(always)]
+        pub(crate) fn max(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_max_ps(self.0, b.0)) }
+        }
+        /// `a < b ? a : b` per lane (`vminps`).
+        #[inline(always)]
+        pub(crate) fn min(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_min_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn abs(self) -> F16 {
+            unsafe { F16(_mm512_andnot_ps(_mm512_set1_ps(-0.0), self.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn neg(self) -> F16 {
+            unsafe { F16(_mm512_xor_ps(_mm512_set1_ps(-0.0), self.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn xor(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_xor_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn or(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_or_ps(self.0, b.0)) }
+        }
+        /// Lanes `a > b` (ordered).
+        #[inline(always)]
+        pub(crate) fn gt(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn lt(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_LT_OQ>(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn le(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_LE_OQ>(self.0, b.0)) }
+        }
+        /// Lanes `a != b`, ordered (false for NaN).
+        #[inline(always)]
+        pub(crate) fn ne(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_NEQ_OQ>(self.0, b.0)) }
+        }
+        /// Lanes `a == b` or unordered (true for NaN).
+        #[inline(always)]
+        pub(crate) fn eq_or_nan(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_EQ_UQ>(self.0, b.0)) }
+        }
+        /// Lanes `a == b`, ordered.
+        #[inline(always)]
+        pub(crate) fn eq(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_EQ_OQ>(self.0, b.0)) }
+        }
+        /// Lanes where the bits of `a` are less than those of `b`, as `i32`.
+        #[inline(always)]
+        pub(crate) fn lt_i32(self, b: F16) -> M16 {
+            unsafe {
+                M16(_mm512_cmplt_epi32_mask(
+                    _mm512_castps_si512(self.0),
+                    _mm512_castps_si512(b.0),
+                ))
+            }
+        }
+        /// The sign bits as a lane mask.
+        #[inline(always)]
+        pub(crate) fn signs(self) -> u32 {
+            unsafe { _mm512_movepi32_mask(_mm512_castps_si512(self.0)) as u32 }
+        }
+        /// `mask ? b : self` per lane.
+        #[inline(always)]
+        pub(crate) fn select(self, b: F16, mask: M16) -> F16 {
+            unsafe { F16(_mm512_mask_blend_ps(mask.0, self.0, b.0)) }
+        }
+    }
+
+    impl M16 {
+        #[inline(always)]
+        pub(crate) fn and(self, b: M16) -> M16 {
+            M16(self.0 & b.0)
+        }
+        #[inline(always)]
+        pub(crate) fn or(self, b: M16) -> M16 {
+            M16(self.0 | b.0)
+        }
+        /// The lanes as bits `0..16`.
+        #[inline(always)]
+        pub(crate) fn bits(self) -> u32 {
+            self.0 as u32
+        }
+        /// The mask of the lanes whose bit is set in `bits`.
+        #[inline(always)]
+        pub(crate) fn from_bits(bits: u32) -> M16 {
+            M16(bits as __mmask16)
+        }
+    }
 }
 
 /// `γ`-widening of the far slab distance of the group boxes, as in the Wide8 node test.
 const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3);
-
-/// The per-lane constants of one packet: origin in permuted axes, shear, bounds.
-struct Lanes {
-    ox: [f32; L],
-    oy: [f32; L],
-    oz: [f32; L],
-    sx: [f32; L],
-    sy: [f32; L],
-    sz: [f32; L],
-    /// Inverse permuted directions for the box tests, zero components made tiny (±10⁻³⁵) as
-    /// in the Wide8 traversal.
-    ix: [f32; L],
-    iy: [f32; L],
-    iz: [f32; L],
-    tmin: [f32; L],
-    tmax: [f32; L],
-    /// Lanes that hold a ray.
-    active: u32,
-}
-
-impl Lanes {
-    #[inline(always)]
-    fn new(rays: &[Ray], idx: &[u32], k: [usize; 3]) -> Lanes {
-        let mut l = Lanes {
-            ox: [0.0; L],
-            oy: [0.0; L],
-            oz: [0.0; L],
-            sx: [0.0; L],
-            sy: [0.0; L],
-            sz: [0.0; L],
-            ix: [0.0; L],
-            iy: [0.0; L],
-            iz: [0.0; L],
-            tmin: [0.0; L],
-            tmax: [f32::NEG_INFINITY; L],
-            active: 0,
-        };
-        // Permuted directions; unused lanes get +z so the shear below stays finite.
-        let mut dx = [0.0f32; L];
-        let mut dy = [0.0f32; L];
-        let mut dz = [1.0f32; L];
-        for (i, &r) in idx.iter().enumerate() {
-            let ray = &rays[r as usize];
-            l.ox[i] = ray.origin[k[0]];
-            l.oy[i] = ray.origin[k[1]];
-            l.oz[i] = ray.origin[k[2]];
-            dx[i] = ray.dir[k[0]];
-            dy[i] = ray.dir[k[1]];
-            dz[i] = ray.dir[k[2]];
-            l.tmin[i] = ray.tmin;
-            l.tmax[i] = ray.tmax;
-            l.active |= 1 << i;
-        }
-        // The shear of `WatertightRay::new`, lane by lane (vectorised by the compiler).
-        for i in 0..L {
-            let sz = 1.0 / dz[i];
-            l.sx[i] = dx[i] * sz;
-            l.sy[i] = dy[i] * sz;
-            l.sz[i] = sz;
-            let inv = |c: f32| {
-                1.0 / if c.abs() < 1e-35 {
-                    1e-35f32.copysign(c)
-                } else {
-                    c
-                }
-            };
-            l.ix[i] = inv(dx[i]);
-            l.iy[i] = inv(dy[i]);
-            l.iz[i] = inv(dz[i]);
-        }
-        l
-    }
-}
-
-/// Per-packet working arrays, reused across the packets of a batch.
-struct Scratch {
-    /// Sheared vertices `x`, `y` and scaled depth `z = Sz·(p_kz − o_kz)`, per vertex.
-    x: Vec<[f32; L]>,
-    y: Vec<[f32; L]>,
-    z: Vec<[f32; L]>,
-    /// Edge functions, two slots per edge (see [`PacketScene::edges`]).
-    e: Vec<[f32; L]>,
-    /// Triangles with candidate or scalar lanes, in scene order, with those lane masks.
-    list: Vec<u32>,
-    cand: Vec<u32>,
-    scalar: Vec<u32>,
-}
 
 /// What one packet asks.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Query {
     Closest,
     Occlusion,
-}
-
-/// The answers of one packet.
-struct Answers {
-    /// Closest `t` so far (the ray's `tmax` until something is hit).
-    t: [f32; L],
-    u: [f32; L],
-    v: [f32; L],
-    /// The caller's index of the triangle hit, as `f32` bit patterns (`u32::MAX`: none).
-    tri: [f32; L],
-    /// Occlusion: lanes found blocked.
-    blocked: u32,
 }
 
 impl PacketScene {
@@ -603,267 +634,6 @@ impl PacketScene {
         6 * self.verts[0].len() * 12 + self.edges.len() * 8 + self.tris.len() * (36 + 24 + 4)
     }
 
-    fn scratch(&self) -> Scratch {
-        let nv = self.verts[0].len();
-        let nt = self.tris.len();
-        Scratch {
-            x: vec![[0.0; L]; nv],
-            y: vec![[0.0; L]; nv],
-            z: vec![[0.0; L]; nv],
-            e: vec![[0.0; L]; 2 * self.edges.len()],
-            list: vec![0; nt],
-            cand: vec![0; nt],
-            scalar: vec![0; nt],
-        }
-    }
-
-    /// Phases 1–3 of the module docs for one packet: fills `s` and returns the length of the
-    /// triangle list.
-    #[inline(always)]
-    fn candidates(&self, c: usize, l: &Lanes, s: &mut Scratch) -> usize {
-        // The unchecked accesses below stay inside these arrays: every index stored in the
-        // scene is smaller than the counts `scratch()` sized them with.
-        assert!(
-            s.x.len() == self.verts[c].len()
-                && s.e.len() == 2 * self.edges.len()
-                && s.list.len() == self.tris.len()
-        );
-        let (ox, oy, oz) = (F8::load(&l.ox), F8::load(&l.oy), F8::load(&l.oz));
-        let (sx, sy, sz) = (F8::load(&l.sx), F8::load(&l.sy), F8::load(&l.sz));
-        let (ix, iy, iz) = (F8::load(&l.ix), F8::load(&l.iy), F8::load(&l.iz));
-        let (tmin, tmax) = (F8::load(&l.tmin), F8::load(&l.tmax));
-        let far_scale = F8::splat(FAR_SCALE);
-        let zero = F8::splat(0.0);
-        let mut n = 0;
-        let (mut v0, mut k0, mut j0) = (0usize, 0usize, 0usize);
-        for (g, b) in self.groups.iter().zip(&self.boxes[c]) {
-            let (v1, k1, j1) = (g.verts as usize, g.edges as usize, g.tris as usize);
-            // The group's box against every lane's segment: the slab test of the Wide8 nodes
-            // (far distance widened by 1 + 2γ(3)), so no lane is culled that could hit.
-            let slab = |lo: f32, hi: f32, o: F8, inv: F8| {
-                let t0 = F8::splat(lo).sub(o).mul(inv);
-                let t1 = F8::splat(hi).sub(o).mul(inv);
-                (t0.min(t1), t0.max(t1))
-            };
-            let (nx, fx) = slab(b[0], b[3], ox, ix);
-            let (ny, fy) = slab(b[1], b[4], oy, iy);
-            let (nz, fz) = slab(b[2], b[5], oz, iz);
-            let near = nx.max(ny).max(nz.max(tmin));
-            let far = fx.min(fy).min(fz).mul(far_scale).min(tmax);
-            let overlap = near.le(far).signs() & l.active;
-            if overlap != 0 {
-                for i in v0..v1 {
-                    let p = &self.verts[c][i];
-                    let az = F8::splat(p[2]).sub(oz);
-                    // SAFETY: see the assertion above.
-                    unsafe {
-                        F8::splat(p[0])
-                            .sub(ox)
-                            .sub(sx.mul(az))
-                            .store(s.x.get_unchecked_mut(i));
-                        F8::splat(p[1])
-                            .sub(oy)
-                            .sub(sy.mul(az))
-                            .store(s.y.get_unchecked_mut(i));
-                        sz.mul(az).store(s.z.get_unchecked_mut(i));
-                    }
-                }
-                for k in k0..k1 {
-                    let [p, q] = self.edges[k];
-                    let (p, q) = (p as usize, q as usize);
-                    // SAFETY: see the assertion above.
-                    unsafe {
-                        let e = ld(&s.x, q)
-                            .mul(ld(&s.y, p))
-                            .sub(ld(&s.y, q).mul(ld(&s.x, p)));
-                        e.store(s.e.get_unchecked_mut(2 * k));
-                        e.neg().store(s.e.get_unchecked_mut(2 * k + 1));
-                    }
-                }
-                for j in j0..j1 {
-                    let te = &self.tri_edges[j];
-                    // SAFETY: see the assertion above.
-                    let (e0, e1, e2) = unsafe {
-                        (
-                            ld(&s.e, te[0] as usize),
-                            ld(&s.e, te[1] as usize),
-                            ld(&s.e, te[2] as usize),
-                        )
-                    };
-                    // Edge functions of both signs: outside (exact for lanes without a zero).
-                    let outside = e0.xor(e1).or(e0.xor(e2)).signs();
-                    // A zero (or an underflow, or NaN) in the product: the scalar test decides.
-                    let scalar = e0.mul(e1).mul(e2).eq_or_nan(zero).signs() & overlap;
-                    let cand = overlap & !outside & !scalar;
-                    // SAFETY: `n <= j` < the list's length (see the assertion above).
-                    unsafe {
-                        *s.list.get_unchecked_mut(n) = j as u32;
-                        *s.cand.get_unchecked_mut(n) = cand;
-                        *s.scalar.get_unchecked_mut(n) = scalar;
-                    }
-                    n += ((cand | scalar) != 0) as usize;
-                }
-            }
-            (v0, k0, j0) = (v1, k1, j1);
-        }
-        n
-    }
-
-    /// Phase 4 of the module docs: distances, error bounds and the answers of one packet.
-    #[inline(always)]
-    fn resolve(
-        &self,
-        q: Query,
-        rays: &[Ray],
-        chunk: &[u32],
-        l: &Lanes,
-        s: &Scratch,
-        n: usize,
-    ) -> Answers {
-        assert!(
-            s.x.len() == self.verts[0].len()
-                && s.e.len() == 2 * self.edges.len()
-                && n <= s.list.len()
-        );
-        let zero = F8::splat(0.0);
-        let tmin = F8::load(&l.tmin);
-        let mut tmax = F8::load(&l.tmax);
-        let mut bu = zero;
-        let mut bv = zero;
-        let mut btri = F8::splat(f32::from_bits(u32::MAX));
-        let mut blocked = 0u32;
-        let (g2, g3, g5) = (
-            F8::splat(gamma(2)),
-            F8::splat(gamma(3)),
-            F8::splat(gamma(5)),
-        );
-        for at in 0..n {
-            let j = s.list[at] as usize;
-            let mut cand = s.cand[at] & !blocked;
-            let scalar = s.scalar[at] & !blocked;
-            let te = &self.tri_edges[j];
-            let tv = &self.tri_verts[j];
-            if cand != 0 {
-                let id = F8::splat(f32::from_bits(self.ids[j]));
-                let [a, b, c] = tv.map(|v| v as usize);
-                // SAFETY: the indices stored in the scene are below the scratch sizes
-                // (asserted above).
-                let (e0, e1, e2, az, bz, cz, x, y) = unsafe {
-                    (
-                        ld(&s.e, te[0] as usize),
-                        ld(&s.e, te[1] as usize),
-                        ld(&s.e, te[2] as usize),
-                        ld(&s.z, a),
-                        ld(&s.z, b),
-                        ld(&s.z, c),
-                        [ld(&s.x, a), ld(&s.x, b), ld(&s.x, c)],
-                        [ld(&s.y, a), ld(&s.y, b), ld(&s.y, c)],
-                    )
-                };
-                let det = e0.add(e1).add(e2);
-                let ts = e0.mul(az).add(e1.mul(bz)).add(e2.mul(cz));
-                let inv_det = F8::splat(1.0).div(det);
-                let t = ts.mul(inv_det);
-                let ok = det
-                    .ne(zero)
-                    .and(det.abs().lt(F8::splat(f32::INFINITY)))
-                    .and(t.gt(tmin))
-                    .and(closer(t, tmax, id, btri));
-                // The error bound of `triangle::t_error_bound`, operation for operation.
-                let max3 = |a: F8, b: F8, c: F8| a.abs().max(b.abs()).max(c.abs());
-                let max_zt = max3(az, bz, cz);
-                let max_xt = max3(x[0], x[1], x[2]);
-                let max_yt = max3(y[0], y[1], y[2]);
-                let delta_z = g3.mul(max_zt);
-                let delta_x = g5.mul(max_xt.add(max_zt));
-                let delta_y = g5.mul(max_yt.add(max_zt));
-                let delta_e = F8::splat(2.0).mul(
-                    g2.mul(max_xt)
-                        .mul(max_yt)
-                        .add(delta_y.mul(max_xt))
-                        .add(delta_x.mul(max_yt)),
-                );
-                let max_e = max3(e0, e1, e2);
-                let bound = F8::splat(3.0)
-                    .mul(
-                        g3.mul(max_e)
-                            .mul(max_zt)
-                            .add(delta_e.mul(max_zt))
-                            .add(delta_z.mul(max_e)),
-                    )
-                    .mul(inv_det.abs());
-                let hit = ok.and(t.gt(bound)).and(F8::from_bits(cand));
-                cand &= hit.signs();
-                if q == Query::Closest {
-                    tmax = tmax.select(t, hit);
-                    bu = bu.select(e1.mul(inv_det), hit);
-                    bv = bv.select(e2.mul(inv_det), hit);
-                    btri = btri.select(id, hit);
-                } else {
-                    blocked |= cand;
-                }
-            }
-            if scalar != 0 {
-                // Exact zeros (rare): the scalar test, with its double-precision fallback.
-                let mut a = Answers {
-                    t: [0.0; L],
-                    u: [0.0; L],
-                    v: [0.0; L],
-                    tri: [0.0; L],
-                    blocked,
-                };
-                tmax.store(&mut a.t);
-                bu.store(&mut a.u);
-                bv.store(&mut a.v);
-                btri.store(&mut a.tri);
-                let mut m = scalar;
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let mut ray = rays[chunk[i] as usize];
-                    let (best_t, best_id) = (a.t[i], a.tri[i].to_bits());
-                    let has = best_id != u32::MAX;
-                    if q == Query::Closest {
-                        // A tie with the closest hit so far counts too (`t <= best`): the
-                        // lower caller index wins it, as in the vector lanes.
-                        ray.tmax = if has { best_t.next_up() } else { best_t };
-                    }
-                    if let Some(h) = WatertightRay::new(&ray).intersect(&ray, &self.tris[j]) {
-                        if !has || h.t < best_t || self.ids[j] < best_id {
-                            a.t[i] = h.t;
-                            a.u[i] = h.u;
-                            a.v[i] = h.v;
-                            a.tri[i] = f32::from_bits(self.ids[j]);
-                        }
-                        a.blocked |= 1 << i;
-                    }
-                }
-                tmax = F8::load(&a.t);
-                bu = F8::load(&a.u);
-                bv = F8::load(&a.v);
-                btri = F8::load(&a.tri);
-                if q == Query::Occlusion {
-                    blocked = a.blocked;
-                }
-            }
-            if q == Query::Occlusion && blocked == l.active {
-                break;
-            }
-        }
-        let mut a = Answers {
-            t: [0.0; L],
-            u: [0.0; L],
-            v: [0.0; L],
-            tri: [0.0; L],
-            blocked,
-        };
-        tmax.store(&mut a.t);
-        bu.store(&mut a.u);
-        bv.store(&mut a.v);
-        btri.store(&mut a.tri);
-        a
-    }
-
     /// Closest hits of `rays` into `hits` (as long as `rays`).
     pub(crate) fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
         closest_batch(self, rays, hits);
@@ -875,65 +645,34 @@ impl PacketScene {
     }
 }
 
-isa::dispatch! {
-    /// [`PacketScene::intersect_batch`] (the AVX-512 build where the processor has it).
-    fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) => closest_batch_in
+/// [`PacketScene::intersect_batch`]: sixteen lanes where the processor has AVX-512 (see
+/// [`isa::active`]), eight with AVX2 (or plain arrays) otherwise.
+fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
+    #[cfg(target_arch = "x86_64")]
+    if isa::active() == isa::Isa::Avx512 {
+        // SAFETY: `active` is `Avx512` only when the processor reports every feature the
+        // sixteen-lane build enables.
+        return unsafe { x16::closest_batch(scene, rays, hits) };
+    }
+    x8::closest_batch_in(scene, rays, hits)
 }
 
-isa::dispatch! {
-    /// [`PacketScene::occluded_batch`] (the AVX-512 build where the processor has it).
-    fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) => occlusion_batch_in
+/// [`PacketScene::occluded_batch`], with the lane width of [`closest_batch`].
+fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if isa::active() == isa::Isa::Avx512 {
+        // SAFETY: as in `closest_batch`.
+        return unsafe { x16::occlusion_batch(scene, rays, out) };
+    }
+    x8::occlusion_batch_in(scene, rays, out)
 }
 
-#[inline(always)]
-fn closest_batch_in(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
-    let (order, starts) = sort_by_class(rays);
-    let mut s = scene.scratch();
-    for c in 0..UNTRACEABLE {
-        let k = permutation(c);
-        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-            let l = Lanes::new(rays, chunk, k);
-            let n = scene.candidates(c, &l, &mut s);
-            let a = scene.resolve(Query::Closest, rays, chunk, &l, &s, n);
-            for (i, &r) in chunk.iter().enumerate() {
-                let prim = a.tri[i].to_bits();
-                hits[r as usize] = if prim == u32::MAX {
-                    Hit::MISS
-                } else {
-                    Hit {
-                        prim,
-                        t: a.t[i],
-                        u: a.u[i],
-                        v: a.v[i],
-                    }
-                };
-            }
-        }
-    }
-    for &r in &order[starts[UNTRACEABLE]..] {
-        hits[r as usize] = Hit::MISS;
-    }
-}
+/// The eight-lane build of the kernel (`packet/kernel.rs`).
+mod x8;
 
-#[inline(always)]
-fn occlusion_batch_in(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
-    let (order, starts) = sort_by_class(rays);
-    let mut s = scene.scratch();
-    for c in 0..UNTRACEABLE {
-        let k = permutation(c);
-        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-            let l = Lanes::new(rays, chunk, k);
-            let n = scene.candidates(c, &l, &mut s);
-            let a = scene.resolve(Query::Occlusion, rays, chunk, &l, &s, n);
-            for (i, &r) in chunk.iter().enumerate() {
-                out[r as usize] = (a.blocked >> i) & 1;
-            }
-        }
-    }
-    for &r in &order[starts[UNTRACEABLE]..] {
-        out[r as usize] = 0;
-    }
-}
+/// The sixteen-lane build of the kernel (`packet/kernel.rs`).
+#[cfg(target_arch = "x86_64")]
+mod x16;
 
 /// The class of rays that cannot hit anything (`accel::ray_is_traceable` is false), after the six
 /// permutation classes.
