@@ -711,6 +711,192 @@ fn sort_by_class(rays: &[Ray]) -> (Vec<u32>, [usize; 8]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::accel::{Bvh, BvhOptions};
+    use crate::geometry::triangle::WatertightRay;
+
+    /// A small deterministic generator (xorshift64*) for the test rays and triangles.
+    struct Gen(u64);
+
+    impl Gen {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        /// Uniform in `[0, 1)`.
+        fn f(&mut self) -> f32 {
+            (self.next() >> 40) as f32 / (1u64 << 24) as f32
+        }
+        fn range(&mut self, lo: f32, hi: f32) -> f32 {
+            lo + (hi - lo) * self.f()
+        }
+        fn dir(&mut self) -> Vec3 {
+            loop {
+                let d = Vec3::new(
+                    self.range(-1.0, 1.0),
+                    self.range(-1.0, 1.0),
+                    self.range(-1.0, 1.0),
+                );
+                if d.length_squared() > 1e-4 && d.length_squared() <= 1.0 {
+                    return d;
+                }
+            }
+        }
+        /// Sign times a magnitude log-uniform in `1e-8..1e8`.
+        fn wild(&mut self) -> f32 {
+            let m = 10f32.powf(self.range(-8.0, 8.0));
+            if self.next() & 1 == 0 {
+                m
+            } else {
+                -m
+            }
+        }
+    }
+
+    /// Two quads of an axis box `lo..hi` per face, outward order irrelevant: twelve triangles
+    /// sharing their corners and diagonals.
+    fn box_triangles(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
+        let c = |i: usize| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        };
+        for [a, b, cc, d] in [
+            [0, 1, 3, 2],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+            [1, 3, 7, 5],
+        ] {
+            out.push([c(a), c(b), c(cc)]);
+            out.push([c(a), c(cc), c(d)]);
+        }
+    }
+
+    /// A closed room with two blocks (36 triangles with shared vertices and edges) and random
+    /// rays in it: uniform directions, rays aimed exactly at vertices and along edges, short
+    /// segments, and a few untraceable ones.
+    fn room(g: &mut Gen) -> (Vec<[Vec3; 3]>, Vec<Ray>) {
+        let mut tris = Vec::new();
+        box_triangles(Vec3::splat(-1.0), Vec3::splat(1.0), &mut tris);
+        box_triangles(
+            Vec3::new(-0.6, -1.0, -0.5),
+            Vec3::new(-0.1, 0.2, 0.1),
+            &mut tris,
+        );
+        box_triangles(
+            Vec3::new(0.2, -1.0, 0.1),
+            Vec3::new(0.7, -0.4, 0.6),
+            &mut tris,
+        );
+        let corners: Vec<Vec3> = tris.iter().flatten().copied().collect();
+        let mut rays = Vec::new();
+        for i in 0..3000 {
+            let o = Vec3::new(
+                g.range(-0.99, 0.99),
+                g.range(-0.99, 0.99),
+                g.range(-0.99, 0.99),
+            );
+            let target = match i % 4 {
+                // A vertex, or a point of an edge (the segment between two corners of one
+                // triangle), exactly.
+                0 => corners[(g.next() % corners.len() as u64) as usize],
+                1 => {
+                    let t = tris[(g.next() % tris.len() as u64) as usize];
+                    t[0].lerp(t[1], g.f())
+                }
+                _ => o + g.dir(),
+            };
+            let d = target - o;
+            let (tmin, tmax) = match i % 7 {
+                0 => (0.0, g.range(0.0, 2.0)),
+                1 => (g.range(0.0, 0.5), f32::INFINITY),
+                2 => (0.0, 1.0),
+                _ => (0.0, f32::INFINITY),
+            };
+            rays.push(Ray::new(o, d, tmin, tmax));
+        }
+        rays.push(Ray::new(Vec3::ZERO, Vec3::ZERO, 0.0, 1.0));
+        rays.push(Ray::new(Vec3::splat(f32::NAN), Vec3::X, 0.0, 1.0));
+        (tris, rays)
+    }
+
+    /// Forty random triangles with coordinates of magnitude 1e-8..1e8 and rays from random
+    /// points towards their vertices, edges and interiors.
+    fn wild(g: &mut Gen) -> (Vec<[Vec3; 3]>, Vec<Ray>) {
+        let tris: Vec<[Vec3; 3]> = (0..40)
+            .map(|_| std::array::from_fn(|_| Vec3::new(g.wild(), g.wild(), g.wild())))
+            .collect();
+        let mut rays = Vec::new();
+        for i in 0..3000 {
+            let t = tris[(g.next() % tris.len() as u64) as usize];
+            let o = match i % 3 {
+                0 => Vec3::new(g.wild(), g.wild(), g.wild()),
+                1 => Vec3::ZERO,
+                _ => t[0] * 0.5 + Vec3::new(g.wild(), g.wild(), g.wild()),
+            };
+            let target = match i % 5 {
+                0 => t[(i / 5) % 3],
+                1 => t[0].lerp(t[1], g.f()),
+                2 => t[0] * g.f() + t[1] * g.f() + t[2] * g.f(),
+                _ => o + g.dir(),
+            };
+            let tmax = if i % 4 == 0 {
+                g.range(0.0, 1.5)
+            } else {
+                f32::INFINITY
+            };
+            rays.push(Ray::new(o, target - o, 0.0, tmax));
+        }
+        (tris, rays)
+    }
+
+    #[test]
+    fn sixteen_lanes_answer_as_eight_lanes() {
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = isa::detected() == isa::Isa::Avx512;
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        if !avx512 {
+            eprintln!(
+                "SKIPPED sixteen_lanes_answer_as_eight_lanes: this processor has no AVX-512, \
+                 so the sixteen-lane packet kernel cannot run here"
+            );
+            return;
+        }
+        let mut g = Gen(0x9E37_79B9_7F4A_7C15);
+        for (name, (tris, rays)) in [("room", room(&mut g)), ("wild", wild(&mut g))] {
+            let bvh = Bvh::build_with(&tris, BvhOptions::default());
+            let scene = bvh.packet.as_ref().expect("a packet scene");
+            let n = rays.len();
+            let (mut h8, mut h16) = (vec![Hit::MISS; n], vec![Hit::MISS; n]);
+            let (mut o8, mut o16) = (vec![7u32; n], vec![7u32; n]);
+            x8::closest_batch_in(scene, &rays, &mut h8);
+            x8::occlusion_batch_in(scene, &rays, &mut o8);
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the processor has AVX-512 F, VL, BW and DQ (checked above).
+            unsafe {
+                x16::closest_batch(scene, &rays, &mut h16);
+                x16::occlusion_batch(scene, &rays, &mut o16);
+            }
+            let bits = |h: &Hit| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits());
+            let mut hit_count = 0;
+            for i in 0..n {
+                assert_eq!(bits(&h8[i]), bits(&h16[i]), "{name} ray {i}: {:?}", rays[i]);
+                assert_eq!(o8[i], o16[i], "{name} ray {i}: {:?}", rays[i]);
+                hit_count += h8[i].is_hit() as usize;
+            }
+            let blocked: u32 = o8.iter().sum();
+            assert!(
+                hit_count > n / 10 && blocked > 0 && (blocked as usize) < n,
+                "{name}"
+            );
+        }
+    }
 
     #[test]
     fn permutation_matches_watertight_ray() {
