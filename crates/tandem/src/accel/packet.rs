@@ -43,7 +43,6 @@ use std::collections::HashMap;
 
 use glam::Vec3;
 
-use super::ray_is_traceable;
 use crate::geometry::spawn::gamma;
 use crate::geometry::{Hit, Ray};
 use crate::isa;
@@ -71,6 +70,9 @@ pub(crate) struct PacketScene {
     /// Each group's box per permutation class, axes permuted like the vertices:
     /// `boxes[class][group] = [lo_kx, lo_ky, lo_kz, hi_kx, hi_ky, hi_kz]`.
     boxes: [Vec<[f32; 6]>; 6],
+    /// The centre of the scene's bounding box: within a class, rays are ordered by the octant
+    /// of their origin around it, so that a packet's rays start near each other.
+    center: [f32; 3],
 }
 
 /// One group of triangles: ends (exclusive) of its vertex, edge and triangle ranges, which
@@ -602,6 +604,12 @@ impl PacketScene {
             });
             world_boxes.push((lo, hi));
         }
+        let (lo, hi) = world_boxes
+            .iter()
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &(a, b)| {
+                (l.min(a), h.max(b))
+            });
+        let center = ((lo + hi) * 0.5).to_array();
         let perm = |c: usize| {
             let [kx, ky, kz] = permutation(c);
             (
@@ -626,6 +634,7 @@ impl PacketScene {
             ids,
             groups: out_groups,
             boxes: pb,
+            center,
         }
     }
 
@@ -678,40 +687,106 @@ mod x16;
 /// permutation classes.
 const UNTRACEABLE: usize = 6;
 
-/// Indices of all rays sorted by class (a counting sort): the six permutation classes, then
-/// [`UNTRACEABLE`]. Class `c` is `order[starts[c]..starts[c + 1]]`.
+/// The sort key of `ray`: `8 ×` its class ([`class_or_untraceable`]) plus the octant of its
+/// origin around `center` (bit `i` set when coordinate `i` is above it; NaN counts as below).
 #[inline(always)]
-fn sort_by_class(rays: &[Ray]) -> (Vec<u32>, [usize; 8]) {
-    let mut count = [0usize; 7];
-    let classes: Vec<u8> = rays
-        .iter()
-        .map(|r| {
-            let c = if ray_is_traceable(r) {
-                class_of(r)
-            } else {
-                UNTRACEABLE
-            };
-            count[c] += 1;
-            c as u8
-        })
-        .collect();
+fn sort_key(ray: &Ray, center: &[f32; 3]) -> u8 {
+    let [ox, oy, oz] = ray.origin;
+    let octant =
+        (ox > center[0]) as u8 | ((oy > center[1]) as u8) << 1 | ((oz > center[2]) as u8) << 2;
+    class_or_untraceable(ray) << 3 | octant
+}
+
+/// The class of `ray`: [`class_of`] where [`ray_is_traceable`](super::ray_is_traceable), else [`UNTRACEABLE`]. The same
+/// answers without branches (`&` and `|` of all the tests; `tmin < tmax` is false when either is
+/// NaN).
+#[inline(always)]
+fn class_or_untraceable(ray: &Ray) -> u8 {
+    let [ox, oy, oz] = ray.origin;
+    let [dx, dy, dz] = ray.dir;
+    let finite = ox.is_finite()
+        & oy.is_finite()
+        & oz.is_finite()
+        & dx.is_finite()
+        & dy.is_finite()
+        & dz.is_finite();
+    let nonzero = (dx != 0.0) | (dy != 0.0) | (dz != 0.0);
+    let traceable = finite & nonzero & (ray.tmin < ray.tmax);
+    if traceable {
+        class_of(ray) as u8
+    } else {
+        UNTRACEABLE as u8
+    }
+}
+
+/// The arrays of [`sort_by_class`], kept between batches.
+#[derive(Default)]
+struct SortBuffers {
+    /// Each ray's sort key ([`sort_key`]).
+    keys: Vec<u8>,
+    /// Ray indices by key.
+    order: Vec<u32>,
+}
+
+/// Parts of a batch counted and scattered side by side by [`sort_by_class`]: each part has its
+/// own counters, so consecutive rays of one key do not wait on one counter's store.
+const SORT_PARTS: usize = 4;
+
+/// Sort keys: eight origin octants for each of the six classes and [`UNTRACEABLE`].
+const KEYS: usize = 8 * (UNTRACEABLE + 1);
+
+/// Indices of all rays sorted by [`sort_key`] (a stable counting sort) into `buf.order`: the six
+/// permutation classes, then [`UNTRACEABLE`], each ordered by origin octant. Class `c` is
+/// `order[starts[c]..starts[c + 1]]`.
+#[inline(always)]
+fn sort_by_class(rays: &[Ray], center: &[f32; 3], buf: &mut SortBuffers) -> [usize; 8] {
+    let n = rays.len();
+    buf.keys.clear();
+    buf.keys.extend(rays.iter().map(|r| sort_key(r, center)));
+    buf.order.resize(n, 0);
+    let (keys, order) = (&buf.keys[..], &mut buf.order[..]);
+    // Part `p` is rays `p·q .. (p + 1)·q` (the last one shorter).
+    let q = n.div_ceil(SORT_PARTS);
+    let mut count = [[0u32; KEYS]; SORT_PARTS];
+    for i in 0..q {
+        for (p, cp) in count.iter_mut().enumerate() {
+            if let Some(&k) = keys.get(p * q + i) {
+                cp[k as usize] += 1;
+            }
+        }
+    }
+    // Key by key, part by part: where each part's rays of each key go.
     let mut starts = [0usize; 8];
-    for c in 0..7 {
-        starts[c + 1] = starts[c] + count[c];
+    let mut next = [[0u32; KEYS]; SORT_PARTS];
+    let mut at = 0u32;
+    for k in 0..KEYS {
+        if k % 8 == 0 {
+            starts[k / 8] = at as usize;
+        }
+        for p in 0..SORT_PARTS {
+            next[p][k] = at;
+            at += count[p][k];
+        }
     }
-    let mut next = starts;
-    let mut order = vec![0u32; rays.len()];
-    for (i, &c) in classes.iter().enumerate() {
-        order[next[c as usize]] = i as u32;
-        next[c as usize] += 1;
+    starts[7] = at as usize;
+    for i in 0..q {
+        for (p, np) in next.iter_mut().enumerate() {
+            let j = p * q + i;
+            if let Some(&k) = keys.get(j) {
+                // SAFETY: `next[p][k]` stays below the start of the next key, at most `n`, the
+                // length of `order`: part `p` holds `count[p][k]` rays of key `k`.
+                unsafe { *order.get_unchecked_mut(np[k as usize] as usize) = j as u32 };
+                np[k as usize] += 1;
+            }
+        }
     }
-    (order, starts)
+    starts
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::{Bvh, BvhOptions};
+    use crate::accel::{ray_is_traceable, Bvh, BvhOptions};
     use crate::geometry::triangle::WatertightRay;
 
     /// A small deterministic generator (xorshift64*) for the test rays and triangles.
@@ -895,6 +970,62 @@ mod tests {
                 hit_count > n / 10 && blocked > 0 && (blocked as usize) < n,
                 "{name}"
             );
+        }
+    }
+
+    #[test]
+    fn branch_free_class_matches_traceable_and_class_of() {
+        let odd = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e-40,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        let mut rays = Vec::new();
+        for &a in &odd {
+            for &b in &odd {
+                rays.push(Ray::new(
+                    Vec3::new(a, 0.5, -1.0),
+                    Vec3::new(b, 0.0, a),
+                    0.0,
+                    1.0,
+                ));
+                rays.push(Ray::new(Vec3::ZERO, Vec3::new(0.0, b, 0.0), a, b));
+                rays.push(Ray::new(
+                    Vec3::new(0.0, 0.0, b),
+                    Vec3::new(a, a, -1.0),
+                    0.0,
+                    a,
+                ));
+            }
+        }
+        for r in &rays {
+            let want = if ray_is_traceable(r) {
+                class_of(r)
+            } else {
+                UNTRACEABLE
+            };
+            assert_eq!(class_or_untraceable(r) as usize, want, "{r:?}");
+        }
+        // The sort: stable, every ray once, classes in order, for lengths around the parts.
+        let mut buf = SortBuffers::default();
+        for n in [0, 1, 3, 4, 5, 17, rays.len()] {
+            let starts = sort_by_class(&rays[..n], &[0.1, -0.2, 0.0], &mut buf);
+            assert_eq!((starts[0], starts[7]), (0, n));
+            for c in 0..7 {
+                let part = &buf.order[starts[c]..starts[c + 1]];
+                let key = |i: u32| sort_key(&rays[i as usize], &[0.1, -0.2, 0.0]);
+                assert!(part
+                    .windows(2)
+                    .all(|w| (key(w[0]), w[0]) < (key(w[1]), w[1])));
+                assert!(part
+                    .iter()
+                    .all(|&i| class_or_untraceable(&rays[i as usize]) as usize == c));
+            }
         }
     }
 

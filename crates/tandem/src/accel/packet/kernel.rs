@@ -2,9 +2,11 @@
 //! module that declares it (`x8`, `x16`) provides the lane vector `F`, its comparison mask `M`
 //! and the lane count `L`.
 
+use std::cell::RefCell;
+
 use super::{F, L, M};
 use crate::accel::packet::{
-    permutation, sort_by_class, PacketScene, Query, FAR_SCALE, UNTRACEABLE,
+    permutation, sort_by_class, PacketScene, Query, SortBuffers, FAR_SCALE, UNTRACEABLE,
 };
 use crate::geometry::spawn::gamma;
 use crate::geometry::triangle::WatertightRay;
@@ -103,6 +105,7 @@ impl Lanes {
 }
 
 /// Per-packet working arrays, reused across the packets of a batch.
+#[derive(Default)]
 struct Scratch {
     /// Sheared vertices `x`, `y` and scaled depth `z = Sz·(p_kz − o_kz)`, per vertex.
     x: Vec<[f32; L]>,
@@ -128,18 +131,32 @@ struct Answers {
     blocked: u32,
 }
 
-fn scratch(scene: &PacketScene) -> Scratch {
-    let nv = scene.verts[0].len();
-    let nt = scene.tris.len();
-    Scratch {
-        x: vec![[0.0; L]; nv],
-        y: vec![[0.0; L]; nv],
-        z: vec![[0.0; L]; nv],
-        e: vec![[0.0; L]; 2 * scene.edges.len()],
-        list: vec![0; nt],
-        cand: vec![0; nt],
-        scalar: vec![0; nt],
+impl Scratch {
+    /// Sizes the arrays for `scene`. Their contents need no reset: each packet writes every
+    /// element it reads (vertices and edges of the groups it overlaps, list entries below `n`).
+    fn fit(&mut self, scene: &PacketScene) {
+        let nv = scene.verts[0].len();
+        let nt = scene.tris.len();
+        self.x.resize(nv, [0.0; L]);
+        self.y.resize(nv, [0.0; L]);
+        self.z.resize(nv, [0.0; L]);
+        self.e.resize(2 * scene.edges.len(), [0.0; L]);
+        self.list.resize(nt, 0);
+        self.cand.resize(nt, 0);
+        self.scalar.resize(nt, 0);
     }
+}
+
+/// The buffers of the batches of one thread, kept between calls so that a batch allocates
+/// (and faults in) nothing: the class sort's arrays and the packets' scratch.
+#[derive(Default)]
+struct Buffers {
+    sort: SortBuffers,
+    s: Scratch,
+}
+
+thread_local! {
+    static BUFFERS: RefCell<Buffers> = RefCell::new(Buffers::default());
 }
 
 /// Phases 1–3 of the module docs for one packet: fills `s` and returns the length of the
@@ -147,7 +164,7 @@ fn scratch(scene: &PacketScene) -> Scratch {
 #[inline(always)]
 fn candidates(scene: &PacketScene, c: usize, l: &Lanes, s: &mut Scratch) -> usize {
     // The unchecked accesses below stay inside these arrays: every index stored in the
-    // scene is smaller than the counts `scratch()` sized them with.
+    // scene is smaller than the counts `Scratch::fit` sized them with.
     assert!(
         s.x.len() == scene.verts[c].len()
             && s.e.len() == 2 * scene.edges.len()
@@ -260,7 +277,7 @@ fn resolve(
     let (g2, g3, g5) = (F::splat(gamma(2)), F::splat(gamma(3)), F::splat(gamma(5)));
     for at in 0..n {
         let j = s.list[at] as usize;
-        let mut cand = s.cand[at] & !blocked;
+        let cand = s.cand[at] & !blocked;
         let scalar = s.scalar[at] & !blocked;
         let te = &scene.tri_edges[j];
         let tv = &scene.tri_verts[j];
@@ -290,38 +307,43 @@ fn resolve(
                 .and(det.abs().lt(F::splat(f32::INFINITY)))
                 .and(t.gt(tmin))
                 .and(closer(t, tmax, id, btri));
-            // The error bound of `triangle::t_error_bound`, operation for operation.
-            let max3 = |a: F, b: F, c: F| a.abs().max(b.abs()).max(c.abs());
-            let max_zt = max3(az, bz, cz);
-            let max_xt = max3(x[0], x[1], x[2]);
-            let max_yt = max3(y[0], y[1], y[2]);
-            let delta_z = g3.mul(max_zt);
-            let delta_x = g5.mul(max_xt.add(max_zt));
-            let delta_y = g5.mul(max_yt.add(max_zt));
-            let delta_e = F::splat(2.0).mul(
-                g2.mul(max_xt)
-                    .mul(max_yt)
-                    .add(delta_y.mul(max_xt))
-                    .add(delta_x.mul(max_yt)),
-            );
-            let max_e = max3(e0, e1, e2);
-            let bound = F::splat(3.0)
-                .mul(
-                    g3.mul(max_e)
-                        .mul(max_zt)
-                        .add(delta_e.mul(max_zt))
-                        .add(delta_z.mul(max_e)),
-                )
-                .mul(inv_det.abs());
-            let hit = ok.and(t.gt(bound)).and(M::from_bits(cand));
-            cand &= hit.bits();
-            if q == Query::Closest {
-                tmax = tmax.select(t, hit);
-                bu = bu.select(e1.mul(inv_det), hit);
-                bv = bv.select(e2.mul(inv_det), hit);
-                btri = btri.select(id, hit);
-            } else {
-                blocked |= cand;
+            // Lanes still in the running; the error bound only where there are any (most
+            // listed triangles are behind a hit already found, or outside `[tmin, tmax]`).
+            let live = ok.bits() & cand;
+            if live != 0 {
+                // The error bound of `triangle::t_error_bound`, operation for operation.
+                let max3 = |a: F, b: F, c: F| a.abs().max(b.abs()).max(c.abs());
+                let max_zt = max3(az, bz, cz);
+                let max_xt = max3(x[0], x[1], x[2]);
+                let max_yt = max3(y[0], y[1], y[2]);
+                let delta_z = g3.mul(max_zt);
+                let delta_x = g5.mul(max_xt.add(max_zt));
+                let delta_y = g5.mul(max_yt.add(max_zt));
+                let delta_e = F::splat(2.0).mul(
+                    g2.mul(max_xt)
+                        .mul(max_yt)
+                        .add(delta_y.mul(max_xt))
+                        .add(delta_x.mul(max_yt)),
+                );
+                let max_e = max3(e0, e1, e2);
+                let bound = F::splat(3.0)
+                    .mul(
+                        g3.mul(max_e)
+                            .mul(max_zt)
+                            .add(delta_e.mul(max_zt))
+                            .add(delta_z.mul(max_e)),
+                    )
+                    .mul(inv_det.abs());
+                let hit = t.gt(bound).and(M::from_bits(live));
+                let hit_bits = hit.bits();
+                if q == Query::Closest {
+                    tmax = tmax.select(t, hit);
+                    bu = bu.select(e1.mul(inv_det), hit);
+                    bv = bv.select(e2.mul(inv_det), hit);
+                    btri = btri.select(id, hit);
+                } else {
+                    blocked |= hit_bits;
+                }
             }
         }
         if scalar != 0 {
@@ -392,14 +414,18 @@ pub(in crate::accel::packet) fn closest_batch_in(
     rays: &[Ray],
     hits: &mut [Hit],
 ) {
-    let (order, starts) = sort_by_class(rays);
-    let mut s = scratch(scene);
+    // `take` and `set` rather than `with`: a closure here would be compiled without the
+    // caller's target features, and the kernel with them.
+    let mut b = BUFFERS.take();
+    let starts = sort_by_class(rays, &scene.center, &mut b.sort);
+    b.s.fit(scene);
+    let (order, s) = (&b.sort.order, &mut b.s);
     for c in 0..UNTRACEABLE {
         let k = permutation(c);
         for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
             let l = Lanes::new(rays, chunk, k);
-            let n = candidates(scene, c, &l, &mut s);
-            let a = resolve(scene, Query::Closest, rays, chunk, &l, &s, n);
+            let n = candidates(scene, c, &l, s);
+            let a = resolve(scene, Query::Closest, rays, chunk, &l, s, n);
             for (i, &r) in chunk.iter().enumerate() {
                 let prim = a.tri[i].to_bits();
                 hits[r as usize] = if prim == u32::MAX {
@@ -418,6 +444,7 @@ pub(in crate::accel::packet) fn closest_batch_in(
     for &r in &order[starts[UNTRACEABLE]..] {
         hits[r as usize] = Hit::MISS;
     }
+    BUFFERS.set(b);
 }
 
 /// Occlusion answers of `rays` into `out`: [`PacketScene::occluded_batch`].
@@ -427,14 +454,18 @@ pub(in crate::accel::packet) fn occlusion_batch_in(
     rays: &[Ray],
     out: &mut [u32],
 ) {
-    let (order, starts) = sort_by_class(rays);
-    let mut s = scratch(scene);
+    // `take` and `set` rather than `with`: a closure here would be compiled without the
+    // caller's target features, and the kernel with them.
+    let mut b = BUFFERS.take();
+    let starts = sort_by_class(rays, &scene.center, &mut b.sort);
+    b.s.fit(scene);
+    let (order, s) = (&b.sort.order, &mut b.s);
     for c in 0..UNTRACEABLE {
         let k = permutation(c);
         for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
             let l = Lanes::new(rays, chunk, k);
-            let n = candidates(scene, c, &l, &mut s);
-            let a = resolve(scene, Query::Occlusion, rays, chunk, &l, &s, n);
+            let n = candidates(scene, c, &l, s);
+            let a = resolve(scene, Query::Occlusion, rays, chunk, &l, s, n);
             for (i, &r) in chunk.iter().enumerate() {
                 out[r as usize] = (a.blocked >> i) & 1;
             }
@@ -443,4 +474,5 @@ pub(in crate::accel::packet) fn occlusion_batch_in(
     for &r in &order[starts[UNTRACEABLE]..] {
         out[r as usize] = 0;
     }
+    BUFFERS.set(b);
 }
