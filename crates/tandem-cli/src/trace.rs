@@ -41,7 +41,7 @@ pub struct TraceArgs {
     /// obvhs build preset: fast, medium or slow.
     #[arg(long, default_value = "medium")]
     pub preset: BuildPreset,
-    /// With wide8: scenes of at most this many triangles are traced by packets of eight rays
+    /// With wide8: scenes of at most this many triangles are traced by packets of eight rays (sixteen with AVX-512)
     /// against every triangle instead of walking the tree (0: never).
     #[arg(long, default_value_t = tandem::accel::PACKET_TRIANGLES)]
     pub packet_triangles: usize,

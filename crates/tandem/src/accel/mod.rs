@@ -106,7 +106,7 @@ pub struct BvhOptions {
     pub preset: BuildPreset,
     /// With [`BvhKind::Wide8`], scenes of at most this many hittable triangles answer batches of
     /// closest-hit and occlusion queries ([`Bvh::intersect_batch`], [`Bvh::occluded_batch`]) by
-    /// testing packets of eight rays against every triangle instead of walking the tree (the
+    /// testing packets of eight rays (sixteen with AVX-512) against every triangle instead of walking the tree (the
     /// same `t`, `u`, `v`, bit for bit, and the same occlusion answers; the `accel::packet`
     /// module). Single-ray queries always walk the tree. 0 turns packets off.
     pub packet_triangles: usize,

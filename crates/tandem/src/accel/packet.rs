@@ -3,15 +3,19 @@
 //!
 //! In a closed room of a few dozen triangles (the Cornell box) a ray's segment overlaps most leaf
 //! boxes, so a BVH walk spends its time on node tests, sorting and mispredicted branches for
-//! about one and a half leaf packets per ray. Here eight rays at a time are tested against the
-//! triangles, with few branches that depend on the geometry.
+//! about one and a half leaf packets per ray. Here eight rays at a time (sixteen where the
+//! processor has AVX-512) are tested against the triangles, with few branches that depend on the
+//! geometry.
 //!
 //! The watertight test needs each ray's axis permutation (`kz` the largest direction component,
 //! `kx`/`ky` swapped when it is negative), so the batch is first sorted into the six permutation
-//! classes; within a packet every lane shares the permutation and only the shear differs.
+//! classes; within a packet every lane shares the permutation and only the shear differs. Within
+//! a class the rays are ordered by the octant of their origin around the scene's centre (a
+//! stable counting sort, so otherwise in the caller's order), which makes a packet's segments
+//! overlap fewer groups.
 //!
 //! The triangles are grouped by the Wide8 tree's leaves, each group with its bounding box and
-//! its own distinct vertices and edges. A packet first tests each group's box against its eight
+//! its own distinct vertices and edges. A packet first tests each group's box against its
 //! segments (the Wide8 node's conservative slab test) and skips the groups no lane reaches; lanes
 //! that miss a box are masked out of its triangles. In every group still needed:
 //!
@@ -25,16 +29,29 @@
 //!    and those with an exact zero (any product zero: the scalar test decides them); triangles
 //!    with any such lane are appended to a list without a branch.
 //!
-//! Then (4.) only the listed triangles get the distance, the range test and the `t` error
-//! bound, and the closest hit is kept by blends in registers.
+//! Then (4.) only the listed triangles get the distance and the range test, only those with a
+//! lane still in the running the `t` error bound, and the closest hit is kept by blends in
+//! registers.
+//!
+//! The kernel (phases 1–4 and the batch loops) is one file, `packet/kernel.rs`, compiled twice:
+//! as `x8` with eight lanes of [`f8::F8`] (AVX2, or plain arrays without it), the build for
+//! every machine, and as `x16` with sixteen lanes of `f16::F16` (`__m512`, comparisons in
+//! `__mmask16`) inside `#[target_feature]` functions that run when [`isa::active`] is AVX-512
+//! (`TANDEM_ISA=avx2` keeps `x8`). Both builds give the same bits (a unit test compares them).
+//! Each thread keeps its sort arrays and packet scratch between batches.
 //!
 //! Every value is produced by exactly the floating-point operations of
-//! [`WatertightRay::intersect`] in the same order (only shared), lanes whose edge functions
+//! [`WatertightRay::intersect`](crate::geometry::triangle::WatertightRay::intersect) in the same
+//! order (only shared), lanes whose edge functions
 //! are exactly zero (or whose product of edge functions underflows or is NaN, a superset) are
 //! decided by that scalar test itself, and the `t` error bound is the same formula, so hits are
 //! bit-identical to the tree traversals'. Among hits at exactly the same `t` (coincident
 //! triangles) the lowest caller index wins, whatever the order of the groups, where the tree
-//! may pick another. Occlusion answers are exactly the tree's.
+//! may pick another. Occlusion answers are the tree's. (One known exception, in the trees: a
+//! ray that grazes the shared edge of two faces meeting at an angle, with `tmax` just past both,
+//! can hit the second face at a `t` one ulp below the first; the Wide8 and Bvh2 walks may cull
+//! that face's leaf, whose box starts at the first `t`, and report the farther hit, where the
+//! packets, which cull with the ray's own `tmax`, and Cwbvh report the nearer one.)
 
 // Lane loops index several lane arrays at once; iterators would hide that.
 #![allow(clippy::needless_range_loop)]
@@ -654,8 +671,8 @@ impl PacketScene {
     }
 }
 
-/// [`PacketScene::intersect_batch`]: sixteen lanes where the processor has AVX-512 (see
-/// [`isa::active`]), eight with AVX2 (or plain arrays) otherwise.
+/// [`PacketScene::intersect_batch`]: sixteen lanes where [`isa::active`] is AVX-512, eight with
+/// AVX2 (or plain arrays) otherwise.
 fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
     #[cfg(target_arch = "x86_64")]
     if isa::active() == isa::Isa::Avx512 {
