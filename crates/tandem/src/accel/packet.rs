@@ -10,9 +10,9 @@
 //! The watertight test needs each ray's axis permutation (`kz` the largest direction component,
 //! `kx`/`ky` swapped when it is negative), so the batch is first sorted into the six permutation
 //! classes; within a packet every lane shares the permutation and only the shear differs. Within
-//! a class the rays are ordered by the octant of their origin around the scene's centre (a
-//! stable counting sort, so otherwise in the caller's order), which makes a packet's segments
-//! overlap fewer groups.
+//! a class the rays are ordered by the cell of their origin in a 4 × 4 × 4 grid over the scene's
+//! box (a stable counting sort, so otherwise in the caller's order), which makes a packet's
+//! segments overlap fewer groups.
 //!
 //! The triangles are grouped by the Wide8 tree's leaves, each group with its bounding box and
 //! its own distinct vertices and edges. A packet first tests each group's box against its
@@ -87,9 +87,9 @@ pub(crate) struct PacketScene {
     /// Each group's box per permutation class, axes permuted like the vertices:
     /// `boxes[class][group] = [lo_kx, lo_ky, lo_kz, hi_kx, hi_ky, hi_kz]`.
     boxes: [Vec<[f32; 6]>; 6],
-    /// The centre of the scene's bounding box: within a class, rays are ordered by the octant
-    /// of their origin around it, so that a packet's rays start near each other.
-    center: [f32; 3],
+    /// Within a class, rays are ordered by the cell of their origin in a grid over the scene's
+    /// bounding box, so that a packet's rays start near each other.
+    grid: Grid,
 }
 
 /// One group of triangles: ends (exclusive) of its vertex, edge and triangle ranges, which
@@ -626,7 +626,7 @@ impl PacketScene {
             .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &(a, b)| {
                 (l.min(a), h.max(b))
             });
-        let center = ((lo + hi) * 0.5).to_array();
+        let grid = Grid::new(lo, hi, GRID_CELLS);
         let perm = |c: usize| {
             let [kx, ky, kz] = permutation(c);
             (
@@ -651,7 +651,7 @@ impl PacketScene {
             ids,
             groups: out_groups,
             boxes: pb,
-            center,
+            grid,
         }
     }
 
@@ -671,14 +671,29 @@ impl PacketScene {
     }
 }
 
+/// Whether the AVX-512 build traces sixteen lanes (`true`, the default) or the eight-lane
+/// kernel with EVEX encoding (`TANDEM_PACKET_LANES=8`, for comparisons). Read once.
+#[cfg(target_arch = "x86_64")]
+fn sixteen_lanes() -> bool {
+    static SIXTEEN: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *SIXTEEN.get_or_init(|| std::env::var("TANDEM_PACKET_LANES").as_deref() != Ok("8"))
+}
+
 /// [`PacketScene::intersect_batch`]: sixteen lanes where [`isa::active`] is AVX-512, eight with
 /// AVX2 (or plain arrays) otherwise.
 fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
     #[cfg(target_arch = "x86_64")]
     if isa::active() == isa::Isa::Avx512 {
-        // SAFETY: `active` is `Avx512` only when the processor reports every feature the
-        // sixteen-lane build enables.
-        return unsafe { x16::closest_batch(scene, rays, hits) };
+        // SAFETY: `active` is `Avx512` only when the processor reports every feature these
+        // builds enable.
+        unsafe {
+            if sixteen_lanes() {
+                x16::closest_batch(scene, rays, hits)
+            } else {
+                x8::closest_batch_evex(scene, rays, hits)
+            }
+        }
+        return;
     }
     x8::closest_batch_in(scene, rays, hits)
 }
@@ -688,7 +703,14 @@ fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
     if isa::active() == isa::Isa::Avx512 {
         // SAFETY: as in `closest_batch`.
-        return unsafe { x16::occlusion_batch(scene, rays, out) };
+        unsafe {
+            if sixteen_lanes() {
+                x16::occlusion_batch(scene, rays, out)
+            } else {
+                x8::occlusion_batch_evex(scene, rays, out)
+            }
+        }
+        return;
     }
     x8::occlusion_batch_in(scene, rays, out)
 }
@@ -704,19 +726,47 @@ mod x16;
 /// permutation classes.
 const UNTRACEABLE: usize = 6;
 
-/// The sort key of `ray`: `8 ×` its class ([`class_or_untraceable`]) plus the octant of its
-/// origin around `center` (bit `i` set when coordinate `i` is above it; NaN counts as below).
-#[inline(always)]
-fn sort_key(ray: &Ray, center: &[f32; 3]) -> u8 {
-    let [ox, oy, oz] = ray.origin;
-    let octant =
-        (ox > center[0]) as u8 | ((oy > center[1]) as u8) << 1 | ((oz > center[2]) as u8) << 2;
-    class_or_untraceable(ray) << 3 | octant
+/// Cells per axis of [`Grid`] (at most 4).
+const GRID_CELLS: u32 = 4;
+
+/// A grid of `cells³` cells over a box, for ordering rays by origin.
+#[derive(Clone, Copy)]
+struct Grid {
+    lo: [f32; 3],
+    /// `cells / (hi − lo)` per axis.
+    scale: [f32; 3],
+    cells: u32,
 }
 
-/// The class of `ray`: [`class_of`] where [`ray_is_traceable`](super::ray_is_traceable), else [`UNTRACEABLE`]. The same
-/// answers without branches (`&` and `|` of all the tests; `tmin < tmax` is false when either is
-/// NaN).
+impl Grid {
+    fn new(lo: Vec3, hi: Vec3, cells: u32) -> Grid {
+        Grid {
+            lo: lo.to_array(),
+            scale: (Vec3::splat(cells as f32) / (hi - lo)).to_array(),
+            cells,
+        }
+    }
+
+    /// The cell of `p`, `x + 4y + 16z` in `0..64` (outside the box: the nearest cell, by the
+    /// saturating float-to-integer conversion; NaN: cell 0).
+    #[inline(always)]
+    fn cell(&self, p: [f32; 3]) -> u16 {
+        let c =
+            |i: usize| ((((p[i] - self.lo[i]) * self.scale[i]) as u32).min(self.cells - 1)) as u16;
+        c(0) | c(1) << 2 | c(2) << 4
+    }
+}
+
+/// The sort key of `ray`: `64 ×` its class ([`class_or_untraceable`]) plus the [`Grid`] cell of
+/// its origin.
+#[inline(always)]
+fn sort_key(ray: &Ray, grid: &Grid) -> u16 {
+    (class_or_untraceable(ray) as u16) << 6 | grid.cell(ray.origin)
+}
+
+/// The class of `ray`: [`class_of`] where [`ray_is_traceable`](super::ray_is_traceable), else
+/// [`UNTRACEABLE`]. The same answers without branches (`&` and `|` of all the tests;
+/// `tmin < tmax` is false when either is NaN).
 #[inline(always)]
 fn class_or_untraceable(ray: &Ray) -> u8 {
     let [ox, oy, oz] = ray.origin;
@@ -740,7 +790,7 @@ fn class_or_untraceable(ray: &Ray) -> u8 {
 #[derive(Default)]
 struct SortBuffers {
     /// Each ray's sort key ([`sort_key`]).
-    keys: Vec<u8>,
+    keys: Vec<u16>,
     /// Ray indices by key.
     order: Vec<u32>,
 }
@@ -749,17 +799,17 @@ struct SortBuffers {
 /// own counters, so consecutive rays of one key do not wait on one counter's store.
 const SORT_PARTS: usize = 4;
 
-/// Sort keys: eight origin octants for each of the six classes and [`UNTRACEABLE`].
-const KEYS: usize = 8 * (UNTRACEABLE + 1);
+/// Sort keys: 64 origin cells for each of the six classes and [`UNTRACEABLE`].
+const KEYS: usize = 64 * (UNTRACEABLE + 1);
 
 /// Indices of all rays sorted by [`sort_key`] (a stable counting sort) into `buf.order`: the six
-/// permutation classes, then [`UNTRACEABLE`], each ordered by origin octant. Class `c` is
+/// permutation classes, then [`UNTRACEABLE`], each ordered by origin cell. Class `c` is
 /// `order[starts[c]..starts[c + 1]]`.
 #[inline(always)]
-fn sort_by_class(rays: &[Ray], center: &[f32; 3], buf: &mut SortBuffers) -> [usize; 8] {
+fn sort_by_class(rays: &[Ray], grid: &Grid, buf: &mut SortBuffers) -> [usize; 8] {
     let n = rays.len();
     buf.keys.clear();
-    buf.keys.extend(rays.iter().map(|r| sort_key(r, center)));
+    buf.keys.extend(rays.iter().map(|r| sort_key(r, grid)));
     buf.order.resize(n, 0);
     let (keys, order) = (&buf.keys[..], &mut buf.order[..]);
     // Part `p` is rays `p·q .. (p + 1)·q` (the last one shorter).
@@ -777,8 +827,8 @@ fn sort_by_class(rays: &[Ray], center: &[f32; 3], buf: &mut SortBuffers) -> [usi
     let mut next = [[0u32; KEYS]; SORT_PARTS];
     let mut at = 0u32;
     for k in 0..KEYS {
-        if k % 8 == 0 {
-            starts[k / 8] = at as usize;
+        if k % 64 == 0 {
+            starts[k / 64] = at as usize;
         }
         for p in 0..SORT_PARTS {
             next[p][k] = at;
@@ -1031,11 +1081,12 @@ mod tests {
         // The sort: stable, every ray once, classes in order, for lengths around the parts.
         let mut buf = SortBuffers::default();
         for n in [0, 1, 3, 4, 5, 17, rays.len()] {
-            let starts = sort_by_class(&rays[..n], &[0.1, -0.2, 0.0], &mut buf);
+            let grid = Grid::new(Vec3::splat(-1.0), Vec3::new(1.0, 2.0, 0.5), 4);
+            let starts = sort_by_class(&rays[..n], &grid, &mut buf);
             assert_eq!((starts[0], starts[7]), (0, n));
             for c in 0..7 {
                 let part = &buf.order[starts[c]..starts[c + 1]];
-                let key = |i: u32| sort_key(&rays[i as usize], &[0.1, -0.2, 0.0]);
+                let key = |i: u32| sort_key(&rays[i as usize], &grid);
                 assert!(part
                     .windows(2)
                     .all(|w| (key(w[0]), w[0]) < (key(w[1]), w[1])));

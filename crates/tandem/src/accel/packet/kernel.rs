@@ -417,7 +417,7 @@ pub(in crate::accel::packet) fn closest_batch_in(
     // `take` and `set` rather than `with`: a closure here would be compiled without the
     // caller's target features, and the kernel with them.
     let mut b = BUFFERS.take();
-    let starts = sort_by_class(rays, &scene.center, &mut b.sort);
+    let starts = sort_by_class(rays, &scene.grid, &mut b.sort);
     b.s.fit(scene);
     let (order, s) = (&b.sort.order, &mut b.s);
     for c in 0..UNTRACEABLE {
@@ -457,7 +457,7 @@ pub(in crate::accel::packet) fn occlusion_batch_in(
     // `take` and `set` rather than `with`: a closure here would be compiled without the
     // caller's target features, and the kernel with them.
     let mut b = BUFFERS.take();
-    let starts = sort_by_class(rays, &scene.center, &mut b.sort);
+    let starts = sort_by_class(rays, &scene.grid, &mut b.sort);
     b.s.fit(scene);
     let (order, s) = (&b.sort.order, &mut b.s);
     for c in 0..UNTRACEABLE {

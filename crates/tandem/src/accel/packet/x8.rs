@@ -12,3 +12,26 @@ const L: usize = 8;
 #[path = "kernel.rs"]
 mod kernel;
 pub(super) use kernel::{closest_batch_in, occlusion_batch_in};
+
+/// [`kernel::closest_batch_in`] compiled with AVX-512 (EVEX forms of the same eight-lane
+/// operations, 32 registers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+pub(super) fn closest_batch_evex(
+    scene: &super::PacketScene,
+    rays: &[crate::geometry::Ray],
+    hits: &mut [crate::geometry::Hit],
+) {
+    kernel::closest_batch_in(scene, rays, hits)
+}
+
+/// [`kernel::occlusion_batch_in`] compiled with AVX-512.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+pub(super) fn occlusion_batch_evex(
+    scene: &super::PacketScene,
+    rays: &[crate::geometry::Ray],
+    out: &mut [u32],
+) {
+    kernel::occlusion_batch_in(scene, rays, out)
+}
