@@ -37,7 +37,9 @@
 //! as `x8` with eight lanes of [`f8::F8`] (AVX2, or plain arrays without it), the build for
 //! every machine, and as `x16` with sixteen lanes of `f16::F16` (`__m512`, comparisons in
 //! `__mmask16`) inside `#[target_feature]` functions that run when [`isa::active`] is AVX-512
-//! (`TANDEM_ISA=avx2` keeps `x8`). Both builds give the same bits (a unit test compares them).
+//! (`TANDEM_ISA=avx2` keeps `x8`; `TANDEM_PACKET_LANES=8` runs `x8` with EVEX encoding in the
+//! AVX-512 build, for comparisons: docs/performance.md measured no difference in speed). Both
+//! builds give the same bits (a unit test compares them).
 //! Each thread keeps its sort arrays and packet scratch between batches.
 //!
 //! Every value is produced by exactly the floating-point operations of
