@@ -3,15 +3,19 @@
 //!
 //! In a closed room of a few dozen triangles (the Cornell box) a ray's segment overlaps most leaf
 //! boxes, so a BVH walk spends its time on node tests, sorting and mispredicted branches for
-//! about one and a half leaf packets per ray. Here eight rays at a time are tested against the
-//! triangles, with few branches that depend on the geometry.
+//! about one and a half leaf packets per ray. Here eight rays at a time (sixteen where the
+//! processor has AVX-512) are tested against the triangles, with few branches that depend on the
+//! geometry.
 //!
 //! The watertight test needs each ray's axis permutation (`kz` the largest direction component,
 //! `kx`/`ky` swapped when it is negative), so the batch is first sorted into the six permutation
-//! classes; within a packet every lane shares the permutation and only the shear differs.
+//! classes; within a packet every lane shares the permutation and only the shear differs. Within
+//! a class the rays are ordered by the cell of their origin in a 4 × 4 × 4 grid over the scene's
+//! box (a stable counting sort, so otherwise in the caller's order), which makes a packet's
+//! segments overlap fewer groups.
 //!
 //! The triangles are grouped by the Wide8 tree's leaves, each group with its bounding box and
-//! its own distinct vertices and edges. A packet first tests each group's box against its eight
+//! its own distinct vertices and edges. A packet first tests each group's box against its
 //! segments (the Wide8 node's conservative slab test) and skips the groups no lane reaches; lanes
 //! that miss a box are masked out of its triangles. In every group still needed:
 //!
@@ -25,16 +29,31 @@
 //!    and those with an exact zero (any product zero: the scalar test decides them); triangles
 //!    with any such lane are appended to a list without a branch.
 //!
-//! Then (4.) only the listed triangles get the distance, the range test and the `t` error
-//! bound, and the closest hit is kept by blends in registers.
+//! Then (4.) only the listed triangles get the distance and the range test, only those with a
+//! lane still in the running the `t` error bound, and the closest hit is kept by blends in
+//! registers.
+//!
+//! The kernel (phases 1–4 and the batch loops) is one file, `packet/kernel.rs`, compiled twice:
+//! as `x8` with eight lanes of [`f8::F8`] (AVX2, or plain arrays without it), the build for
+//! every machine, and as `x16` with sixteen lanes of `f16::F16` (`__m512`, comparisons in
+//! `__mmask16`) inside `#[target_feature]` functions that run when [`isa::active`] is AVX-512
+//! (`TANDEM_ISA=avx2` keeps `x8`; `TANDEM_PACKET_LANES=8` runs `x8` with EVEX encoding in the
+//! AVX-512 build, for comparisons: docs/performance.md measured no difference in speed). Both
+//! builds give the same bits (a unit test compares them).
+//! Each thread keeps its sort arrays and packet scratch between batches.
 //!
 //! Every value is produced by exactly the floating-point operations of
-//! [`WatertightRay::intersect`] in the same order (only shared), lanes whose edge functions
+//! [`WatertightRay::intersect`](crate::geometry::triangle::WatertightRay::intersect) in the same
+//! order (only shared), lanes whose edge functions
 //! are exactly zero (or whose product of edge functions underflows or is NaN, a superset) are
 //! decided by that scalar test itself, and the `t` error bound is the same formula, so hits are
 //! bit-identical to the tree traversals'. Among hits at exactly the same `t` (coincident
 //! triangles) the lowest caller index wins, whatever the order of the groups, where the tree
-//! may pick another. Occlusion answers are exactly the tree's.
+//! may pick another. Occlusion answers are the tree's. (One known exception, in the trees: a
+//! ray that grazes the shared edge of two faces meeting at an angle, with `tmax` just past both,
+//! can hit the second face at a `t` one ulp below the first; the Wide8 and Bvh2 walks may cull
+//! that face's leaf, whose box starts at the first `t`, and report the farther hit, where the
+//! packets, which cull with the ray's own `tmax`, and Cwbvh report the nearer one.)
 
 // Lane loops index several lane arrays at once; iterators would hide that.
 #![allow(clippy::needless_range_loop)]
@@ -43,14 +62,9 @@ use std::collections::HashMap;
 
 use glam::Vec3;
 
-use super::ray_is_traceable;
 use crate::geometry::spawn::gamma;
-use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
 use crate::isa;
-
-/// Rays per packet.
-const L: usize = 8;
 
 /// The triangles of a small scene in groups (the Wide8 tree's leaves), each with its shared
 /// vertices and edges and a bounding box.
@@ -75,6 +89,9 @@ pub(crate) struct PacketScene {
     /// Each group's box per permutation class, axes permuted like the vertices:
     /// `boxes[class][group] = [lo_kx, lo_ky, lo_kz, hi_kx, hi_ky, hi_kz]`.
     boxes: [Vec<[f32; 6]>; 6],
+    /// Within a class, rays are ordered by the cell of their origin in a grid over the scene's
+    /// bounding box, so that a packet's rays start near each other.
+    grid: Grid,
 }
 
 /// One group of triangles: ends (exclusive) of its vertex, edge and triangle ranges, which
@@ -231,6 +248,11 @@ mod f8 {
             pub(crate) fn select(self, b: F8, mask: F8) -> F8 {
                 unsafe { F8(_mm256_blendv_ps(self.0, b.0, mask.0)) }
             }
+            /// The lanes of an all-ones mask as bits `0..8`.
+            #[inline(always)]
+            pub(crate) fn bits(self) -> u32 {
+                self.signs()
+            }
             /// All-ones lanes where bit `i` of `bits` is set.
             #[inline(always)]
             pub(crate) fn from_bits(bits: u32) -> F8 {
@@ -371,6 +393,11 @@ mod f8 {
                     }
                 }))
             }
+            /// The lanes of an all-ones mask as bits `0..8`.
+            #[inline(always)]
+            pub(crate) fn bits(self) -> u32 {
+                self.signs()
+            }
             /// All-ones lanes where bit `i` of `bits` is set.
             #[inline(always)]
             pub(crate) fn from_bits(bits: u32) -> F8 {
@@ -382,134 +409,159 @@ mod f8 {
     pub(crate) use imp::F8;
 }
 
-use f8::F8;
+/// Sixteen `f32` lanes in a `__m512` and their comparison masks in a `__mmask16`: the same IEEE
+/// operations as [`f8::F8`], lane by lane. Only for code compiled with AVX-512 F and DQ (the
+/// `x16` module's `#[target_feature]` functions): the methods are `#[inline(always)]` so that
+/// they, and the intrinsics they call, inline there.
+#[cfg(target_arch = "x86_64")]
+mod f16 {
+    use std::arch::x86_64::*;
 
-/// Lane row `i` of `rows`, unchecked.
-///
-/// # Safety
-/// `i < rows.len()`.
-#[inline(always)]
-unsafe fn ld(rows: &[[f32; L]], i: usize) -> F8 {
-    debug_assert!(i < rows.len());
-    F8::load(rows.get_unchecked(i))
-}
+    #[derive(Clone, Copy)]
+    pub(crate) struct F16(__m512);
 
-/// Lanes where `t` is closer than the closest hit so far (`tmax`, triangle `best`), or ties
-/// it with a lower caller index `id`: exact ties go to the lowest index whatever the order of
-/// the tests. `best` is `u32::MAX` (−1 as `i32`) before any hit, so `t == tmax` (the ray's own
-/// bound) never passes; indices are below 2³¹.
-#[inline(always)]
-fn closer(t: F8, tmax: F8, id: F8, best: F8) -> F8 {
-    t.lt(tmax).or(t.eq(tmax).and(id.lt_i32(best)))
+    /// A lane mask: bit `i` for lane `i`.
+    #[derive(Clone, Copy)]
+    pub(crate) struct M16(__mmask16);
+
+    // SAFETY (every `unsafe` block below): these are called only from functions compiled with
+    // `avx512f,avx512vl,avx512bw,avx512dq` and run where the processor has them (see `x16`),
+    // and loads and stores cover one whole `[f32; 16]`.
+    impl F16 {
+        #[inline(always)]
+        pub(crate) fn splat(x: f32) -> F16 {
+            unsafe { F16(_mm512_set1_ps(x)) }
+        }
+        #[inline(always)]
+        pub(crate) fn load(a: &[f32; 16]) -> F16 {
+            unsafe { F16(_mm512_loadu_ps(a.as_ptr())) }
+        }
+        #[inline(always)]
+        pub(crate) fn store(self, a: &mut [f32; 16]) {
+            unsafe { _mm512_storeu_ps(a.as_mut_ptr(), self.0) }
+        }
+        #[inline(always)]
+        pub(crate) fn add(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_add_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn sub(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_sub_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn mul(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_mul_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn div(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_div_ps(self.0, b.0)) }
+        }
+        /// `a > b ? a : b` per lane (`vmaxps`, as `maxps`).
+        #[inline(always)]
+        pub(crate) fn max(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_max_ps(self.0, b.0)) }
+        }
+        /// `a < b ? a : b` per lane (`vminps`).
+        #[inline(always)]
+        pub(crate) fn min(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_min_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn abs(self) -> F16 {
+            unsafe { F16(_mm512_andnot_ps(_mm512_set1_ps(-0.0), self.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn neg(self) -> F16 {
+            unsafe { F16(_mm512_xor_ps(_mm512_set1_ps(-0.0), self.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn xor(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_xor_ps(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn or(self, b: F16) -> F16 {
+            unsafe { F16(_mm512_or_ps(self.0, b.0)) }
+        }
+        /// Lanes `a > b` (ordered).
+        #[inline(always)]
+        pub(crate) fn gt(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn lt(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_LT_OQ>(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub(crate) fn le(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_LE_OQ>(self.0, b.0)) }
+        }
+        /// Lanes `a != b`, ordered (false for NaN).
+        #[inline(always)]
+        pub(crate) fn ne(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_NEQ_OQ>(self.0, b.0)) }
+        }
+        /// Lanes `a == b` or unordered (true for NaN).
+        #[inline(always)]
+        pub(crate) fn eq_or_nan(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_EQ_UQ>(self.0, b.0)) }
+        }
+        /// Lanes `a == b`, ordered.
+        #[inline(always)]
+        pub(crate) fn eq(self, b: F16) -> M16 {
+            unsafe { M16(_mm512_cmp_ps_mask::<_CMP_EQ_OQ>(self.0, b.0)) }
+        }
+        /// Lanes where the bits of `a` are less than those of `b`, as `i32`.
+        #[inline(always)]
+        pub(crate) fn lt_i32(self, b: F16) -> M16 {
+            unsafe {
+                M16(_mm512_cmplt_epi32_mask(
+                    _mm512_castps_si512(self.0),
+                    _mm512_castps_si512(b.0),
+                ))
+            }
+        }
+        /// The sign bits as a lane mask.
+        #[inline(always)]
+        pub(crate) fn signs(self) -> u32 {
+            unsafe { _mm512_movepi32_mask(_mm512_castps_si512(self.0)) as u32 }
+        }
+        /// `mask ? b : self` per lane.
+        #[inline(always)]
+        pub(crate) fn select(self, b: F16, mask: M16) -> F16 {
+            unsafe { F16(_mm512_mask_blend_ps(mask.0, self.0, b.0)) }
+        }
+    }
+
+    impl M16 {
+        #[inline(always)]
+        pub(crate) fn and(self, b: M16) -> M16 {
+            M16(self.0 & b.0)
+        }
+        #[inline(always)]
+        pub(crate) fn or(self, b: M16) -> M16 {
+            M16(self.0 | b.0)
+        }
+        /// The lanes as bits `0..16`.
+        #[inline(always)]
+        pub(crate) fn bits(self) -> u32 {
+            self.0 as u32
+        }
+        /// The mask of the lanes whose bit is set in `bits`.
+        #[inline(always)]
+        pub(crate) fn from_bits(bits: u32) -> M16 {
+            M16(bits as __mmask16)
+        }
+    }
 }
 
 /// `γ`-widening of the far slab distance of the group boxes, as in the Wide8 node test.
 const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3);
-
-/// The per-lane constants of one packet: origin in permuted axes, shear, bounds.
-struct Lanes {
-    ox: [f32; L],
-    oy: [f32; L],
-    oz: [f32; L],
-    sx: [f32; L],
-    sy: [f32; L],
-    sz: [f32; L],
-    /// Inverse permuted directions for the box tests, zero components made tiny (±10⁻³⁵) as
-    /// in the Wide8 traversal.
-    ix: [f32; L],
-    iy: [f32; L],
-    iz: [f32; L],
-    tmin: [f32; L],
-    tmax: [f32; L],
-    /// Lanes that hold a ray.
-    active: u32,
-}
-
-impl Lanes {
-    #[inline(always)]
-    fn new(rays: &[Ray], idx: &[u32], k: [usize; 3]) -> Lanes {
-        let mut l = Lanes {
-            ox: [0.0; L],
-            oy: [0.0; L],
-            oz: [0.0; L],
-            sx: [0.0; L],
-            sy: [0.0; L],
-            sz: [0.0; L],
-            ix: [0.0; L],
-            iy: [0.0; L],
-            iz: [0.0; L],
-            tmin: [0.0; L],
-            tmax: [f32::NEG_INFINITY; L],
-            active: 0,
-        };
-        // Permuted directions; unused lanes get +z so the shear below stays finite.
-        let mut dx = [0.0f32; L];
-        let mut dy = [0.0f32; L];
-        let mut dz = [1.0f32; L];
-        for (i, &r) in idx.iter().enumerate() {
-            let ray = &rays[r as usize];
-            l.ox[i] = ray.origin[k[0]];
-            l.oy[i] = ray.origin[k[1]];
-            l.oz[i] = ray.origin[k[2]];
-            dx[i] = ray.dir[k[0]];
-            dy[i] = ray.dir[k[1]];
-            dz[i] = ray.dir[k[2]];
-            l.tmin[i] = ray.tmin;
-            l.tmax[i] = ray.tmax;
-            l.active |= 1 << i;
-        }
-        // The shear of `WatertightRay::new`, lane by lane (vectorised by the compiler).
-        for i in 0..L {
-            let sz = 1.0 / dz[i];
-            l.sx[i] = dx[i] * sz;
-            l.sy[i] = dy[i] * sz;
-            l.sz[i] = sz;
-            let inv = |c: f32| {
-                1.0 / if c.abs() < 1e-35 {
-                    1e-35f32.copysign(c)
-                } else {
-                    c
-                }
-            };
-            l.ix[i] = inv(dx[i]);
-            l.iy[i] = inv(dy[i]);
-            l.iz[i] = inv(dz[i]);
-        }
-        l
-    }
-}
-
-/// Per-packet working arrays, reused across the packets of a batch.
-struct Scratch {
-    /// Sheared vertices `x`, `y` and scaled depth `z = Sz·(p_kz − o_kz)`, per vertex.
-    x: Vec<[f32; L]>,
-    y: Vec<[f32; L]>,
-    z: Vec<[f32; L]>,
-    /// Edge functions, two slots per edge (see [`PacketScene::edges`]).
-    e: Vec<[f32; L]>,
-    /// Triangles with candidate or scalar lanes, in scene order, with those lane masks.
-    list: Vec<u32>,
-    cand: Vec<u32>,
-    scalar: Vec<u32>,
-}
 
 /// What one packet asks.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Query {
     Closest,
     Occlusion,
-}
-
-/// The answers of one packet.
-struct Answers {
-    /// Closest `t` so far (the ray's `tmax` until something is hit).
-    t: [f32; L],
-    u: [f32; L],
-    v: [f32; L],
-    /// The caller's index of the triangle hit, as `f32` bit patterns (`u32::MAX`: none).
-    tri: [f32; L],
-    /// Occlusion: lanes found blocked.
-    blocked: u32,
 }
 
 impl PacketScene {
@@ -571,6 +623,12 @@ impl PacketScene {
             });
             world_boxes.push((lo, hi));
         }
+        let (lo, hi) = world_boxes
+            .iter()
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &(a, b)| {
+                (l.min(a), h.max(b))
+            });
+        let grid = Grid::new(lo, hi, GRID_CELLS);
         let perm = |c: usize| {
             let [kx, ky, kz] = permutation(c);
             (
@@ -595,273 +653,13 @@ impl PacketScene {
             ids,
             groups: out_groups,
             boxes: pb,
+            grid,
         }
     }
 
     /// Bytes held.
     pub(crate) fn memory_bytes(&self) -> usize {
         6 * self.verts[0].len() * 12 + self.edges.len() * 8 + self.tris.len() * (36 + 24 + 4)
-    }
-
-    fn scratch(&self) -> Scratch {
-        let nv = self.verts[0].len();
-        let nt = self.tris.len();
-        Scratch {
-            x: vec![[0.0; L]; nv],
-            y: vec![[0.0; L]; nv],
-            z: vec![[0.0; L]; nv],
-            e: vec![[0.0; L]; 2 * self.edges.len()],
-            list: vec![0; nt],
-            cand: vec![0; nt],
-            scalar: vec![0; nt],
-        }
-    }
-
-    /// Phases 1–3 of the module docs for one packet: fills `s` and returns the length of the
-    /// triangle list.
-    #[inline(always)]
-    fn candidates(&self, c: usize, l: &Lanes, s: &mut Scratch) -> usize {
-        // The unchecked accesses below stay inside these arrays: every index stored in the
-        // scene is smaller than the counts `scratch()` sized them with.
-        assert!(
-            s.x.len() == self.verts[c].len()
-                && s.e.len() == 2 * self.edges.len()
-                && s.list.len() == self.tris.len()
-        );
-        let (ox, oy, oz) = (F8::load(&l.ox), F8::load(&l.oy), F8::load(&l.oz));
-        let (sx, sy, sz) = (F8::load(&l.sx), F8::load(&l.sy), F8::load(&l.sz));
-        let (ix, iy, iz) = (F8::load(&l.ix), F8::load(&l.iy), F8::load(&l.iz));
-        let (tmin, tmax) = (F8::load(&l.tmin), F8::load(&l.tmax));
-        let far_scale = F8::splat(FAR_SCALE);
-        let zero = F8::splat(0.0);
-        let mut n = 0;
-        let (mut v0, mut k0, mut j0) = (0usize, 0usize, 0usize);
-        for (g, b) in self.groups.iter().zip(&self.boxes[c]) {
-            let (v1, k1, j1) = (g.verts as usize, g.edges as usize, g.tris as usize);
-            // The group's box against every lane's segment: the slab test of the Wide8 nodes
-            // (far distance widened by 1 + 2γ(3)), so no lane is culled that could hit.
-            let slab = |lo: f32, hi: f32, o: F8, inv: F8| {
-                let t0 = F8::splat(lo).sub(o).mul(inv);
-                let t1 = F8::splat(hi).sub(o).mul(inv);
-                (t0.min(t1), t0.max(t1))
-            };
-            let (nx, fx) = slab(b[0], b[3], ox, ix);
-            let (ny, fy) = slab(b[1], b[4], oy, iy);
-            let (nz, fz) = slab(b[2], b[5], oz, iz);
-            let near = nx.max(ny).max(nz.max(tmin));
-            let far = fx.min(fy).min(fz).mul(far_scale).min(tmax);
-            let overlap = near.le(far).signs() & l.active;
-            if overlap != 0 {
-                for i in v0..v1 {
-                    let p = &self.verts[c][i];
-                    let az = F8::splat(p[2]).sub(oz);
-                    // SAFETY: see the assertion above.
-                    unsafe {
-                        F8::splat(p[0])
-                            .sub(ox)
-                            .sub(sx.mul(az))
-                            .store(s.x.get_unchecked_mut(i));
-                        F8::splat(p[1])
-                            .sub(oy)
-                            .sub(sy.mul(az))
-                            .store(s.y.get_unchecked_mut(i));
-                        sz.mul(az).store(s.z.get_unchecked_mut(i));
-                    }
-                }
-                for k in k0..k1 {
-                    let [p, q] = self.edges[k];
-                    let (p, q) = (p as usize, q as usize);
-                    // SAFETY: see the assertion above.
-                    unsafe {
-                        let e = ld(&s.x, q)
-                            .mul(ld(&s.y, p))
-                            .sub(ld(&s.y, q).mul(ld(&s.x, p)));
-                        e.store(s.e.get_unchecked_mut(2 * k));
-                        e.neg().store(s.e.get_unchecked_mut(2 * k + 1));
-                    }
-                }
-                for j in j0..j1 {
-                    let te = &self.tri_edges[j];
-                    // SAFETY: see the assertion above.
-                    let (e0, e1, e2) = unsafe {
-                        (
-                            ld(&s.e, te[0] as usize),
-                            ld(&s.e, te[1] as usize),
-                            ld(&s.e, te[2] as usize),
-                        )
-                    };
-                    // Edge functions of both signs: outside (exact for lanes without a zero).
-                    let outside = e0.xor(e1).or(e0.xor(e2)).signs();
-                    // A zero (or an underflow, or NaN) in the product: the scalar test decides.
-                    let scalar = e0.mul(e1).mul(e2).eq_or_nan(zero).signs() & overlap;
-                    let cand = overlap & !outside & !scalar;
-                    // SAFETY: `n <= j` < the list's length (see the assertion above).
-                    unsafe {
-                        *s.list.get_unchecked_mut(n) = j as u32;
-                        *s.cand.get_unchecked_mut(n) = cand;
-                        *s.scalar.get_unchecked_mut(n) = scalar;
-                    }
-                    n += ((cand | scalar) != 0) as usize;
-                }
-            }
-            (v0, k0, j0) = (v1, k1, j1);
-        }
-        n
-    }
-
-    /// Phase 4 of the module docs: distances, error bounds and the answers of one packet.
-    #[inline(always)]
-    fn resolve(
-        &self,
-        q: Query,
-        rays: &[Ray],
-        chunk: &[u32],
-        l: &Lanes,
-        s: &Scratch,
-        n: usize,
-    ) -> Answers {
-        assert!(
-            s.x.len() == self.verts[0].len()
-                && s.e.len() == 2 * self.edges.len()
-                && n <= s.list.len()
-        );
-        let zero = F8::splat(0.0);
-        let tmin = F8::load(&l.tmin);
-        let mut tmax = F8::load(&l.tmax);
-        let mut bu = zero;
-        let mut bv = zero;
-        let mut btri = F8::splat(f32::from_bits(u32::MAX));
-        let mut blocked = 0u32;
-        let (g2, g3, g5) = (
-            F8::splat(gamma(2)),
-            F8::splat(gamma(3)),
-            F8::splat(gamma(5)),
-        );
-        for at in 0..n {
-            let j = s.list[at] as usize;
-            let mut cand = s.cand[at] & !blocked;
-            let scalar = s.scalar[at] & !blocked;
-            let te = &self.tri_edges[j];
-            let tv = &self.tri_verts[j];
-            if cand != 0 {
-                let id = F8::splat(f32::from_bits(self.ids[j]));
-                let [a, b, c] = tv.map(|v| v as usize);
-                // SAFETY: the indices stored in the scene are below the scratch sizes
-                // (asserted above).
-                let (e0, e1, e2, az, bz, cz, x, y) = unsafe {
-                    (
-                        ld(&s.e, te[0] as usize),
-                        ld(&s.e, te[1] as usize),
-                        ld(&s.e, te[2] as usize),
-                        ld(&s.z, a),
-                        ld(&s.z, b),
-                        ld(&s.z, c),
-                        [ld(&s.x, a), ld(&s.x, b), ld(&s.x, c)],
-                        [ld(&s.y, a), ld(&s.y, b), ld(&s.y, c)],
-                    )
-                };
-                let det = e0.add(e1).add(e2);
-                let ts = e0.mul(az).add(e1.mul(bz)).add(e2.mul(cz));
-                let inv_det = F8::splat(1.0).div(det);
-                let t = ts.mul(inv_det);
-                let ok = det
-                    .ne(zero)
-                    .and(det.abs().lt(F8::splat(f32::INFINITY)))
-                    .and(t.gt(tmin))
-                    .and(closer(t, tmax, id, btri));
-                // The error bound of `triangle::t_error_bound`, operation for operation.
-                let max3 = |a: F8, b: F8, c: F8| a.abs().max(b.abs()).max(c.abs());
-                let max_zt = max3(az, bz, cz);
-                let max_xt = max3(x[0], x[1], x[2]);
-                let max_yt = max3(y[0], y[1], y[2]);
-                let delta_z = g3.mul(max_zt);
-                let delta_x = g5.mul(max_xt.add(max_zt));
-                let delta_y = g5.mul(max_yt.add(max_zt));
-                let delta_e = F8::splat(2.0).mul(
-                    g2.mul(max_xt)
-                        .mul(max_yt)
-                        .add(delta_y.mul(max_xt))
-                        .add(delta_x.mul(max_yt)),
-                );
-                let max_e = max3(e0, e1, e2);
-                let bound = F8::splat(3.0)
-                    .mul(
-                        g3.mul(max_e)
-                            .mul(max_zt)
-                            .add(delta_e.mul(max_zt))
-                            .add(delta_z.mul(max_e)),
-                    )
-                    .mul(inv_det.abs());
-                let hit = ok.and(t.gt(bound)).and(F8::from_bits(cand));
-                cand &= hit.signs();
-                if q == Query::Closest {
-                    tmax = tmax.select(t, hit);
-                    bu = bu.select(e1.mul(inv_det), hit);
-                    bv = bv.select(e2.mul(inv_det), hit);
-                    btri = btri.select(id, hit);
-                } else {
-                    blocked |= cand;
-                }
-            }
-            if scalar != 0 {
-                // Exact zeros (rare): the scalar test, with its double-precision fallback.
-                let mut a = Answers {
-                    t: [0.0; L],
-                    u: [0.0; L],
-                    v: [0.0; L],
-                    tri: [0.0; L],
-                    blocked,
-                };
-                tmax.store(&mut a.t);
-                bu.store(&mut a.u);
-                bv.store(&mut a.v);
-                btri.store(&mut a.tri);
-                let mut m = scalar;
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let mut ray = rays[chunk[i] as usize];
-                    let (best_t, best_id) = (a.t[i], a.tri[i].to_bits());
-                    let has = best_id != u32::MAX;
-                    if q == Query::Closest {
-                        // A tie with the closest hit so far counts too (`t <= best`): the
-                        // lower caller index wins it, as in the vector lanes.
-                        ray.tmax = if has { best_t.next_up() } else { best_t };
-                    }
-                    if let Some(h) = WatertightRay::new(&ray).intersect(&ray, &self.tris[j]) {
-                        if !has || h.t < best_t || self.ids[j] < best_id {
-                            a.t[i] = h.t;
-                            a.u[i] = h.u;
-                            a.v[i] = h.v;
-                            a.tri[i] = f32::from_bits(self.ids[j]);
-                        }
-                        a.blocked |= 1 << i;
-                    }
-                }
-                tmax = F8::load(&a.t);
-                bu = F8::load(&a.u);
-                bv = F8::load(&a.v);
-                btri = F8::load(&a.tri);
-                if q == Query::Occlusion {
-                    blocked = a.blocked;
-                }
-            }
-            if q == Query::Occlusion && blocked == l.active {
-                break;
-            }
-        }
-        let mut a = Answers {
-            t: [0.0; L],
-            u: [0.0; L],
-            v: [0.0; L],
-            tri: [0.0; L],
-            blocked,
-        };
-        tmax.store(&mut a.t);
-        bu.store(&mut a.u);
-        bv.store(&mut a.v);
-        btri.store(&mut a.tri);
-        a
     }
 
     /// Closest hits of `rays` into `hits` (as long as `rays`).
@@ -875,103 +673,431 @@ impl PacketScene {
     }
 }
 
-isa::dispatch! {
-    /// [`PacketScene::intersect_batch`] (the AVX-512 build where the processor has it).
-    fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) => closest_batch_in
+/// Whether the AVX-512 build traces sixteen lanes (`true`, the default) or the eight-lane
+/// kernel with EVEX encoding (`TANDEM_PACKET_LANES=8`, for comparisons). Read once.
+#[cfg(target_arch = "x86_64")]
+fn sixteen_lanes() -> bool {
+    static SIXTEEN: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *SIXTEEN.get_or_init(|| std::env::var("TANDEM_PACKET_LANES").as_deref() != Ok("8"))
 }
 
-isa::dispatch! {
-    /// [`PacketScene::occluded_batch`] (the AVX-512 build where the processor has it).
-    fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) => occlusion_batch_in
-}
-
-#[inline(always)]
-fn closest_batch_in(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
-    let (order, starts) = sort_by_class(rays);
-    let mut s = scene.scratch();
-    for c in 0..UNTRACEABLE {
-        let k = permutation(c);
-        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-            let l = Lanes::new(rays, chunk, k);
-            let n = scene.candidates(c, &l, &mut s);
-            let a = scene.resolve(Query::Closest, rays, chunk, &l, &s, n);
-            for (i, &r) in chunk.iter().enumerate() {
-                let prim = a.tri[i].to_bits();
-                hits[r as usize] = if prim == u32::MAX {
-                    Hit::MISS
-                } else {
-                    Hit {
-                        prim,
-                        t: a.t[i],
-                        u: a.u[i],
-                        v: a.v[i],
-                    }
-                };
+/// [`PacketScene::intersect_batch`]: sixteen lanes where [`isa::active`] is AVX-512, eight with
+/// AVX2 (or plain arrays) otherwise.
+fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
+    #[cfg(target_arch = "x86_64")]
+    if isa::active() == isa::Isa::Avx512 {
+        // SAFETY: `active` is `Avx512` only when the processor reports every feature these
+        // builds enable.
+        unsafe {
+            if sixteen_lanes() {
+                x16::closest_batch(scene, rays, hits)
+            } else {
+                x8::closest_batch_evex(scene, rays, hits)
             }
         }
+        return;
     }
-    for &r in &order[starts[UNTRACEABLE]..] {
-        hits[r as usize] = Hit::MISS;
-    }
+    x8::closest_batch_in(scene, rays, hits)
 }
 
-#[inline(always)]
-fn occlusion_batch_in(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
-    let (order, starts) = sort_by_class(rays);
-    let mut s = scene.scratch();
-    for c in 0..UNTRACEABLE {
-        let k = permutation(c);
-        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-            let l = Lanes::new(rays, chunk, k);
-            let n = scene.candidates(c, &l, &mut s);
-            let a = scene.resolve(Query::Occlusion, rays, chunk, &l, &s, n);
-            for (i, &r) in chunk.iter().enumerate() {
-                out[r as usize] = (a.blocked >> i) & 1;
+/// [`PacketScene::occluded_batch`], with the lane width of [`closest_batch`].
+fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if isa::active() == isa::Isa::Avx512 {
+        // SAFETY: as in `closest_batch`.
+        unsafe {
+            if sixteen_lanes() {
+                x16::occlusion_batch(scene, rays, out)
+            } else {
+                x8::occlusion_batch_evex(scene, rays, out)
             }
         }
+        return;
     }
-    for &r in &order[starts[UNTRACEABLE]..] {
-        out[r as usize] = 0;
-    }
+    x8::occlusion_batch_in(scene, rays, out)
 }
+
+/// The eight-lane build of the kernel (`packet/kernel.rs`).
+mod x8;
+
+/// The sixteen-lane build of the kernel (`packet/kernel.rs`).
+#[cfg(target_arch = "x86_64")]
+mod x16;
 
 /// The class of rays that cannot hit anything (`accel::ray_is_traceable` is false), after the six
 /// permutation classes.
 const UNTRACEABLE: usize = 6;
 
-/// Indices of all rays sorted by class (a counting sort): the six permutation classes, then
-/// [`UNTRACEABLE`]. Class `c` is `order[starts[c]..starts[c + 1]]`.
+/// Cells per axis of [`Grid`] (at most 4).
+const GRID_CELLS: u32 = 4;
+
+/// A grid of `cells³` cells over a box, for ordering rays by origin.
+#[derive(Clone, Copy)]
+struct Grid {
+    lo: [f32; 3],
+    /// `cells / (hi − lo)` per axis.
+    scale: [f32; 3],
+    cells: u32,
+}
+
+impl Grid {
+    fn new(lo: Vec3, hi: Vec3, cells: u32) -> Grid {
+        Grid {
+            lo: lo.to_array(),
+            scale: (Vec3::splat(cells as f32) / (hi - lo)).to_array(),
+            cells,
+        }
+    }
+
+    /// The cell of `p`, `x + 4y + 16z` in `0..64` (outside the box: the nearest cell, by the
+    /// saturating float-to-integer conversion; NaN: cell 0).
+    #[inline(always)]
+    fn cell(&self, p: [f32; 3]) -> u16 {
+        let c =
+            |i: usize| ((((p[i] - self.lo[i]) * self.scale[i]) as u32).min(self.cells - 1)) as u16;
+        c(0) | c(1) << 2 | c(2) << 4
+    }
+}
+
+/// The sort key of `ray`: `64 ×` its class ([`class_or_untraceable`]) plus the [`Grid`] cell of
+/// its origin.
 #[inline(always)]
-fn sort_by_class(rays: &[Ray]) -> (Vec<u32>, [usize; 8]) {
-    let mut count = [0usize; 7];
-    let classes: Vec<u8> = rays
-        .iter()
-        .map(|r| {
-            let c = if ray_is_traceable(r) {
-                class_of(r)
-            } else {
-                UNTRACEABLE
-            };
-            count[c] += 1;
-            c as u8
-        })
-        .collect();
+fn sort_key(ray: &Ray, grid: &Grid) -> u16 {
+    (class_or_untraceable(ray) as u16) << 6 | grid.cell(ray.origin)
+}
+
+/// The class of `ray`: [`class_of`] where [`ray_is_traceable`](super::ray_is_traceable), else
+/// [`UNTRACEABLE`]. The same answers without branches (`&` and `|` of all the tests;
+/// `tmin < tmax` is false when either is NaN).
+#[inline(always)]
+fn class_or_untraceable(ray: &Ray) -> u8 {
+    let [ox, oy, oz] = ray.origin;
+    let [dx, dy, dz] = ray.dir;
+    let finite = ox.is_finite()
+        & oy.is_finite()
+        & oz.is_finite()
+        & dx.is_finite()
+        & dy.is_finite()
+        & dz.is_finite();
+    let nonzero = (dx != 0.0) | (dy != 0.0) | (dz != 0.0);
+    let traceable = finite & nonzero & (ray.tmin < ray.tmax);
+    if traceable {
+        class_of(ray) as u8
+    } else {
+        UNTRACEABLE as u8
+    }
+}
+
+/// The arrays of [`sort_by_class`], kept between batches.
+#[derive(Default)]
+struct SortBuffers {
+    /// Each ray's sort key ([`sort_key`]).
+    keys: Vec<u16>,
+    /// Ray indices by key.
+    order: Vec<u32>,
+}
+
+/// Parts of a batch counted and scattered side by side by [`sort_by_class`]: each part has its
+/// own counters, so consecutive rays of one key do not wait on one counter's store.
+const SORT_PARTS: usize = 4;
+
+/// Sort keys: 64 origin cells for each of the six classes and [`UNTRACEABLE`].
+const KEYS: usize = 64 * (UNTRACEABLE + 1);
+
+/// Indices of all rays sorted by [`sort_key`] (a stable counting sort) into `buf.order`: the six
+/// permutation classes, then [`UNTRACEABLE`], each ordered by origin cell. Class `c` is
+/// `order[starts[c]..starts[c + 1]]`.
+#[inline(always)]
+fn sort_by_class(rays: &[Ray], grid: &Grid, buf: &mut SortBuffers) -> [usize; 8] {
+    let n = rays.len();
+    buf.keys.clear();
+    buf.keys.extend(rays.iter().map(|r| sort_key(r, grid)));
+    buf.order.resize(n, 0);
+    let (keys, order) = (&buf.keys[..], &mut buf.order[..]);
+    // Part `p` is rays `p·q .. (p + 1)·q` (the last one shorter).
+    let q = n.div_ceil(SORT_PARTS);
+    let mut count = [[0u32; KEYS]; SORT_PARTS];
+    for i in 0..q {
+        for (p, cp) in count.iter_mut().enumerate() {
+            if let Some(&k) = keys.get(p * q + i) {
+                cp[k as usize] += 1;
+            }
+        }
+    }
+    // Key by key, part by part: where each part's rays of each key go.
     let mut starts = [0usize; 8];
-    for c in 0..7 {
-        starts[c + 1] = starts[c] + count[c];
+    let mut next = [[0u32; KEYS]; SORT_PARTS];
+    let mut at = 0u32;
+    for k in 0..KEYS {
+        if k % 64 == 0 {
+            starts[k / 64] = at as usize;
+        }
+        for p in 0..SORT_PARTS {
+            next[p][k] = at;
+            at += count[p][k];
+        }
     }
-    let mut next = starts;
-    let mut order = vec![0u32; rays.len()];
-    for (i, &c) in classes.iter().enumerate() {
-        order[next[c as usize]] = i as u32;
-        next[c as usize] += 1;
+    starts[7] = at as usize;
+    for i in 0..q {
+        for (p, np) in next.iter_mut().enumerate() {
+            let j = p * q + i;
+            if let Some(&k) = keys.get(j) {
+                // SAFETY: `next[p][k]` stays below the start of the next key, at most `n`, the
+                // length of `order`: part `p` holds `count[p][k]` rays of key `k`.
+                unsafe { *order.get_unchecked_mut(np[k as usize] as usize) = j as u32 };
+                np[k as usize] += 1;
+            }
+        }
     }
-    (order, starts)
+    starts
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::accel::{ray_is_traceable, Bvh, BvhOptions};
+    use crate::geometry::triangle::WatertightRay;
+
+    /// A small deterministic generator (xorshift64*) for the test rays and triangles.
+    struct Gen(u64);
+
+    impl Gen {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        /// Uniform in `[0, 1)`.
+        fn f(&mut self) -> f32 {
+            (self.next() >> 40) as f32 / (1u64 << 24) as f32
+        }
+        fn range(&mut self, lo: f32, hi: f32) -> f32 {
+            lo + (hi - lo) * self.f()
+        }
+        fn dir(&mut self) -> Vec3 {
+            loop {
+                let d = Vec3::new(
+                    self.range(-1.0, 1.0),
+                    self.range(-1.0, 1.0),
+                    self.range(-1.0, 1.0),
+                );
+                if d.length_squared() > 1e-4 && d.length_squared() <= 1.0 {
+                    return d;
+                }
+            }
+        }
+        /// Sign times a magnitude log-uniform in `1e-8..1e8`.
+        fn wild(&mut self) -> f32 {
+            let m = 10f32.powf(self.range(-8.0, 8.0));
+            if self.next() & 1 == 0 {
+                m
+            } else {
+                -m
+            }
+        }
+    }
+
+    /// Two quads of an axis box `lo..hi` per face, outward order irrelevant: twelve triangles
+    /// sharing their corners and diagonals.
+    fn box_triangles(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
+        let c = |i: usize| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        };
+        for [a, b, cc, d] in [
+            [0, 1, 3, 2],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+            [1, 3, 7, 5],
+        ] {
+            out.push([c(a), c(b), c(cc)]);
+            out.push([c(a), c(cc), c(d)]);
+        }
+    }
+
+    /// A closed room with two blocks (36 triangles with shared vertices and edges) and random
+    /// rays in it: uniform directions, rays aimed exactly at vertices and along edges, short
+    /// segments, and a few untraceable ones.
+    fn room(g: &mut Gen) -> (Vec<[Vec3; 3]>, Vec<Ray>) {
+        let mut tris = Vec::new();
+        box_triangles(Vec3::splat(-1.0), Vec3::splat(1.0), &mut tris);
+        box_triangles(
+            Vec3::new(-0.6, -1.0, -0.5),
+            Vec3::new(-0.1, 0.2, 0.1),
+            &mut tris,
+        );
+        box_triangles(
+            Vec3::new(0.2, -1.0, 0.1),
+            Vec3::new(0.7, -0.4, 0.6),
+            &mut tris,
+        );
+        let corners: Vec<Vec3> = tris.iter().flatten().copied().collect();
+        let mut rays = Vec::new();
+        for i in 0..3000 {
+            let o = Vec3::new(
+                g.range(-0.99, 0.99),
+                g.range(-0.99, 0.99),
+                g.range(-0.99, 0.99),
+            );
+            let target = match i % 4 {
+                // A vertex, or a point of an edge (the segment between two corners of one
+                // triangle), exactly.
+                0 => corners[(g.next() % corners.len() as u64) as usize],
+                1 => {
+                    let t = tris[(g.next() % tris.len() as u64) as usize];
+                    t[0].lerp(t[1], g.f())
+                }
+                _ => o + g.dir(),
+            };
+            let d = target - o;
+            let (tmin, tmax) = match i % 7 {
+                0 => (0.0, g.range(0.0, 2.0)),
+                1 => (g.range(0.0, 0.5), f32::INFINITY),
+                2 => (0.0, 1.0),
+                _ => (0.0, f32::INFINITY),
+            };
+            rays.push(Ray::new(o, d, tmin, tmax));
+        }
+        rays.push(Ray::new(Vec3::ZERO, Vec3::ZERO, 0.0, 1.0));
+        rays.push(Ray::new(Vec3::splat(f32::NAN), Vec3::X, 0.0, 1.0));
+        (tris, rays)
+    }
+
+    /// Forty random triangles with coordinates of magnitude 1e-8..1e8 and rays from random
+    /// points towards their vertices, edges and interiors.
+    fn wild(g: &mut Gen) -> (Vec<[Vec3; 3]>, Vec<Ray>) {
+        let tris: Vec<[Vec3; 3]> = (0..40)
+            .map(|_| std::array::from_fn(|_| Vec3::new(g.wild(), g.wild(), g.wild())))
+            .collect();
+        let mut rays = Vec::new();
+        for i in 0..3000 {
+            let t = tris[(g.next() % tris.len() as u64) as usize];
+            let o = match i % 3 {
+                0 => Vec3::new(g.wild(), g.wild(), g.wild()),
+                1 => Vec3::ZERO,
+                _ => t[0] * 0.5 + Vec3::new(g.wild(), g.wild(), g.wild()),
+            };
+            let target = match i % 5 {
+                0 => t[(i / 5) % 3],
+                1 => t[0].lerp(t[1], g.f()),
+                2 => t[0] * g.f() + t[1] * g.f() + t[2] * g.f(),
+                _ => o + g.dir(),
+            };
+            let tmax = if i % 4 == 0 {
+                g.range(0.0, 1.5)
+            } else {
+                f32::INFINITY
+            };
+            rays.push(Ray::new(o, target - o, 0.0, tmax));
+        }
+        (tris, rays)
+    }
+
+    #[test]
+    fn sixteen_lanes_answer_as_eight_lanes() {
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = isa::detected() == isa::Isa::Avx512;
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        if !avx512 {
+            eprintln!(
+                "SKIPPED sixteen_lanes_answer_as_eight_lanes: this processor has no AVX-512, \
+                 so the sixteen-lane packet kernel cannot run here"
+            );
+            return;
+        }
+        let mut g = Gen(0x9E37_79B9_7F4A_7C15);
+        for (name, (tris, rays)) in [("room", room(&mut g)), ("wild", wild(&mut g))] {
+            let bvh = Bvh::build_with(&tris, BvhOptions::default());
+            let scene = bvh.packet.as_ref().expect("a packet scene");
+            let n = rays.len();
+            let (mut h8, mut h16) = (vec![Hit::MISS; n], vec![Hit::MISS; n]);
+            let (mut o8, mut o16) = (vec![7u32; n], vec![7u32; n]);
+            x8::closest_batch_in(scene, &rays, &mut h8);
+            x8::occlusion_batch_in(scene, &rays, &mut o8);
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the processor has AVX-512 F, VL, BW and DQ (checked above).
+            unsafe {
+                x16::closest_batch(scene, &rays, &mut h16);
+                x16::occlusion_batch(scene, &rays, &mut o16);
+            }
+            let bits = |h: &Hit| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits());
+            let mut hit_count = 0;
+            for i in 0..n {
+                assert_eq!(bits(&h8[i]), bits(&h16[i]), "{name} ray {i}: {:?}", rays[i]);
+                assert_eq!(o8[i], o16[i], "{name} ray {i}: {:?}", rays[i]);
+                hit_count += h8[i].is_hit() as usize;
+            }
+            let blocked: u32 = o8.iter().sum();
+            assert!(
+                hit_count > n / 10 && blocked > 0 && (blocked as usize) < n,
+                "{name}"
+            );
+        }
+    }
+
+    #[test]
+    fn branch_free_class_matches_traceable_and_class_of() {
+        let odd = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e-40,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        let mut rays = Vec::new();
+        for &a in &odd {
+            for &b in &odd {
+                rays.push(Ray::new(
+                    Vec3::new(a, 0.5, -1.0),
+                    Vec3::new(b, 0.0, a),
+                    0.0,
+                    1.0,
+                ));
+                rays.push(Ray::new(Vec3::ZERO, Vec3::new(0.0, b, 0.0), a, b));
+                rays.push(Ray::new(
+                    Vec3::new(0.0, 0.0, b),
+                    Vec3::new(a, a, -1.0),
+                    0.0,
+                    a,
+                ));
+            }
+        }
+        for r in &rays {
+            let want = if ray_is_traceable(r) {
+                class_of(r)
+            } else {
+                UNTRACEABLE
+            };
+            assert_eq!(class_or_untraceable(r) as usize, want, "{r:?}");
+        }
+        // The sort: stable, every ray once, classes in order, for lengths around the parts.
+        let mut buf = SortBuffers::default();
+        for n in [0, 1, 3, 4, 5, 17, rays.len()] {
+            let grid = Grid::new(Vec3::splat(-1.0), Vec3::new(1.0, 2.0, 0.5), 4);
+            let starts = sort_by_class(&rays[..n], &grid, &mut buf);
+            assert_eq!((starts[0], starts[7]), (0, n));
+            for c in 0..7 {
+                let part = &buf.order[starts[c]..starts[c + 1]];
+                let key = |i: u32| sort_key(&rays[i as usize], &grid);
+                assert!(part
+                    .windows(2)
+                    .all(|w| (key(w[0]), w[0]) < (key(w[1]), w[1])));
+                assert!(part
+                    .iter()
+                    .all(|&i| class_or_untraceable(&rays[i as usize]) as usize == c));
+            }
+        }
+    }
 
     #[test]
     fn permutation_matches_watertight_ray() {
