@@ -114,7 +114,17 @@ fn class_of(ray: &Ray) -> usize {
     // random along paths, so branches here would mispredict.
     let (xy, xz, yz) = ((ax > ay) as usize, (ax > az) as usize, (ay > az) as usize);
     let kz = xy * (2 - 2 * xz) + (1 - xy) * (2 - yz);
-    2 * kz + (ray.dir[kz] < 0.0) as usize
+    // `dir[kz] < 0` from the three signs already in registers (no load indexed by `kz`,
+    // which would wait for the comparisons).
+    let neg = [
+        (dx < 0.0) as usize,
+        (dy < 0.0) as usize,
+        (dz < 0.0) as usize,
+    ];
+    let swapped = (neg[0] & (kz == 0) as usize)
+        | (neg[1] & (kz == 1) as usize)
+        | (neg[2] & (kz == 2) as usize);
+    2 * kz + swapped
 }
 
 /// The axis permutation `[kx, ky, kz]` of class `c`.
@@ -811,7 +821,12 @@ const KEYS: usize = 64 * (UNTRACEABLE + 1);
 fn sort_by_class(rays: &[Ray], grid: &Grid, buf: &mut SortBuffers) -> [usize; 8] {
     let n = rays.len();
     buf.keys.clear();
-    buf.keys.extend(rays.iter().map(|r| sort_key(r, grid)));
+    // Written by index into a buffer of the right length: `extend` would keep the length in
+    // memory between iterations.
+    buf.keys.resize(n, 0);
+    for (k, r) in buf.keys.iter_mut().zip(rays) {
+        *k = sort_key(r, grid);
+    }
     buf.order.resize(n, 0);
     let (keys, order) = (&buf.keys[..], &mut buf.order[..]);
     // Part `p` is rays `p·q .. (p + 1)·q` (the last one shorter).
