@@ -1,11 +1,12 @@
 //! Instruction-set dispatch: whether the hot loops run their AVX-512 build.
 //!
 //! The crate is compiled for x86-64-v3 (AVX2 and FMA, see `.cargo/config.toml`), which every
-//! machine the project targets has. The eight-wide shading and the small-scene ray packets are
-//! compiled a second time with AVX-512 (`avx512f`, `vl`, `bw`, `dq`: 32 vector registers, mask
-//! registers, EVEX forms of the same 256-bit operations) and that copy runs when the processor
-//! has it. Both copies perform the same IEEE operations in the same order, so images are bit
-//! for bit the same whichever runs; `tests/wide_shading.rs` checks this.
+//! machine the project targets has. The hot loops are compiled a second time with AVX-512
+//! (`avx512f`, `vl`, `bw`, `dq`) and that copy runs when the processor has it: the wide wave
+//! with sixteen lanes per group (`integrator::wide`) and the small-scene ray packets with
+//! sixteen rays (`accel::packet`). Both copies perform the same IEEE operations in the same
+//! order, so images are bit for bit the same whichever runs (`tests/wide_shading.rs` and the
+//! packet tests check both widths).
 //!
 //! `TANDEM_ISA=avx2` in the environment (read once) keeps the AVX2 build, for comparisons.
 
