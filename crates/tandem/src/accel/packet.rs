@@ -49,11 +49,11 @@
 //! decided by that scalar test itself, and the `t` error bound is the same formula, so hits are
 //! bit-identical to the tree traversals'. Among hits at exactly the same `t` (coincident
 //! triangles) the lowest caller index wins, whatever the order of the groups, where the tree
-//! may pick another. Occlusion answers are the tree's. (One known exception, in the trees: a
-//! ray that grazes the shared edge of two faces meeting at an angle, with `tmax` just past both,
-//! can hit the second face at a `t` one ulp below the first; the Wide8 and Bvh2 walks may cull
-//! that face's leaf, whose box starts at the first `t`, and report the farther hit, where the
-//! packets, which cull with the ray's own `tmax`, and Cwbvh report the nearer one.)
+//! may pick another. Occlusion answers are the tree's. (One known exception, in the Bvh2 walk:
+//! a ray that grazes the shared edge of two faces meeting at an angle can hit the second face
+//! at a `t` one ulp below the first, and obvhs's box test, which is not widened, may miss that
+//! face's flat box and report the farther hit. The Wide8 walk had the same fault, culling with
+//! the shrunken `tmax`; it now widens it as it widens the boxes' far distances.)
 
 // Lane loops index several lane arrays at once; iterators would hide that.
 #![allow(clippy::needless_range_loop)]

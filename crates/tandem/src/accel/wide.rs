@@ -134,7 +134,7 @@ impl RayPre {
 }
 
 /// `γ`-widening of the far slab distance (Ize 2013, pbrt-v4 `Bounds3::IntersectP`).
-const FAR_SCALE: f32 = 1.0 + 2.0 * crate::geometry::spawn::gamma(3);
+pub(super) const FAR_SCALE: f32 = 1.0 + 2.0 * crate::geometry::spawn::gamma(3);
 
 impl Node {
     /// Bit mask of the children whose box the ray overlaps within `(tmin, tmax)`, and the near
@@ -661,7 +661,11 @@ impl Wide8 {
                 }
             } else {
                 let node = &self.nodes[cur as usize];
-                let (mask, tn) = node.intersect(r, tmax);
+                // The closest hit so far bounds the boxes widened by `FAR_SCALE`, as their far
+                // distances are: a box's computed near distance can round past the `t` of a hit
+                // inside it, and a triangle of that box one ulp nearer than the hit so far (a
+                // ray grazing a shared edge) must not be culled.
+                let (mask, tn) = node.intersect(r, tmax * FAR_SCALE);
                 if mask != 0 {
                     let cnt = mask.count_ones();
                     if cnt == 1 {
@@ -697,7 +701,7 @@ impl Wide8 {
                 }
                 sp -= 1;
                 let (c, d) = stack[sp];
-                if d <= tmax {
+                if d <= tmax * FAR_SCALE {
                     cur = c;
                     break;
                 }
