@@ -110,7 +110,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
         "  shading            {}",
         crate::render::shading_note(
             if tandem::integrator::wide::DiffuseScene::new(&shading).is_some() {
-                tandem::integrator::wide::WideWave::new(1, tandem::isa::active()).lanes()
+                tandem::integrator::wide::lanes(tandem::isa::active())
             } else {
                 1
             }

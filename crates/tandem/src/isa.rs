@@ -57,36 +57,6 @@ pub fn active() -> Isa {
     })
 }
 
-/// Defines `$name` as a dispatcher to two builds of `$body`: one for the baseline target and
-/// one with AVX-512 enabled, chosen by [`active`] at each call. The body is an ordinary
-/// function marked `#[inline(always)]`, so it (and the `#[inline]` helpers it calls) is
-/// compiled into both.
-macro_rules! dispatch {
-    (
-        $(#[$meta:meta])*
-        $vis:vis fn $name:ident$(<$($lt:lifetime),*>)?($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?
-        => $body:ident
-    ) => {
-        $(#[$meta])*
-        $vis fn $name$(<$($lt),*>)?($($arg: $ty),*) $(-> $ret)? {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
-                fn wide$(<$($lt),*>)?($($arg: $ty),*) $(-> $ret)? {
-                    $body($($arg),*)
-                }
-                if $crate::isa::active() == $crate::isa::Isa::Avx512 {
-                    // SAFETY: `active` is `Avx512` only when the processor reports all four
-                    // features enabled above.
-                    return unsafe { wide($($arg),*) };
-                }
-            }
-            $body($($arg),*)
-        }
-    };
-}
-pub(crate) use dispatch;
-
 #[cfg(test)]
 mod tests {
     use super::*;

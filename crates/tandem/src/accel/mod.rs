@@ -552,6 +552,48 @@ fn build_binary(tris: &[BvhTriangle], params: &BvhBuildParams) -> Bvh2 {
     bvh2
 }
 
+/// A closed room `[-1, 1]³` with two blocks standing on its floor: 36 triangles sharing
+/// vertices and edges, for the tests of the tree walks and the packets.
+#[cfg(test)]
+pub(crate) fn room_triangles() -> Vec<[Vec3; 3]> {
+    let mut tris = Vec::new();
+    box_triangles(Vec3::splat(-1.0), Vec3::splat(1.0), &mut tris);
+    box_triangles(
+        Vec3::new(-0.6, -1.0, -0.5),
+        Vec3::new(-0.1, 0.2, 0.1),
+        &mut tris,
+    );
+    box_triangles(
+        Vec3::new(0.2, -1.0, 0.1),
+        Vec3::new(0.7, -0.4, 0.6),
+        &mut tris,
+    );
+    tris
+}
+
+/// Twelve triangles of the axis box `lo..hi` (two per face), sharing corners and diagonals.
+#[cfg(test)]
+fn box_triangles(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
+    let c = |i: usize| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    };
+    for [a, b, d, e] in [
+        [0, 1, 3, 2],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 3, 7, 6],
+        [0, 2, 6, 4],
+        [1, 3, 7, 5],
+    ] {
+        out.push([c(a), c(b), c(d)]);
+        out.push([c(a), c(d), c(e)]);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -566,45 +608,12 @@ mod tests {
 
     const KINDS: [BvhKind; 3] = [BvhKind::Bvh2, BvhKind::Cwbvh, BvhKind::Wide8];
 
-    /// Twelve triangles of the axis box `lo..hi`, sharing corners and diagonals.
-    fn box_triangles(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
-        let c = |i: usize| {
-            Vec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            )
-        };
-        for [a, b, d, e] in [
-            [0, 1, 3, 2],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 3, 7, 6],
-            [0, 2, 6, 4],
-            [1, 3, 7, 5],
-        ] {
-            out.push([c(a), c(b), c(d)]);
-            out.push([c(a), c(d), c(e)]);
-        }
-    }
-
     #[test]
     fn wide8_walk_keeps_a_hit_one_ulp_nearer_in_a_culled_box() {
         // A ray grazing the edge where two faces of a block meet hits the second face one ulp
         // before the first; the box of the second face starts (as computed) past the first
         // hit. The Wide8 and Bvh2 walks once culled it and reported the farther hit.
-        let mut tris = Vec::new();
-        box_triangles(Vec3::splat(-1.0), Vec3::splat(1.0), &mut tris);
-        box_triangles(
-            Vec3::new(-0.6, -1.0, -0.5),
-            Vec3::new(-0.1, 0.2, 0.1),
-            &mut tris,
-        );
-        box_triangles(
-            Vec3::new(0.2, -1.0, 0.1),
-            Vec3::new(0.7, -0.4, 0.6),
-            &mut tris,
-        );
+        let tris = room_triangles();
         let ray = Ray::new(
             Vec3::new(-0.7116606, -0.9314847, 0.9140624),
             Vec3::new(0.9116606, 0.11777598, -0.81406236),

@@ -913,45 +913,11 @@ mod tests {
         }
     }
 
-    /// Two quads of an axis box `lo..hi` per face, outward order irrelevant: twelve triangles
-    /// sharing their corners and diagonals.
-    fn box_triangles(lo: Vec3, hi: Vec3, out: &mut Vec<[Vec3; 3]>) {
-        let c = |i: usize| {
-            Vec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            )
-        };
-        for [a, b, cc, d] in [
-            [0, 1, 3, 2],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 3, 7, 6],
-            [0, 2, 6, 4],
-            [1, 3, 7, 5],
-        ] {
-            out.push([c(a), c(b), c(cc)]);
-            out.push([c(a), c(cc), c(d)]);
-        }
-    }
-
     /// A closed room with two blocks (36 triangles with shared vertices and edges) and random
     /// rays in it: uniform directions, rays aimed exactly at vertices and along edges, short
     /// segments, and a few untraceable ones.
     fn room(g: &mut Gen) -> (Vec<[Vec3; 3]>, Vec<Ray>) {
-        let mut tris = Vec::new();
-        box_triangles(Vec3::splat(-1.0), Vec3::splat(1.0), &mut tris);
-        box_triangles(
-            Vec3::new(-0.6, -1.0, -0.5),
-            Vec3::new(-0.1, 0.2, 0.1),
-            &mut tris,
-        );
-        box_triangles(
-            Vec3::new(0.2, -1.0, 0.1),
-            Vec3::new(0.7, -0.4, 0.6),
-            &mut tris,
-        );
+        let tris = crate::accel::room_triangles();
         let corners: Vec<Vec3> = tris.iter().flatten().copied().collect();
         let mut rays = Vec::new();
         for i in 0..3000 {

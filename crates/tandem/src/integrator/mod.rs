@@ -353,7 +353,7 @@ pub fn render(
         stopped_early,
         wide_shading: diffuse.is_some(),
         lanes: if diffuse.is_some() {
-            WideWave::new(1, options.isa).lanes()
+            wide::lanes(options.isa)
         } else {
             1
         },

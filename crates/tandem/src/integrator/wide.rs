@@ -31,7 +31,7 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::FRAC_1_PI;
 
-use super::path::{camera_ray, PathContext, CAMERA_DIMS, VERTEX_DIMS};
+use super::path::{PathContext, CAMERA_DIMS, VERTEX_DIMS};
 use super::{record_sample, SampleSource, WorkerStats};
 use crate::bsdf::Bsdf;
 use crate::film::FilmWriter;
@@ -135,6 +135,16 @@ pub struct WideWave {
     spare: RayBatch,
 }
 
+/// Lanes per group of a wave for the instruction set `isa`: 16 for [`Isa::Avx512`] where the
+/// processor has it, else 8.
+pub fn lanes(isa: Isa) -> usize {
+    if isa == Isa::Avx512 && isa::detected() == Isa::Avx512 {
+        16
+    } else {
+        8
+    }
+}
+
 /// The wave's groups, at the width of the instruction set it runs with.
 enum Groups {
     /// Eight lanes: 256-bit vectors (AVX2).
@@ -149,22 +159,13 @@ impl WideWave {
     /// number of groups.
     pub fn new(capacity: usize, isa: Isa) -> Self {
         let capacity = capacity.max(1);
-        let groups = if isa == Isa::Avx512 && isa::detected() == Isa::Avx512 {
-            Groups::Sixteen(vec![Group::EMPTY; capacity.div_ceil(16)])
-        } else {
-            Groups::Eight(vec![Group::EMPTY; capacity.div_ceil(8)])
+        let groups = match lanes(isa) {
+            16 => Groups::Sixteen(vec![Group::EMPTY; capacity.div_ceil(16)]),
+            _ => Groups::Eight(vec![Group::EMPTY; capacity.div_ceil(8)]),
         };
         WideWave {
             groups,
             spare: RayBatch::default(),
-        }
-    }
-
-    /// Lanes per group.
-    pub fn lanes(&self) -> usize {
-        match self.groups {
-            Groups::Eight(_) => 8,
-            Groups::Sixteen(_) => 16,
         }
     }
 
@@ -179,9 +180,7 @@ impl WideWave {
         ) {
             for g in groups {
                 *g = Group::EMPTY;
-                for l in 0..N {
-                    begin(g, l, ctx, source, batch);
-                }
+                start_lanes(g, Mx::ALL, ctx, source, batch);
             }
         }
         let mut batch = std::mem::take(&mut self.spare);
@@ -219,10 +218,17 @@ impl WideWave {
             film,
             stats,
         };
+        let avx512 = isa::active() == Isa::Avx512;
         match &mut self.groups {
-            Groups::Eight(g) => shade_groups8(g, ctx, diffuse, &batch, &mut sink),
-            // SAFETY: `new` builds sixteen-lane groups only when the processor has AVX-512.
-            Groups::Sixteen(g) => unsafe { shade_groups16(g, ctx, diffuse, &batch, &mut sink) },
+            // SAFETY: `active` is `Avx512` only when the processor has AVX-512, and `new`
+            // builds sixteen-lane groups only then.
+            Groups::Eight(g) if avx512 => unsafe {
+                shade_groups_avx512(g, ctx, diffuse, &batch, &mut sink)
+            },
+            Groups::Eight(g) => shade_groups(g, ctx, diffuse, &batch, &mut sink),
+            Groups::Sixteen(g) => unsafe {
+                shade_groups_avx512(g, ctx, diffuse, &batch, &mut sink)
+            },
         }
         self.spare = batch;
         out
@@ -236,35 +242,6 @@ struct Sink<'s, 'a, 'f> {
     out: &'s mut RayBatch,
     film: &'s mut FilmWriter<'f>,
     stats: &'s mut WorkerStats,
-}
-
-/// Starts the next sample of the source in lane `l`, or leaves the lane empty.
-#[inline]
-fn begin<const N: usize>(
-    g: &mut Group<N>,
-    l: usize,
-    ctx: &PathContext,
-    source: &mut SampleSource,
-    out: &mut RayBatch,
-) {
-    g.ray[l] = NONE;
-    g.shadow[l] = NONE;
-    let Some((pixel, sample)) = source.next_sample() else {
-        g.live[l] = false;
-        return;
-    };
-    let key = SampleKey::new(ctx.settings.seed, pixel, sample);
-    g.live[l] = true;
-    g.pixel[l] = pixel;
-    g.sample[l] = sample;
-    g.key[l] = key.0;
-    g.depth[l] = 1;
-    g.throughput.set(l, Vec3::ONE);
-    g.radiance.set(l, Vec3::ZERO);
-    g.pending.set(l, Vec3::ZERO);
-    g.prev_pdf.0[l] = 0.0;
-    g.ray[l] = out.closest.len() as u32;
-    out.closest.push(camera_ray(ctx, key, pixel));
 }
 
 /// pbrt-v4's `OffsetRayOrigin` per lane, as `geometry::spawn::offset_ray_origin`.
@@ -311,49 +288,9 @@ fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
     Vx::<N>::select(v.is_finite(), v, Vx::<N>::ZERO)
 }
 
-isa::dispatch! {
-    /// Shades every eight-lane group of a wave (with the AVX-512 build of the same code where
-    /// [`isa::active`] says so).
-    fn shade_groups8(
-        groups: &mut [Group<8>],
-        ctx: &PathContext,
-        diffuse: &DiffuseScene,
-        batch: &RayBatch,
-        sink: &mut Sink,
-    ) => shade_groups_in
-}
-
-/// Shades every sixteen-lane group of a wave: the same code as [`shade_groups8`], compiled with
-/// AVX-512 so that each lane loop is one 512-bit instruction.
-///
-/// # Safety
-/// The processor must have AVX-512 F, VL, BW and DQ ([`isa::detected`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
-unsafe fn shade_groups16(
-    groups: &mut [Group<16>],
-    ctx: &PathContext,
-    diffuse: &DiffuseScene,
-    batch: &RayBatch,
-    sink: &mut Sink,
-) {
-    shade_groups_in(groups, ctx, diffuse, batch, sink)
-}
-
-/// Elsewhere sixteen-lane groups are never built; this runs the portable lane loops.
-#[cfg(not(target_arch = "x86_64"))]
-unsafe fn shade_groups16(
-    groups: &mut [Group<16>],
-    ctx: &PathContext,
-    diffuse: &DiffuseScene,
-    batch: &RayBatch,
-    sink: &mut Sink,
-) {
-    shade_groups_in(groups, ctx, diffuse, batch, sink)
-}
-
+/// Shades every group of a wave.
 #[inline(always)]
-fn shade_groups_in<const N: usize>(
+fn shade_groups<const N: usize>(
     groups: &mut [Group<N>],
     ctx: &PathContext,
     diffuse: &DiffuseScene,
@@ -363,6 +300,26 @@ fn shade_groups_in<const N: usize>(
     for g in groups {
         shade_group(g, ctx, diffuse, batch, sink);
     }
+}
+
+/// [`shade_groups`] compiled with AVX-512, so that each sixteen-lane loop is one 512-bit
+/// instruction (and eight-lane ones get the EVEX forms and 32 registers). Elsewhere than on
+/// x86-64 it is the portable code (no sixteen-lane group is built there).
+///
+/// # Safety
+/// On x86-64 the processor must have AVX-512 F, VL, BW and DQ ([`isa::detected`]).
+#[cfg_attr(
+    target_arch = "x86_64",
+    target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")
+)]
+unsafe fn shade_groups_avx512<const N: usize>(
+    groups: &mut [Group<N>],
+    ctx: &PathContext,
+    diffuse: &DiffuseScene,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    shade_groups(groups, ctx, diffuse, batch, sink)
 }
 
 /// One step of one group: the answers to its rays in `batch`, its next rays onto `out`, and
@@ -601,9 +558,7 @@ fn shade_hits<const N: usize>(
 /// computed for all lanes at once.
 #[inline(always)]
 fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &PathContext, sink: &mut Sink) {
-    let mut fresh = Mx::<N>::NONE;
-    let (mut px, mut py) = ([0u32; N], [0u32; N]);
-    let width = ctx.settings.width;
+    let mut free = Mx::<N>::NONE;
     for l in ending.bits() {
         g.ray[l] = NONE;
         if g.shadow[l] != NONE {
@@ -617,9 +572,31 @@ fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &PathContext, si
             g.sample[l],
             g.radiance.get(l),
         );
-        match sink.source.next_sample() {
+        free.set(l, true);
+    }
+    start_lanes(g, free, ctx, sink.source, sink.out);
+}
+
+/// Starts the source's next samples in the lanes `free`, lowest lane first, and pushes their
+/// camera rays onto `out`; a lane the source has no sample for is left empty. The keys and
+/// rays are computed for all lanes at once (`SampleKey::new`, `camera_ray`) and kept where a
+/// sample started.
+#[inline(always)]
+fn start_lanes<const N: usize>(
+    g: &mut Group<N>,
+    free: Mx<N>,
+    ctx: &PathContext,
+    source: &mut SampleSource,
+    out: &mut RayBatch,
+) {
+    let mut fresh = Mx::<N>::NONE;
+    let (mut px, mut py) = ([0u32; N], [0u32; N]);
+    let width = ctx.settings.width;
+    for l in free.bits() {
+        match source.next_sample() {
             Some((pixel, sample)) => {
                 fresh.set(l, true);
+                g.live[l] = true;
                 g.pixel[l] = pixel;
                 g.sample[l] = sample;
                 (px[l], py[l]) = (pixel % width, pixel / width);
@@ -630,7 +607,6 @@ fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &PathContext, si
     if !fresh.any() {
         return;
     }
-    // `SampleKey::new` and `camera_ray` for every lane, kept where `fresh`.
     let seed = ctx.settings.seed;
     let keys: [u64; N] = std::array::from_fn(|l| SampleKey::new(seed, g.pixel[l], g.sample[l]).0);
     for l in 0..N {
@@ -646,9 +622,8 @@ fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &PathContext, si
     g.prev_pdf = Fx::select(fresh, Fx::splat(0.0), g.prev_pdf);
     for l in fresh.bits() {
         g.depth[l] = 1;
-        g.ray[l] = sink.out.closest.len() as u32;
-        sink.out
-            .closest
+        g.ray[l] = out.closest.len() as u32;
+        out.closest
             .push(Ray::new(origin, dir.get(l), 0.0, f32::INFINITY));
     }
 }

@@ -407,13 +407,22 @@ fn resolve(
     a
 }
 
-/// Closest hits of `rays` into `hits` (as long as `rays`): [`PacketScene::intersect_batch`].
+/// Where [`trace_packets`] writes its answers, one per ray.
+enum Answered<'a> {
+    /// Closest hits ([`Query::Closest`]).
+    Hits(&'a mut [Hit]),
+    /// Occlusion answers, 1 blocked, 0 free ([`Query::Occlusion`]).
+    Blocked(&'a mut [u32]),
+}
+
+/// Sorts `rays` into packets of one permutation class, answers each packet's query and writes
+/// the answers to `out` (rays that cannot hit anything miss).
 #[inline(always)]
-pub(in crate::accel::packet) fn closest_batch_in(
-    scene: &PacketScene,
-    rays: &[Ray],
-    hits: &mut [Hit],
-) {
+fn trace_packets(scene: &PacketScene, rays: &[Ray], mut out: Answered) {
+    let q = match out {
+        Answered::Hits(_) => Query::Closest,
+        Answered::Blocked(_) => Query::Occlusion,
+    };
     // `take` and `set` rather than `with`: a closure here would be compiled without the
     // caller's target features, and the kernel with them.
     let mut b = BUFFERS.take();
@@ -425,26 +434,44 @@ pub(in crate::accel::packet) fn closest_batch_in(
         for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
             let l = Lanes::new(rays, chunk, k);
             let n = candidates(scene, c, &l, s);
-            let a = resolve(scene, Query::Closest, rays, chunk, &l, s, n);
+            let a = resolve(scene, q, rays, chunk, &l, s, n);
             for (i, &r) in chunk.iter().enumerate() {
-                let prim = a.tri[i].to_bits();
-                hits[r as usize] = if prim == u32::MAX {
-                    Hit::MISS
-                } else {
-                    Hit {
-                        prim,
-                        t: a.t[i],
-                        u: a.u[i],
-                        v: a.v[i],
+                match &mut out {
+                    Answered::Hits(hits) => {
+                        let prim = a.tri[i].to_bits();
+                        hits[r as usize] = if prim == u32::MAX {
+                            Hit::MISS
+                        } else {
+                            Hit {
+                                prim,
+                                t: a.t[i],
+                                u: a.u[i],
+                                v: a.v[i],
+                            }
+                        };
                     }
-                };
+                    Answered::Blocked(blocked) => blocked[r as usize] = (a.blocked >> i) & 1,
+                }
             }
         }
     }
     for &r in &order[starts[UNTRACEABLE]..] {
-        hits[r as usize] = Hit::MISS;
+        match &mut out {
+            Answered::Hits(hits) => hits[r as usize] = Hit::MISS,
+            Answered::Blocked(blocked) => blocked[r as usize] = 0,
+        }
     }
     BUFFERS.set(b);
+}
+
+/// Closest hits of `rays` into `hits` (as long as `rays`): [`PacketScene::intersect_batch`].
+#[inline(always)]
+pub(in crate::accel::packet) fn closest_batch_in(
+    scene: &PacketScene,
+    rays: &[Ray],
+    hits: &mut [Hit],
+) {
+    trace_packets(scene, rays, Answered::Hits(hits));
 }
 
 /// Occlusion answers of `rays` into `out`: [`PacketScene::occluded_batch`].
@@ -454,25 +481,5 @@ pub(in crate::accel::packet) fn occlusion_batch_in(
     rays: &[Ray],
     out: &mut [u32],
 ) {
-    // `take` and `set` rather than `with`: a closure here would be compiled without the
-    // caller's target features, and the kernel with them.
-    let mut b = BUFFERS.take();
-    let starts = sort_by_class(rays, &scene.grid, &mut b.sort);
-    b.s.fit(scene);
-    let (order, s) = (&b.sort.order, &mut b.s);
-    for c in 0..UNTRACEABLE {
-        let k = permutation(c);
-        for chunk in order[starts[c]..starts[c + 1]].chunks(L) {
-            let l = Lanes::new(rays, chunk, k);
-            let n = candidates(scene, c, &l, s);
-            let a = resolve(scene, Query::Occlusion, rays, chunk, &l, s, n);
-            for (i, &r) in chunk.iter().enumerate() {
-                out[r as usize] = (a.blocked >> i) & 1;
-            }
-        }
-    }
-    for &r in &order[starts[UNTRACEABLE]..] {
-        out[r as usize] = 0;
-    }
-    BUFFERS.set(b);
+    trace_packets(scene, rays, Answered::Blocked(out));
 }
