@@ -57,6 +57,18 @@ macro_rules! lanewise {
     }};
 }
 
+/// `[f(0), f(1), …, f(N − 1)]`, as `std::array::from_fn` but a plain loop that is always
+/// inlined: `from_fn` goes through `try_from_fn`, which the compiler may leave out of line (and
+/// then outside an AVX-512 caller's target features).
+#[inline(always)]
+pub fn array<T: Copy + Default, const N: usize>(mut f: impl FnMut(usize) -> T) -> [T; N] {
+    let mut r = [T::default(); N];
+    for (i, x) in r.iter_mut().enumerate() {
+        *x = f(i);
+    }
+    r
+}
+
 macro_rules! f8_binop {
     ($tr:ident, $f:ident, $op:tt) => {
         impl<const N: usize> $tr for Fx<N> {

@@ -65,6 +65,7 @@ use glam::Vec3;
 use crate::geometry::spawn::gamma;
 use crate::geometry::{Hit, Ray};
 use crate::isa;
+use crate::lanes::{array, gather_column, Fx};
 
 /// The triangles of a small scene in groups (the Wide8 tree's leaves), each with its shared
 /// vertices and edges and a bounding box.
@@ -776,6 +777,66 @@ fn sort_key(ray: &Ray, grid: &Grid) -> u16 {
     (class_or_untraceable(ray) as u16) << 6 | grid.cell(ray.origin)
 }
 
+/// [`sort_key`] of every ray of `rays` into `keys` (as long), `N` rays at a time in vector
+/// lanes (the ray fields gathered from the array of rays), the rest one by one. The keys are
+/// exactly [`sort_key`]'s (a unit test compares them): the same comparisons, and the saturating
+/// float-to-integer conversion of [`Grid::cell`] written as a clamp to `[0, cells − 1]`
+/// (NaN to 0) and a truncation.
+#[inline(always)]
+fn sort_keys<const N: usize>(rays: &[Ray], grid: &Grid, keys: &mut [u16]) {
+    assert_eq!(rays.len(), keys.len());
+    let full = rays.len() / N * N;
+    if full > 0 {
+        let rows: &[[f32; 8]] = bytemuck::cast_slice(rays);
+        let zero = Fx::<N>::splat(0.0);
+        let top = Fx::<N>::splat((grid.cells - 1) as f32);
+        for (start, out) in (0..full).step_by(N).zip(keys.chunks_exact_mut(N)) {
+            let idx: [u32; N] = array(|l| (start + l) as u32);
+            let col = |k: usize| Fx(gather_column(rows, &idx, k));
+            // `Ray` is `origin, tmin, dir, tmax`.
+            let (o, d) = ([col(0), col(1), col(2)], [col(4), col(5), col(6)]);
+            let (tmin, tmax) = (col(3), col(7));
+            // `class_or_untraceable`.
+            let finite = o[0].is_finite()
+                & o[1].is_finite()
+                & o[2].is_finite()
+                & d[0].is_finite()
+                & d[1].is_finite()
+                & d[2].is_finite();
+            let nonzero = !(d[0].eq(zero) & d[1].eq(zero) & d[2].eq(zero));
+            let traceable = finite & nonzero & tmin.lt(tmax);
+            // `class_of`: kz = ax > ay ? (ax > az ? 0 : 2) : (ay > az ? 1 : 2).
+            let (ax, ay, az) = (d[0].abs(), d[1].abs(), d[2].abs());
+            let (xy, xz, yz) = (ax.gt(ay), ax.gt(az), ay.gt(az));
+            let kz0 = xy & xz;
+            let kz1 = !xy & yz;
+            let kz2 = !(kz0 | kz1);
+            let swapped = (kz0 & d[0].lt(zero)) | (kz1 & d[1].lt(zero)) | (kz2 & d[2].lt(zero));
+            let one = Fx::<N>::splat(1.0);
+            let class = Fx::select(kz1, Fx::splat(2.0), zero)
+                + Fx::select(kz2, Fx::splat(4.0), zero)
+                + Fx::select(swapped, one, zero);
+            let class = Fx::select(traceable, class, Fx::splat(UNTRACEABLE as f32));
+            // `Grid::cell`: `v > 0` is false for NaN.
+            let cell = |i: usize| {
+                let v = (o[i] - Fx::splat(grid.lo[i])) * Fx::splat(grid.scale[i]);
+                let v = Fx::select(v.gt(zero), v, zero);
+                Fx::select(v.lt(top), v, top)
+            };
+            let (c0, c1, c2, cl) = (cell(0).0, cell(1).0, cell(2).0, class.0);
+            for l in 0..N {
+                // SAFETY: every value is finite, at least 0 and below 2³² (clamped above:
+                // cells to `[0, cells − 1]`, the class to `0..=UNTRACEABLE`).
+                let int = |x: f32| unsafe { x.to_int_unchecked::<u32>() };
+                out[l] = (int(cl[l]) << 6 | int(c2[l]) << 4 | int(c1[l]) << 2 | int(c0[l])) as u16;
+            }
+        }
+    }
+    for (k, r) in keys[full..].iter_mut().zip(&rays[full..]) {
+        *k = sort_key(r, grid);
+    }
+}
+
 /// The class of `ray`: [`class_of`] where [`ray_is_traceable`](super::ray_is_traceable), else
 /// [`UNTRACEABLE`]. The same answers without branches (`&` and `|` of all the tests;
 /// `tmin < tmax` is false when either is NaN).
@@ -818,15 +879,17 @@ const KEYS: usize = 64 * (UNTRACEABLE + 1);
 /// permutation classes, then [`UNTRACEABLE`], each ordered by origin cell. Class `c` is
 /// `order[starts[c]..starts[c + 1]]`.
 #[inline(always)]
-fn sort_by_class(rays: &[Ray], grid: &Grid, buf: &mut SortBuffers) -> [usize; 8] {
+fn sort_by_class<const N: usize>(
+    rays: &[Ray],
+    grid: &Grid,
+    buf: &mut SortBuffers,
+) -> [usize; 8] {
     let n = rays.len();
     buf.keys.clear();
     // Written by index into a buffer of the right length: `extend` would keep the length in
     // memory between iterations.
     buf.keys.resize(n, 0);
-    for (k, r) in buf.keys.iter_mut().zip(rays) {
-        *k = sort_key(r, grid);
-    }
+    sort_keys::<N>(rays, grid, &mut buf.keys);
     buf.order.resize(n, 0);
     let (keys, order) = (&buf.keys[..], &mut buf.order[..]);
     // Part `p` is rays `p·q .. (p + 1)·q` (the last one shorter).
@@ -1061,11 +1124,34 @@ mod tests {
             };
             assert_eq!(class_or_untraceable(r) as usize, want, "{r:?}");
         }
+        // The keys computed in lanes are the scalar keys, with the rays in every lane position
+        // and ties between direction components (the generator's rays add origins inside,
+        // outside and on the grid's box).
+        let grid = Grid::new(Vec3::splat(-1.0), Vec3::new(1.0, 2.0, 0.5), 4);
+        let mut g = Gen(7);
+        let mut all = rays.clone();
+        for _ in 0..200 {
+            let o = Vec3::new(g.range(-3.0, 3.0), g.range(-3.0, 3.0), g.range(-3.0, 3.0));
+            let d = g.dir();
+            let tie = Vec3::new(d.x, d.x.copysign(d.y), d.z.abs().min(d.x.abs()));
+            all.push(Ray::new(o, d, 0.0, 1.0));
+            all.push(Ray::new(o * 1e30, tie, 0.0, f32::INFINITY));
+            all.push(Ray::new(Vec3::new(1.0, 2.0, 0.5), tie, 0.0, 1.0));
+        }
+        for shift in 0..16 {
+            let part = &all[shift..];
+            let want: Vec<u16> = part.iter().map(|r| sort_key(r, &grid)).collect();
+            let (mut k8, mut k16) = (vec![0u16; part.len()], vec![0u16; part.len()]);
+            sort_keys::<8>(part, &grid, &mut k8);
+            sort_keys::<16>(part, &grid, &mut k16);
+            assert_eq!(k8, want);
+            assert_eq!(k16, want);
+        }
         // The sort: stable, every ray once, classes in order, for lengths around the parts.
         let mut buf = SortBuffers::default();
         for n in [0, 1, 3, 4, 5, 17, rays.len()] {
             let grid = Grid::new(Vec3::splat(-1.0), Vec3::new(1.0, 2.0, 0.5), 4);
-            let starts = sort_by_class(&rays[..n], &grid, &mut buf);
+            let starts = sort_by_class::<8>(&rays[..n], &grid, &mut buf);
             assert_eq!((starts[0], starts[7]), (0, n));
             for c in 0..7 {
                 let part = &buf.order[starts[c]..starts[c + 1]];

@@ -426,7 +426,7 @@ fn trace_packets(scene: &PacketScene, rays: &[Ray], mut out: Answered) {
     // `take` and `set` rather than `with`: a closure here would be compiled without the
     // caller's target features, and the kernel with them.
     let mut b = BUFFERS.take();
-    let starts = sort_by_class(rays, &scene.grid, &mut b.sort);
+    let starts = sort_by_class::<L>(rays, &scene.grid, &mut b.sort);
     b.s.fit(scene);
     let (order, s) = (&b.sort.order, &mut b.s);
     for c in 0..UNTRACEABLE {
