@@ -254,25 +254,34 @@ impl<const N: usize> Mx<N> {
     }
 }
 
+/// The most elements (rows × columns) a table read by [`gather_column`] may have: its offsets
+/// are 32-bit.
+pub const MAX_GATHER_ELEMENTS: usize = i32::MAX as usize;
+
 /// Column `k` of the rows `idx` of a table: lane `i` is `rows[idx[i]][k]`, an index past the
-/// end reading the last row. The loop has no branch, so with AVX2 or AVX-512 it compiles to a
-/// vector gather instead of one scalar load and lane insert per lane (whose vector reload
-/// would wait for the lane stores to retire).
+/// end reading the last row. The loop has no branch and computes 32-bit offsets, so with AVX2
+/// or AVX-512 it compiles to one `vgatherdps` instead of one scalar load and lane insert per
+/// lane (whose vector reload would wait for the lane stores to retire) or, with 64-bit
+/// offsets, two gathers of half the lanes each and their shuffles.
 ///
 /// # Panics
-/// If `rows` is empty or `k >= S`.
+/// If `rows` is empty, `k >= S`, or the table has more than [`MAX_GATHER_ELEMENTS`] elements
+/// (callers bound their tables: a wave's batches by its size, the scenes it shades by their
+/// triangle count, ray packets by splitting batches).
 #[inline(always)]
-pub fn gather_column<T: Copy, const N: usize, const S: usize>(
+pub fn gather_column<T: Copy + Default, const N: usize, const S: usize>(
     rows: &[[T; S]],
     idx: &[u32; N],
     k: usize,
 ) -> [T; N] {
-    assert!(!rows.is_empty() && k < S);
-    let last = rows.len() - 1;
-    std::array::from_fn(|l| {
-        let i = (idx[l] as usize).min(last);
-        // SAFETY: `i <= last < rows.len()` and `k < S`, both checked above.
-        unsafe { *rows.get_unchecked(i).get_unchecked(k) }
+    assert!(!rows.is_empty() && k < S && rows.len() <= MAX_GATHER_ELEMENTS / S);
+    let flat = rows.as_flattened();
+    let last = (rows.len() - 1) as u32;
+    array(|l| {
+        // At most `last · S + k < rows.len() · S <= i32::MAX`.
+        let at = idx[l].min(last) as i32 * S as i32 + k as i32;
+        // SAFETY: `0 <= at < flat.len()` (above).
+        unsafe { *flat.get_unchecked(at as usize) }
     })
 }
 

@@ -675,14 +675,24 @@ impl PacketScene {
 
     /// Closest hits of `rays` into `hits` (as long as `rays`).
     pub(crate) fn intersect_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
-        closest_batch(self, rays, hits);
+        for (r, h) in rays.chunks(MAX_BATCH).zip(hits.chunks_mut(MAX_BATCH)) {
+            closest_batch(self, r, h);
+        }
     }
 
     /// Occlusion answers (1 blocked, 0 free) of `rays` into `out` (as long as `rays`).
     pub(crate) fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
-        occlusion_batch(self, rays, out);
+        for (r, o) in rays.chunks(MAX_BATCH).zip(out.chunks_mut(MAX_BATCH)) {
+            occlusion_batch(self, r, o);
+        }
     }
 }
+
+/// The most rays the kernel takes at once: longer batches are traced in parts of this many, so
+/// that the lane gathers of a batch's rays (eight `f32` each) stay within
+/// [`lanes::MAX_GATHER_ELEMENTS`](crate::lanes::MAX_GATHER_ELEMENTS). The answers do not depend
+/// on the split.
+const MAX_BATCH: usize = 1 << 24;
 
 /// Whether the AVX-512 build traces sixteen lanes (`true`, the default) or the eight-lane
 /// kernel with EVEX encoding (`TANDEM_PACKET_LANES=8`, for comparisons). Read once.
@@ -817,12 +827,7 @@ fn sort_keys<const N: usize>(rays: &[Ray], grid: &Grid, keys: &mut [u16]) {
                 + Fx::select(kz2, Fx::splat(4.0), zero)
                 + Fx::select(swapped, one, zero);
             let class = Fx::select(traceable, class, Fx::splat(UNTRACEABLE as f32));
-            // `Grid::cell`: `v > 0` is false for NaN.
-            let cell = |i: usize| {
-                let v = (o[i] - Fx::splat(grid.lo[i])) * Fx::splat(grid.scale[i]);
-                let v = Fx::select(v.gt(zero), v, zero);
-                Fx::select(v.lt(top), v, top)
-            };
+            let cell = |i: usize| grid_cell_lanes(o[i], grid.lo[i], grid.scale[i], top);
             let (c0, c1, c2, cl) = (cell(0).0, cell(1).0, cell(2).0, class.0);
             for l in 0..N {
                 // SAFETY: every value is finite, at least 0 and below 2³² (clamped above:
@@ -835,6 +840,17 @@ fn sort_keys<const N: usize>(rays: &[Ray], grid: &Grid, keys: &mut [u16]) {
     for (k, r) in keys[full..].iter_mut().zip(&rays[full..]) {
         *k = sort_key(r, grid);
     }
+}
+
+/// One axis of [`Grid::cell`] in lanes, before the truncation: `(o − lo) · scale` clamped to
+/// `[0, top]` (`v > 0` is false for NaN, which gives 0). A function, not a closure: a closure
+/// was compiled out of line, outside the AVX-512 build's target features.
+#[inline(always)]
+fn grid_cell_lanes<const N: usize>(o: Fx<N>, lo: f32, scale: f32, top: Fx<N>) -> Fx<N> {
+    let zero = Fx::splat(0.0);
+    let v = (o - Fx::splat(lo)) * Fx::splat(scale);
+    let v = Fx::select(v.gt(zero), v, zero);
+    Fx::select(v.lt(top), v, top)
 }
 
 /// The class of `ray`: [`class_of`] where [`ray_is_traceable`](super::ray_is_traceable), else

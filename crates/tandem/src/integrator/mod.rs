@@ -22,13 +22,19 @@ use path::{PathContext, PathWave};
 use wide::{DiffuseScene, WideWave};
 
 /// How a render is run (as opposed to what it computes, which is [`RenderSettings`]).
+/// The largest wave: 2²⁰ paths, whose batches stay far below what the wide wave's gathers
+/// address ([`lanes::MAX_GATHER_ELEMENTS`](crate::lanes::MAX_GATHER_ELEMENTS)) and beyond
+/// which a larger wave gains nothing.
+pub const MAX_WAVE_SIZE: usize = 1 << 20;
+
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
     /// Worker threads.
     pub threads: usize,
     /// Stop after this long (samples in flight still finish), or run to the full sample count.
     pub time_limit: Option<Duration>,
-    /// Paths per wave (each wave submits batches of about this many closest-hit rays).
+    /// Paths per wave (each wave submits batches of about this many closest-hit rays), from 1
+    /// to [`MAX_WAVE_SIZE`] (larger values are clamped).
     pub wave_size: usize,
     /// Waves per worker: at least two, so one is shaded while another is traced.
     pub waves_per_worker: usize,
@@ -319,7 +325,7 @@ pub fn render(
     let ctx = PathContext::new(scene, settings, film);
     let threads = options.threads.max(1);
     let waves = options.waves_per_worker.max(1);
-    let wave_size = options.wave_size.max(1);
+    let wave_size = options.wave_size.clamp(1, MAX_WAVE_SIZE);
     let diffuse = if options.wide_shading {
         DiffuseScene::new(scene)
     } else {

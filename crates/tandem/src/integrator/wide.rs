@@ -39,7 +39,7 @@ use crate::geometry::spawn::gamma;
 use crate::geometry::Ray;
 use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
-use crate::lanes::{gather3, gather_column, Fx, Mx, Vx};
+use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx, MAX_GATHER_ELEMENTS};
 use crate::rng::{uniform_lanes, SampleKey};
 use crate::sampling::{cosine_hemisphere, power_heuristic, Frame};
 use crate::tracer::RayBatch;
@@ -57,8 +57,8 @@ pub struct DiffuseScene {
 
 impl DiffuseScene {
     /// The tables of `scene` when the wide wave can shade it: every material a triangle uses is
-    /// Lambertian, the scene has area lights and no environment, and neither shading normals
-    /// nor textures. `None` otherwise.
+    /// Lambertian, the scene has area lights and no environment, neither shading normals nor
+    /// textures, and fewer than 2³¹ / 9 triangles. `None` otherwise.
     pub fn new(scene: &ShadingScene) -> Option<DiffuseScene> {
         let plan = &scene.plan;
         if plan.environment.is_some()
@@ -69,6 +69,11 @@ impl DiffuseScene {
             || plan.textures
             || plan.thin_lens
         {
+            return None;
+        }
+        // The lane gathers read the triangle table (nine `f32` per triangle) with 32-bit
+        // offsets.
+        if scene.scene.mesh.positions.len() > MAX_GATHER_ELEMENTS / 9 {
             return None;
         }
         let mut used = vec![false; scene.bsdfs.len()];
@@ -244,6 +249,12 @@ struct Sink<'s, 'a, 'f> {
     stats: &'s mut WorkerStats,
 }
 
+/// `f32` lanes from their bit patterns.
+#[inline(always)]
+fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
+    array(|l| f32::from_bits(b[l]))
+}
+
 /// pbrt-v4's `OffsetRayOrigin` per lane, as `geometry::spawn::offset_ray_origin`.
 #[inline(always)]
 fn offset_ray_origin<const N: usize>(p: Vx<N>, p_error: Vx<N>, n: Vx<N>, w: Vx<N>) -> Vx<N> {
@@ -369,15 +380,15 @@ fn shade_hits<const N: usize>(
     let hits: &[[u32; 4]] = bytemuck::cast_slice(&batch.hits);
     let rays: &[[f32; 8]] = bytemuck::cast_slice(&batch.closest);
     let hit_prim = gather_column(hits, &g.ray, 0);
-    let prim: [u32; N] = std::array::from_fn(|l| {
+    let prim: [u32; N] = array(|l| {
         if g.ray[l] == NONE {
             u32::MAX
         } else {
             hit_prim[l]
         }
     });
-    let b1 = Fx(gather_column(hits, &g.ray, 2).map(f32::from_bits));
-    let b2 = Fx(gather_column(hits, &g.ray, 3).map(f32::from_bits));
+    let b1 = Fx(bits_to_f32(gather_column(hits, &g.ray, 2)));
+    let b2 = Fx(bits_to_f32(gather_column(hits, &g.ray, 3)));
     let o = gather3(rays, &g.ray, 0);
     let d = gather3(rays, &g.ray, 4);
     let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
@@ -389,10 +400,16 @@ fn shade_hits<const N: usize>(
 
     // The surface points.
     // Lanes that did not hit read triangle 0 (there is one: some lane hit) and are masked.
-    let t: [u32; N] = std::array::from_fn(|l| if hit.get(l) { prim[l] } else { 0 });
+    let t: [u32; N] = array(|l| if hit.get(l) { prim[l] } else { 0 });
     let positions: &[[f32; 9]] = bytemuck::cast_slice(&mesh.positions);
     let normals: &[[f32; 3]] = bytemuck::cast_slice(&scene.geometric_normals);
-    let tri = [0, 3, 6].map(|k| gather3(positions, &t, k));
+    // (Written out: `[0, 3, 6].map(…)` was compiled as a closure out of line, without the
+    // AVX-512 build's target features.)
+    let tri = [
+        gather3(positions, &t, 0),
+        gather3(positions, &t, 3),
+        gather3(positions, &t, 6),
+    ];
     let ng = gather3(normals, &t, 0);
     let materials: &[[u32; 1]] = bytemuck::cast_slice(&mesh.material);
     let material = gather_column(materials, &t, 0);
@@ -426,7 +443,7 @@ fn shade_hits<const N: usize>(
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
     // each lane samples.
     let base: [u32; N] =
-        std::array::from_fn(|l| CAMERA_DIMS + g.depth[l].wrapping_sub(1) * VERTEX_DIMS);
+        array(|l| CAMERA_DIMS + g.depth[l].wrapping_sub(1) * VERTEX_DIMS);
     let draw = |k: u32| uniform_lanes(&g.key, base.map(|b| b.wrapping_add(k)));
     let (u_light, u_l1, u_l2, u_d1, u_d2) = (draw(0), draw(1), draw(2), draw(4), draw(5));
     let u_rr = if settings.rr_depth.is_some() {
@@ -608,7 +625,7 @@ fn start_lanes<const N: usize>(
         return;
     }
     let seed = ctx.settings.seed;
-    let keys: [u64; N] = std::array::from_fn(|l| SampleKey::new(seed, g.pixel[l], g.sample[l]).0);
+    let keys: [u64; N] = array(|l| SampleKey::new(seed, g.pixel[l], g.sample[l]).0);
     for l in 0..N {
         g.key[l] = if fresh.get(l) { keys[l] } else { g.key[l] };
     }

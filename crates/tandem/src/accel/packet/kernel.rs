@@ -11,6 +11,7 @@ use crate::accel::packet::{
 use crate::geometry::spawn::gamma;
 use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
+use crate::lanes::gather_column;
 
 /// Lane row `i` of `rows`, unchecked.
 ///
@@ -51,38 +52,38 @@ struct Lanes {
 }
 
 impl Lanes {
+    /// The lanes of rays `idx` (at most `L`) of one class with permutation `k`. The fields are
+    /// gathered from the rays (`vgatherdps` where the build has AVX2 or AVX-512: storing them
+    /// lane by lane and loading the arrays back as vectors waited on the stores). Lanes past
+    /// `idx.len()` repeat its first ray with `tmax = −∞`, and are not active.
     #[inline(always)]
     fn new(rays: &[Ray], idx: &[u32], k: [usize; 3]) -> Lanes {
+        debug_assert!(!idx.is_empty() && idx.len() <= L);
+        let rows: &[[f32; 8]] = bytemuck::cast_slice(rays);
+        let mut ids = [idx[0]; L];
+        ids[..idx.len()].copy_from_slice(idx);
+        // `Ray` is `origin, tmin, dir, tmax`.
+        let col = |c: usize| gather_column(rows, &ids, c);
+        let (ox, oy, oz) = (col(k[0]), col(k[1]), col(k[2]));
+        let (dx, dy, dz) = (col(4 + k[0]), col(4 + k[1]), col(4 + k[2]));
+        let (tmin, mut tmax) = (col(3), col(7));
+        for (i, t) in tmax.iter_mut().enumerate() {
+            *t = if i < idx.len() { *t } else { f32::NEG_INFINITY };
+        }
         let mut l = Lanes {
-            ox: [0.0; L],
-            oy: [0.0; L],
-            oz: [0.0; L],
+            ox,
+            oy,
+            oz,
             sx: [0.0; L],
             sy: [0.0; L],
             sz: [0.0; L],
             ix: [0.0; L],
             iy: [0.0; L],
             iz: [0.0; L],
-            tmin: [0.0; L],
-            tmax: [f32::NEG_INFINITY; L],
-            active: 0,
+            tmin,
+            tmax,
+            active: ((1u64 << idx.len()) - 1) as u32,
         };
-        // Permuted directions; unused lanes get +z so the shear below stays finite.
-        let mut dx = [0.0f32; L];
-        let mut dy = [0.0f32; L];
-        let mut dz = [1.0f32; L];
-        for (i, &r) in idx.iter().enumerate() {
-            let ray = &rays[r as usize];
-            l.ox[i] = ray.origin[k[0]];
-            l.oy[i] = ray.origin[k[1]];
-            l.oz[i] = ray.origin[k[2]];
-            dx[i] = ray.dir[k[0]];
-            dy[i] = ray.dir[k[1]];
-            dz[i] = ray.dir[k[2]];
-            l.tmin[i] = ray.tmin;
-            l.tmax[i] = ray.tmax;
-            l.active |= 1 << i;
-        }
         // The shear of `WatertightRay::new`, lane by lane (vectorised by the compiler).
         for i in 0..L {
             let sz = 1.0 / dz[i];
