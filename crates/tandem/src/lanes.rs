@@ -247,8 +247,20 @@ impl<const N: usize> Mx<N> {
     #[inline(always)]
     pub fn bits(self) -> Bits {
         let mut b = 0u32;
-        for i in 0..N {
-            b |= ((self.0[i] as u32) >> 31) << i;
+        let mut at = 0;
+        // Eight lanes per `vmovmskps` (the sign bits) where the build has AVX: the compiler
+        // writes the loop below as variable shifts and a horizontal OR, which `perf` found
+        // taking 5 % of the wide wave's shading.
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+        while at + 8 <= N {
+            use std::arch::x86_64::{_mm256_loadu_ps, _mm256_movemask_ps};
+            // SAFETY: AVX is enabled at compile time, and lanes `at..at + 8` are in the array.
+            let m = unsafe { _mm256_movemask_ps(_mm256_loadu_ps(self.0.as_ptr().add(at).cast())) };
+            b |= (m as u32) << at;
+            at += 8;
+        }
+        for i in at..N {
+            b |= ((self.0[i] < 0) as u32) << i;
         }
         Bits(b)
     }

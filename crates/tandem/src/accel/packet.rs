@@ -800,9 +800,10 @@ fn sort_keys<const N: usize>(rays: &[Ray], grid: &Grid, keys: &mut [u16]) {
         let rows: &[[f32; 8]] = bytemuck::cast_slice(rays);
         let zero = Fx::<N>::splat(0.0);
         let top = Fx::<N>::splat((grid.cells - 1) as f32);
-        for (start, out) in (0..full).step_by(N).zip(keys.chunks_exact_mut(N)) {
-            let idx: [u32; N] = array(|l| (start + l) as u32);
-            let col = |k: usize| Fx(gather_column(rows, &idx, k));
+        // Gathers of rows 0..N of each chunk: offsets known at compile time.
+        let iota: [u32; N] = array(|l| l as u32);
+        for (chunk, out) in rows.chunks_exact(N).zip(keys.chunks_exact_mut(N)) {
+            let col = |k: usize| Fx(gather_column(chunk, &iota, k));
             // `Ray` is `origin, tmin, dir, tmax`.
             let (o, d) = ([col(0), col(1), col(2)], [col(4), col(5), col(6)]);
             let (tmin, tmax) = (col(3), col(7));

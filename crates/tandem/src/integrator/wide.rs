@@ -595,9 +595,8 @@ fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &PathContext, si
 }
 
 /// Starts the source's next samples in the lanes `free`, lowest lane first, and pushes their
-/// camera rays onto `out`; a lane the source has no sample for is left empty. The keys and
-/// rays are computed for all lanes at once (`SampleKey::new`, `camera_ray`) and kept where a
-/// sample started.
+/// camera rays onto `out`; a lane the source has no sample for is left empty. The camera rays
+/// are computed for all lanes at once (`camera_ray`) and kept where a sample started.
 #[inline(always)]
 fn start_lanes<const N: usize>(
     g: &mut Group<N>,
@@ -608,7 +607,7 @@ fn start_lanes<const N: usize>(
 ) {
     let mut fresh = Mx::<N>::NONE;
     let (mut px, mut py) = ([0u32; N], [0u32; N]);
-    let width = ctx.settings.width;
+    let (width, seed) = (ctx.settings.width, ctx.settings.seed);
     for l in free.bits() {
         match source.next_sample() {
             Some((pixel, sample)) => {
@@ -616,6 +615,9 @@ fn start_lanes<const N: usize>(
                 g.live[l] = true;
                 g.pixel[l] = pixel;
                 g.sample[l] = sample;
+                // Lane by lane: a few lanes start per step, and the 64-bit products do not
+                // vectorise well.
+                g.key[l] = SampleKey::new(seed, pixel, sample).0;
                 (px[l], py[l]) = (pixel % width, pixel / width);
             }
             None => g.live[l] = false,
@@ -623,11 +625,6 @@ fn start_lanes<const N: usize>(
     }
     if !fresh.any() {
         return;
-    }
-    let seed = ctx.settings.seed;
-    let keys: [u64; N] = array(|l| SampleKey::new(seed, g.pixel[l], g.sample[l]).0);
-    for l in 0..N {
-        g.key[l] = if fresh.get(l) { keys[l] } else { g.key[l] };
     }
     let x = Fx::from_fn(|l| px[l] as f32) + uniform_lanes(&g.key, [0; N]);
     let y = Fx::from_fn(|l| py[l] as f32) + uniform_lanes(&g.key, [1; N]);
