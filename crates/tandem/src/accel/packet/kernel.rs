@@ -67,8 +67,9 @@ impl Lanes {
         let (ox, oy, oz) = (col(k[0]), col(k[1]), col(k[2]));
         let (dx, dy, dz) = (col(4 + k[0]), col(4 + k[1]), col(4 + k[2]));
         let (tmin, mut tmax) = (col(3), col(7));
-        for (i, t) in tmax.iter_mut().enumerate() {
-            *t = if i < idx.len() { *t } else { f32::NEG_INFINITY };
+        // Only the last packet of a class is partial.
+        if idx.len() < L {
+            tmax[idx.len()..].fill(f32::NEG_INFINITY);
         }
         let mut l = Lanes {
             ox,
