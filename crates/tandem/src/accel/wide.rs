@@ -88,9 +88,13 @@ impl Builder {
 }
 
 /// Per-ray constants of the traversal.
+///
+/// `o` and `inv` are padded to four lanes: unpadded, the compiler merged the loads of `o[2]`
+/// and `inv[0]` into one 8-byte load straight after the separate stores that wrote them, and
+/// that store-forwarding stall took about 10 % of an incoherent walk (`perf`, bunny).
 struct RayPre {
-    o: [f32; 3],
-    inv: [f32; 3],
+    o: [f32; 4],
+    inv: [f32; 4],
     /// Which of `b` rows is the near plane per axis (0..3 for `lo`, 3..6 for `hi`).
     near: [usize; 3],
     far: [usize; 3],
@@ -102,7 +106,7 @@ impl RayPre {
     #[inline(always)]
     fn new(ray: &Ray) -> RayPre {
         let d = ray.d();
-        let mut inv = [0.0; 3];
+        let mut inv = [0.0; 4];
         let mut near = [0; 3];
         let mut far = [0; 3];
         for a in 0..3 {
@@ -122,8 +126,9 @@ impl RayPre {
                 far[a] = a;
             }
         }
+        let [ox, oy, oz] = ray.origin;
         RayPre {
-            o: ray.origin,
+            o: [ox, oy, oz, 0.0],
             inv,
             near,
             far,
