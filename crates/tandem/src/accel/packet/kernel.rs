@@ -60,8 +60,16 @@ impl Lanes {
     fn new(rays: &[Ray], idx: &[u32], k: [usize; 3]) -> Lanes {
         debug_assert!(!idx.is_empty() && idx.len() <= L);
         let rows: &[[f32; 8]] = bytemuck::cast_slice(rays);
-        let mut ids = [idx[0]; L];
-        ids[..idx.len()].copy_from_slice(idx);
+        // A full packet's indices are one vector load (a copy of a variable length was built
+        // lane by lane).
+        let ids: [u32; L] = match idx.try_into() {
+            Ok(full) => full,
+            Err(_) => {
+                let mut ids = [idx[0]; L];
+                ids[..idx.len()].copy_from_slice(idx);
+                ids
+            }
+        };
         // `Ray` is `origin, tmin, dir, tmax`.
         let col = |c: usize| gather_column(rows, &ids, c);
         let (ox, oy, oz) = (col(k[0]), col(k[1]), col(k[2]));
