@@ -896,11 +896,7 @@ const KEYS: usize = 64 * (UNTRACEABLE + 1);
 /// permutation classes, then [`UNTRACEABLE`], each ordered by origin cell. Class `c` is
 /// `order[starts[c]..starts[c + 1]]`.
 #[inline(always)]
-fn sort_by_class<const N: usize>(
-    rays: &[Ray],
-    grid: &Grid,
-    buf: &mut SortBuffers,
-) -> [usize; 8] {
+fn sort_by_class<const N: usize>(rays: &[Ray], grid: &Grid, buf: &mut SortBuffers) -> [usize; 8] {
     let n = rays.len();
     buf.keys.clear();
     // Written by index into a buffer of the right length: `extend` would keep the length in

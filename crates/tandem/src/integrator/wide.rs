@@ -442,8 +442,7 @@ fn shade_hits<const N: usize>(
 
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
     // each lane samples.
-    let base: [u32; N] =
-        array(|l| CAMERA_DIMS + g.depth[l].wrapping_sub(1) * VERTEX_DIMS);
+    let base: [u32; N] = array(|l| CAMERA_DIMS + g.depth[l].wrapping_sub(1) * VERTEX_DIMS);
     let draw = |k: u32| uniform_lanes(&g.key, base.map(|b| b.wrapping_add(k)));
     let (u_light, u_l1, u_l2, u_d1, u_d2) = (draw(0), draw(1), draw(2), draw(4), draw(5));
     let u_rr = if settings.rr_depth.is_some() {
