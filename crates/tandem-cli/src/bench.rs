@@ -32,7 +32,7 @@ pub struct BenchArgs {
     /// Runs per mode; the table reports the median.
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
-    /// Paths per wave.
+    /// Paths per wave (1 to 1048576; larger values are clamped).
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
     /// Shade one path at a time even where the render plan allows eight at once (the image is

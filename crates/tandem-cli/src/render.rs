@@ -32,7 +32,7 @@ pub struct RenderArgs {
     /// GPU settings for hybrid mode.
     #[command(flatten)]
     pub gpu: GpuArgs,
-    /// Paths per wave.
+    /// Paths per wave (1 to 1048576; larger values are clamped).
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
     /// Waves per worker thread.
