@@ -128,7 +128,7 @@ impl<const N: usize> Fx<N> {
     /// Lane `i` is `f(i)`.
     #[inline(always)]
     pub fn from_fn(f: impl FnMut(usize) -> f32) -> Fx<N> {
-        Fx(std::array::from_fn(f))
+        Fx(array(f))
     }
 
     /// Square root.

@@ -141,6 +141,25 @@ struct Answers {
     blocked: u32,
 }
 
+impl Answers {
+    /// The answers held in registers: closest `t`, barycentrics, triangle bits, blocked lanes.
+    #[inline(always)]
+    fn from_lanes(t: F, u: F, v: F, tri: F, blocked: u32) -> Answers {
+        let mut a = Answers {
+            t: [0.0; L],
+            u: [0.0; L],
+            v: [0.0; L],
+            tri: [0.0; L],
+            blocked,
+        };
+        t.store(&mut a.t);
+        u.store(&mut a.u);
+        v.store(&mut a.v);
+        tri.store(&mut a.tri);
+        a
+    }
+}
+
 impl Scratch {
     /// Sizes the arrays for `scene`. Their contents need no reset: each packet writes every
     /// element it reads (vertices and edges of the groups it overlaps, list entries below `n`).
@@ -358,17 +377,7 @@ fn resolve(
         }
         if scalar != 0 {
             // Exact zeros (rare): the scalar test, with its double-precision fallback.
-            let mut a = Answers {
-                t: [0.0; L],
-                u: [0.0; L],
-                v: [0.0; L],
-                tri: [0.0; L],
-                blocked,
-            };
-            tmax.store(&mut a.t);
-            bu.store(&mut a.u);
-            bv.store(&mut a.v);
-            btri.store(&mut a.tri);
+            let mut a = Answers::from_lanes(tmax, bu, bv, btri, blocked);
             let mut m = scalar;
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
@@ -403,18 +412,7 @@ fn resolve(
             break;
         }
     }
-    let mut a = Answers {
-        t: [0.0; L],
-        u: [0.0; L],
-        v: [0.0; L],
-        tri: [0.0; L],
-        blocked,
-    };
-    tmax.store(&mut a.t);
-    bu.store(&mut a.u);
-    bv.store(&mut a.v);
-    btri.store(&mut a.tri);
-    a
+    Answers::from_lanes(tmax, bu, bv, btri, blocked)
 }
 
 /// Where [`trace_packets`] writes its answers, one per ray.
