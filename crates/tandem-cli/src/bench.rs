@@ -175,7 +175,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         options.threads,
         args.repeat
     );
-    println!("shading: {}", crate::render::shading_note(base.lanes));
+    println!(
+        "shading: {}",
+        crate::render::shading_note(base.lanes, base.wide_shading, Some(&base.totals))
+    );
     println!(
         "{:<8} {:>10} {:>12} {:>14} {:>12} {:>9} {:>8} {:>8} {:>9}",
         "mode",

@@ -106,14 +106,25 @@ pub fn run(args: InfoArgs) -> Result<()> {
         println!("  warning: {w}");
     }
     println!("{}", shading.plan);
+    let materials = tandem::integrator::path::MaterialLanes::new(&shading);
+    let mut used = vec![false; shading.bsdfs.len()];
+    for &m in &scene.mesh.material {
+        used[m as usize] = true;
+    }
+    let (mut lane, mut generic) = (0, 0);
+    for (m, _) in used.iter().enumerate().filter(|(_, &u)| u) {
+        match materials.kernel(m as u32) {
+            tandem::integrator::path::VertexKernel::Generic => generic += 1,
+            _ => lane += 1,
+        }
+    }
     println!(
-        "  shading            {}",
+        "  shading            {}; used materials: {lane} by the Lambertian lane kernel, {generic} \
+         by the generic per-lane code",
         crate::render::shading_note(
-            if tandem::integrator::wide::DiffuseScene::new(&shading).is_some() {
-                tandem::integrator::wide::lanes(tandem::isa::active())
-            } else {
-                1
-            }
+            tandem::integrator::path::lanes(tandem::isa::active()),
+            true,
+            None
         )
     );
     Ok(())

@@ -10,7 +10,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tandem::accel::{Bvh, BvhKind};
 use tandem::film::Film;
-use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
+use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats, WorkerStats};
 use tandem::interaction::ShadingScene;
 
 use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
@@ -38,8 +38,8 @@ pub struct RenderArgs {
     /// Waves per worker thread.
     #[arg(long, default_value_t = 2)]
     pub waves: usize,
-    /// Shade one path at a time even where the render plan allows eight at once (the image is
-    /// the same; for comparing the two).
+    /// Shade every vertex with the generic per-lane code, also those a lane kernel would shade
+    /// (the image is the same; for comparing the two).
     #[arg(long)]
     pub scalar_shading: bool,
     /// Exposure of the PNG preview in stops.
@@ -60,14 +60,24 @@ fn default_out(scene: &Path) -> PathBuf {
     PathBuf::from("out").join(format!("{stem}.exr"))
 }
 
-/// How paths were shaded, in words: `lanes` paths per instruction (1: the scalar wave), with
-/// the instruction set of the hot loops.
-pub fn shading_note(lanes: usize) -> String {
+/// How paths were shaded, in words: `lanes` paths per group with the instruction set of the hot
+/// loops, and which kernels shaded the vertices (from a render's totals, when there is one).
+pub fn shading_note(lanes: usize, lane_kernels: bool, totals: Option<&WorkerStats>) -> String {
     let isa = tandem::isa::active().name();
-    if lanes > 1 {
-        format!("{lanes} paths per instruction (Lambertian surfaces, area lights only), {isa}")
-    } else {
-        format!("one path at a time, {isa}")
+    let head = format!("{lanes} paths per group ({isa})");
+    if !lane_kernels {
+        return format!("{head}, every vertex by the generic per-lane code (--scalar-shading)");
+    }
+    match totals {
+        Some(t) if t.lane_vertices + t.generic_vertices > 0 => {
+            let all = (t.lane_vertices + t.generic_vertices) as f64;
+            format!(
+                "{head}: {:.1} % of vertices by the Lambertian lane kernel, the rest by the \
+                 generic per-lane code",
+                100.0 * t.lane_vertices as f64 / all
+            )
+        }
+        _ => format!("{head}, Lambertian lane kernel and generic per-lane code"),
     }
 }
 
@@ -257,7 +267,10 @@ fn print_summary(
         stats.tracer,
         stats.threads
     );
-    println!("  shading: {}", shading_note(stats.lanes));
+    println!(
+        "  shading: {}",
+        shading_note(stats.lanes, stats.wide_shading, Some(&stats.totals))
+    );
     if stats.stopped_early {
         println!(
             "  stopped early: the image holds the {} samples finished",

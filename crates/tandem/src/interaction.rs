@@ -99,18 +99,13 @@ impl<'a> ShadingScene<'a> {
         });
         let material = mesh.material[tri];
         let mut bsdf = self.bsdfs[material as usize];
-        if self.plan.textures {
-            if let Some(tex) = &self.textures[material as usize] {
-                let t = &mesh.uvs[tri];
-                let uv = (1.0 - hit.u - hit.v) * t[0] + hit.u * t[1] + hit.v * t[2];
-                let c = tex.sample(uv);
-                bsdf = match self.scene.materials[material as usize].surface {
-                    SurfaceModel::Glossy {
-                        specular, exponent, ..
-                    } => Bsdf::blinn_phong(c, specular, exponent),
-                    _ => Bsdf::lambertian(c),
-                };
-            }
+        if let Some(c) = self.texture_colour(hit, material) {
+            bsdf = match self.scene.materials[material as usize].surface {
+                SurfaceModel::Glossy {
+                    specular, exponent, ..
+                } => Bsdf::blinn_phong(c, specular, exponent),
+                _ => Bsdf::lambertian(c),
+            };
         }
         SurfacePoint {
             p: point,
@@ -122,6 +117,21 @@ impl<'a> ShadingScene<'a> {
             },
             emission: self.emission[material as usize],
         }
+    }
+}
+
+impl ShadingScene<'_> {
+    /// The diffuse colour that material `material`'s texture gives the point of `hit` (bilinear
+    /// at the interpolated texture coordinates), or `None` when the material has no texture.
+    #[inline]
+    pub fn texture_colour(&self, hit: &Hit, material: u32) -> Option<Vec3> {
+        if !self.plan.textures {
+            return None;
+        }
+        let tex = self.textures[material as usize].as_ref()?;
+        let t = &self.scene.mesh.uvs[hit.prim as usize];
+        let uv = (1.0 - hit.u - hit.v) * t[0] + hit.u * t[1] + hit.v * t[2];
+        Some(tex.sample(uv))
     }
 }
 

@@ -55,6 +55,95 @@ impl SampleKey {
     }
 }
 
+impl SampleKey {
+    /// The key of the light subpath of sample `sample` of pixel `pixel` under `seed`: a stream
+    /// of its own, so that no dimension of a light subpath is ever a dimension of the eye
+    /// subpath of the same sample, whatever the two layouts.
+    #[inline]
+    pub fn light(seed: u64, pixel: u32, sample: u32) -> Self {
+        SampleKey::new(seed ^ LIGHT_STREAM, pixel, sample)
+    }
+}
+
+/// Mixed into the seed of the light stream ([`SampleKey::light`]).
+const LIGHT_STREAM: u64 = 0x6C69_6768_7470_6174;
+
+/// The layout of an eye subpath's random dimensions: the camera's first
+/// ([`EyeDims::PIXEL_JITTER`]), then one block of [`VertexDims::COUNT`] per vertex.
+pub struct EyeDims;
+
+impl EyeDims {
+    /// The pixel jitter: two dimensions (x, y).
+    pub const PIXEL_JITTER: u32 = 0;
+    /// Dimensions the camera uses before the first vertex.
+    pub const CAMERA: u32 = 2;
+
+    /// The block of the vertex that ends segment `depth` (the camera ray is segment 1).
+    #[inline(always)]
+    pub const fn vertex(depth: u32) -> VertexDims {
+        VertexDims(Self::CAMERA.wrapping_add(depth.wrapping_sub(1).wrapping_mul(VertexDims::COUNT)))
+    }
+}
+
+/// The layout of a light subpath's random dimensions (its own stream, [`SampleKey::light`]):
+/// the emitter's first, then one block of [`VertexDims::COUNT`] per vertex.
+pub struct LightDims;
+
+impl LightDims {
+    /// The choice of emitter.
+    pub const EMITTER_CHOICE: u32 = 0;
+    /// The point on the emitter: two dimensions.
+    pub const EMITTER_POINT: u32 = 1;
+    /// The emitted direction: two dimensions.
+    pub const EMITTER_DIRECTION: u32 = 3;
+    /// Dimensions the emitter uses before the first vertex.
+    pub const EMITTER: u32 = 5;
+
+    /// The block of the vertex that ends segment `depth` (the emitted ray is segment 1).
+    #[inline(always)]
+    pub const fn vertex(depth: u32) -> VertexDims {
+        VertexDims(
+            Self::EMITTER.wrapping_add(depth.wrapping_sub(1).wrapping_mul(VertexDims::COUNT)),
+        )
+    }
+}
+
+/// The random dimensions of one path vertex, named by what they drive.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct VertexDims(u32);
+
+impl VertexDims {
+    /// Dimensions per vertex: light choice, light point (2), BSDF lobe, BSDF direction (2),
+    /// Russian roulette, and one spare.
+    pub const COUNT: u32 = 8;
+
+    /// The choice of light for next-event estimation.
+    #[inline(always)]
+    pub const fn light_choice(self) -> u32 {
+        self.0
+    }
+    /// The point on the chosen light: two dimensions.
+    #[inline(always)]
+    pub const fn light_point(self) -> u32 {
+        self.0.wrapping_add(1)
+    }
+    /// The BSDF lobe choice.
+    #[inline(always)]
+    pub const fn bsdf_lobe(self) -> u32 {
+        self.0.wrapping_add(3)
+    }
+    /// The BSDF direction: two dimensions.
+    #[inline(always)]
+    pub const fn bsdf_direction(self) -> u32 {
+        self.0.wrapping_add(4)
+    }
+    /// Russian roulette.
+    #[inline(always)]
+    pub const fn roulette(self) -> u32 {
+        self.0.wrapping_add(6)
+    }
+}
+
 /// [`SampleKey::uniform`] for `N` keys at once, lane `i` for key `keys[i]` and dimension
 /// `dims[i]`: the same numbers, computed as one vectorisable loop.
 #[inline(always)]
@@ -99,6 +188,37 @@ mod tests {
         for i in 0..16 {
             assert_eq!(u.0[i], SampleKey(keys[i]).uniform(dims[i]));
         }
+    }
+
+    #[test]
+    fn vertex_blocks_do_not_overlap_and_streams_differ() {
+        let mut seen = std::collections::HashSet::new();
+        for depth in 1..64 {
+            let v = EyeDims::vertex(depth);
+            for d in [
+                v.light_choice(),
+                v.light_point(),
+                v.light_point() + 1,
+                v.bsdf_lobe(),
+                v.bsdf_direction(),
+                v.bsdf_direction() + 1,
+                v.roulette(),
+            ] {
+                assert!(
+                    d >= EyeDims::CAMERA,
+                    "vertex {depth} uses a camera dimension"
+                );
+                assert!(seen.insert(d), "dimension {d} used twice (vertex {depth})");
+            }
+        }
+        assert_eq!(LightDims::vertex(1).light_choice(), LightDims::EMITTER);
+        let (eye, light) = (SampleKey::new(3, 17, 2), SampleKey::light(3, 17, 2));
+        assert_ne!(eye, light);
+        let same = (0..1000).filter(|&d| eye.bits(d) == light.bits(d)).count();
+        assert!(
+            same < 3,
+            "{same} of 1000 numbers shared between the streams"
+        );
     }
 
     #[test]

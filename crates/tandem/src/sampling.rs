@@ -6,6 +6,8 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::{FRAC_1_PI, PI};
 
+use crate::lanes::Fx;
+
 /// Cosine-weighted direction on the +z hemisphere (Malley's method on a concentric disk).
 #[inline]
 pub fn cosine_hemisphere(u: Vec2) -> Vec3 {
@@ -87,6 +89,17 @@ pub fn power_heuristic(pdf_a: f32, pdf_b: f32) -> f32 {
         return 1.0;
     }
     a / (a + b)
+}
+
+/// [`power_heuristic`] for `N` pairs of densities at once (the same bits lane by lane).
+#[inline(always)]
+pub fn power_heuristic_lanes<const N: usize>(pdf_a: Fx<N>, pdf_b: Fx<N>) -> Fx<N> {
+    let a = pdf_a * pdf_a;
+    let b = pdf_b * pdf_b;
+    let w = a / (a + b);
+    let w = Fx::<N>::select(a.is_finite(), w, Fx::<N>::splat(1.0));
+    let w = Fx::<N>::select(b.is_finite(), w, Fx::<N>::splat(0.0));
+    Fx::<N>::select(a.eq(Fx::<N>::splat(0.0)), Fx::<N>::splat(0.0), w)
 }
 
 /// A discrete distribution over `n` items by weight, sampled in O(1) with Walker's alias method.

@@ -8,6 +8,7 @@
 use glam::Vec3;
 
 use super::Ray;
+use crate::lanes::{Fx, Vx};
 
 /// `γ(n) = n ε / (1 − n ε)`, the bound on relative error after `n` rounded operations.
 #[inline]
@@ -89,4 +90,40 @@ pub fn spawn_ray_to(p: Vec3, p_error: Vec3, n: Vec3, q: Vec3, q_error: Vec3, nq:
     let o = offset_ray_origin(p, p_error, n, q - p);
     let target = offset_ray_origin(q, q_error, nq, o - q);
     Ray::new(o, target - o, 0.0, 1.0 - 1e-4)
+}
+
+/// [`barycentric_point`] for `N` points at once: lane by lane the same operations in the same
+/// order, so the same bits (written out: a lane loop over the scalar function does not
+/// vectorise).
+#[inline(always)]
+pub fn barycentric_point_lanes<const N: usize>(
+    p: &[Vx<N>; 3],
+    b1: Fx<N>,
+    b2: Fx<N>,
+) -> (Vx<N>, Vx<N>) {
+    let b0 = 1.0 - b1 - b2;
+    let (a, b, c) = (p[0].scale(b0), p[1].scale(b1), p[2].scale(b2));
+    let point = a + b + c;
+    let error = (a.abs() + b.abs() + c.abs()).scale(Fx::<N>::splat(gamma(7)));
+    (point, error)
+}
+
+/// [`offset_ray_origin`] for `N` points at once (the same bits lane by lane).
+#[inline(always)]
+pub fn offset_ray_origin_lanes<const N: usize>(
+    p: Vx<N>,
+    p_error: Vx<N>,
+    n: Vx<N>,
+    w: Vx<N>,
+) -> Vx<N> {
+    let d = n.abs().dot(p_error);
+    let offset = n.scale(d);
+    let offset = Vx::<N>::select(w.dot(n).lt(Fx::<N>::splat(0.0)), -offset, offset);
+    let po = p + offset;
+    let zero = Fx::<N>::splat(0.0);
+    Vx {
+        x: po.x.step(offset.x.gt(zero), offset.x.lt(zero)),
+        y: po.y.step(offset.y.gt(zero), offset.y.lt(zero)),
+        z: po.z.step(offset.z.gt(zero), offset.z.lt(zero)),
+    }
 }

@@ -1,128 +1,293 @@
-//! Unidirectional path tracing with next-event estimation and MIS, as a batched state machine.
-//!
-//! A [`PathWave`] holds a fixed-size array of paths. Each step it receives the traced batch it
-//! submitted last time (one extension ray per path, plus the shadow ray of the light sample taken
-//! at the path's last vertex), shades every path, and returns the next batch. A path that ends
-//! is splatted to the film and its slot regenerates the next camera sample at once, so the wave
-//! stays full. Per-path state is fixed (no vertex storage).
+//! Unidirectional path tracing with next-event estimation and MIS: one wave that advances its
+//! paths in stages, with lane-wide kernels per BSDF kind.
 //!
 //! Estimator (Veach 1997, ch. 9): at each vertex, one light sample weighted by the power
 //! heuristic against BSDF sampling, and the emission found by the BSDF-sampled ray weighted by
 //! the power heuristic against light sampling. Path length counts segments, as Mitsuba's
 //! `max_depth` does: `max_depth = 1` sees emitters directly and nothing else.
+//!
+//! # The wave
+//!
+//! A [`PathWave`] is a fixed array of path slots in groups of `N` lanes (sixteen where the
+//! processor has AVX-512 and the render asks for it, see [`crate::isa`]; eight otherwise), each
+//! group's state stored by lane ([`Fx`], [`Mx`], [`Vx`]). Each step receives the batch the wave
+//! submitted last time (one extension ray per path, plus the shadow ray of the light sample
+//! taken at its last vertex) and advances every group through the same stages, in the manner of
+//! pbrt-v4's wavefront integrator, each stage a pass over the lanes of its mask:
+//!
+//! 1. **shadow answers**: visible light samples add their pending contribution;
+//! 2. **escaped rays**: the environment's radiance, MIS-weighted against light sampling;
+//! 3. **surface hits**: the hit point, its error bound, the geometric normal and the material,
+//!    gathered for every lane without branches;
+//! 4. **emitter hits**: emitted radiance, MIS-weighted (rare: lane by lane);
+//! 5. **scattering by BSDF kind**: the lanes whose material the Lambertian lane kernel shades
+//!    (a Lambertian BSDF, textured or not, on a surface without shading normals) run it all at
+//!    once: light choice and sample, the BSDF value and both densities, the MIS weight, the
+//!    shadow ray, a cosine-weighted direction, Russian roulette, the extension ray. Every other
+//!    lane (mirror, glass, gloss, rough metal and glass, shading normals) runs the generic
+//!    per-lane code of the same stage: the scalar [`SurfaceScatter`](crate::bsdf::SurfaceScatter)
+//!    and [`LightSet::sample`](crate::light::LightSet::sample). A scene with two glass spheres
+//!    shades its diffuse walls as fast as an all-diffuse box;
+//! 6. **finishing and starting**: ended paths go to the film and their lanes take the next
+//!    camera samples, whose rays are computed for all new lanes at once.
+//!
+//! The Lambertian kernel performs, lane by lane, the floating-point operations of the generic
+//! code in the same order (see [`crate::lanes`]), so the image is the same bit for bit whichever
+//! kernel shades a vertex: [`RenderOptions::wide_shading`](super::RenderOptions) = false sends
+//! every vertex through the generic code (`--scalar-shading`), and `tests/wide_shading.rs`
+//! compares the two. Lookups (hits, shadow answers, triangles, materials) are branch-free
+//! gathers over all lanes, masked afterwards; rare or scalar events visit only the set bits of
+//! their mask ([`crate::lanes::Bits`]), so no branch is taken per lane on random data.
+//!
+//! A path that ends is splatted and its slot immediately takes the next camera sample, so the
+//! wave stays full until the work runs out. A path whose last light sample is still in flight
+//! waits one more step for the answer. Per-path state is fixed (no vertex storage).
 
 // `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Lane loops index several lane arrays at once; iterators would hide that.
+#![allow(clippy::needless_range_loop)]
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
+use std::f32::consts::FRAC_1_PI;
 
-use super::{record_sample, SampleSource, WorkerStats};
-use crate::bsdf::TransportMode;
-use crate::film::{Film, FilmWriter};
-use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
-use crate::geometry::Ray;
+use super::context::RenderContext;
+use super::driver::{record_sample, SampleSource, WorkerStats};
+use crate::bsdf::{clamp_unit, Bsdf, TransportMode};
+use crate::film::FilmWriter;
+use crate::geometry::spawn::{
+    barycentric_point_lanes, offset_ray_origin_lanes, spawn_ray, spawn_ray_to,
+};
+use crate::geometry::{Hit, Ray};
 use crate::interaction::ShadingScene;
-use crate::rng::SampleKey;
-use crate::sampling::power_heuristic;
-use crate::scene::{FilmRays, RenderSettings};
+use crate::isa::{self, Isa};
+use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx, MAX_GATHER_ELEMENTS};
+use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
+use crate::sampling::{
+    cosine_hemisphere, power_heuristic, power_heuristic_lanes, Frame, UNIFORM_SPHERE_PDF,
+};
 use crate::tracer::RayBatch;
 
 const NONE: u32 = u32::MAX;
-/// Random dimensions used by the camera (pixel jitter).
-pub(super) const CAMERA_DIMS: u32 = 2;
-/// Random dimensions used per path vertex: light choice, light point (2), BSDF lobe, BSDF
-/// direction (2), Russian roulette, and one spare.
-pub(super) const VERTEX_DIMS: u32 = 8;
 
-/// The state of one path between two traced batches.
-#[derive(Clone, Copy, Debug)]
-struct Path {
-    pixel: u32,
-    sample: u32,
-    /// The random-number key of (seed, pixel, sample), computed once.
-    key: SampleKey,
-    /// Segments traced so far, including the one in flight (camera ray = 1).
-    depth: u32,
-    throughput: Vec3,
-    radiance: Vec3,
-    /// Light-sample contribution waiting for its shadow ray's answer.
-    pending: Vec3,
-    /// Solid-angle density of the BSDF sample that produced the ray in flight.
-    prev_pdf: f32,
-    prev_delta: bool,
-    /// Index of the extension ray in the batch, or `NONE` when the path only waits for its
-    /// shadow ray before it ends.
-    ray: u32,
-    /// Index of the shadow ray in the batch, or `NONE`.
-    shadow: u32,
+/// Which kernel of the scattering stage shades a material's vertices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VertexKernel {
+    /// The Lambertian lane kernel, with the material's own albedo.
+    Lambertian,
+    /// The Lambertian lane kernel, with the albedo looked up in the material's texture.
+    TexturedLambertian,
+    /// The generic per-lane code (every other BSDF, and every surface with shading normals).
+    Generic,
 }
 
-/// Everything a wave needs to shade, shared by the worker's waves.
-pub struct PathContext<'a> {
-    /// Scene, lights, plan.
-    pub scene: &'a ShadingScene<'a>,
-    /// Settings (image size, depth, roulette, seed).
-    pub settings: &'a RenderSettings,
-    /// Where finished samples go.
-    pub film: &'a Film,
-    /// The camera prepared for the image size.
-    pub camera: FilmRays,
+/// What the wave's gathers read per material: the kernel that shades it, its albedo (for the
+/// Lambertian kernel) and its emission.
+#[derive(Clone, Debug)]
+pub struct MaterialLanes {
+    /// Per material: the [`VertexKernel`] as its discriminant.
+    kernel: Vec<[u32; 1]>,
+    /// Lambertian albedo per material (zero for the others).
+    albedo: Vec<[f32; 3]>,
+    /// Emitted radiance per material (`ShadingScene::emission`).
+    emission: Vec<[f32; 3]>,
 }
 
-impl<'a> PathContext<'a> {
-    /// The context of a render of `scene` with `settings` into `film`.
-    pub fn new(scene: &'a ShadingScene<'a>, settings: &'a RenderSettings, film: &'a Film) -> Self {
-        PathContext {
-            scene,
-            settings,
-            film,
-            camera: scene
-                .scene
-                .camera
-                .film_rays(settings.width, settings.height),
+impl MaterialLanes {
+    /// The tables of `scene`. Materials that no triangle uses are never gathered.
+    ///
+    /// # Panics
+    /// If the scene has more than `MAX_GATHER_ELEMENTS / 9` triangles (the render plan refuses
+    /// such scenes before they reach a render).
+    pub fn new(scene: &ShadingScene) -> MaterialLanes {
+        assert!(
+            scene.scene.mesh.positions.len() <= MAX_GATHER_ELEMENTS / 9,
+            "the wave's gathers address at most 2^31 / 9 triangles"
+        );
+        let shading_normals = scene.plan.shading_normals;
+        let kernel = scene
+            .bsdfs
+            .iter()
+            .enumerate()
+            .map(|(i, b)| Self::kernel_of(scene, i, b, shading_normals) as u32)
+            .map(|k| [k])
+            .collect();
+        let albedo = scene
+            .bsdfs
+            .iter()
+            .map(|b| match b {
+                Bsdf::Lambertian(l) => l.albedo.to_array(),
+                _ => [0.0; 3],
+            })
+            .collect();
+        let emission = scene.emission.iter().map(|e| e.to_array()).collect();
+        MaterialLanes {
+            kernel,
+            albedo,
+            emission,
+        }
+    }
+
+    fn kernel_of(
+        scene: &ShadingScene,
+        material: usize,
+        bsdf: &Bsdf,
+        normals: bool,
+    ) -> VertexKernel {
+        let textured = scene.plan.textures && scene.textures[material].is_some();
+        match bsdf {
+            Bsdf::Lambertian(_) if normals => VertexKernel::Generic,
+            Bsdf::Lambertian(_) if textured => VertexKernel::TexturedLambertian,
+            Bsdf::Lambertian(_) => VertexKernel::Lambertian,
+            _ => VertexKernel::Generic,
+        }
+    }
+
+    /// The kernel that shades material `material`.
+    pub fn kernel(&self, material: u32) -> VertexKernel {
+        match self.kernel[material as usize][0] {
+            0 => VertexKernel::Lambertian,
+            1 => VertexKernel::TexturedLambertian,
+            _ => VertexKernel::Generic,
         }
     }
 }
 
-/// A wave of paths traced together.
+/// `N` paths, stored by lane.
+#[derive(Clone, Copy, Debug)]
+struct Group<const N: usize> {
+    /// Lanes that hold a path (the rest are empty: the render has no sample left for them).
+    live: [bool; N],
+    pixel: [u32; N],
+    sample: [u32; N],
+    key: [u64; N],
+    /// Segments traced so far, including the one in flight (camera ray = 1).
+    depth: [u32; N],
+    /// Index of the extension ray in the batch, or `NONE`.
+    ray: [u32; N],
+    /// Index of the shadow ray in the batch, or `NONE`.
+    shadow: [u32; N],
+    throughput: Vx<N>,
+    radiance: Vx<N>,
+    /// Light-sample contribution waiting for its shadow ray's answer.
+    pending: Vx<N>,
+    /// Solid-angle density of the BSDF sample that produced the ray in flight.
+    prev_pdf: Fx<N>,
+    /// Whether that sample came from a delta lobe (its emission hit takes no MIS weight).
+    prev_delta: Mx<N>,
+}
+
+impl<const N: usize> Group<N> {
+    const EMPTY: Self = Group {
+        live: [false; N],
+        pixel: [0; N],
+        sample: [0; N],
+        key: [0; N],
+        depth: [0; N],
+        ray: [NONE; N],
+        shadow: [NONE; N],
+        throughput: Vx::<N>::ZERO,
+        radiance: Vx::<N>::ZERO,
+        pending: Vx::<N>::ZERO,
+        prev_pdf: Fx([0.0; N]),
+        prev_delta: Mx::<N>::NONE,
+    };
+}
+
+/// Lanes per group of a wave for the instruction set `isa`: 16 for [`Isa::Avx512`] where the
+/// processor has it, else 8.
+pub fn lanes(isa: Isa) -> usize {
+    if isa == Isa::Avx512 && isa::detected() == Isa::Avx512 {
+        16
+    } else {
+        8
+    }
+}
+
+/// The wave's groups, at the width of the instruction set it runs with.
+enum Groups {
+    /// Eight lanes: 256-bit vectors (the AVX2 build).
+    Eight(Vec<Group<8>>),
+    /// Sixteen lanes: 512-bit vectors, only built when the processor has AVX-512.
+    Sixteen(Vec<Group<16>>),
+}
+
+/// How a wave shades: the scene's material tables and whether the lane kernels run.
+#[derive(Clone, Copy)]
+pub struct Shading<'a> {
+    /// The material tables.
+    pub materials: &'a MaterialLanes,
+    /// Whether the Lambertian lane kernel shades its materials (else every vertex runs the
+    /// generic per-lane code; the image is the same).
+    pub lane_kernels: bool,
+}
+
+/// A wave of paths shaded a group of lanes at a time: sixteen with AVX-512, eight otherwise.
 pub struct PathWave {
-    capacity: usize,
-    paths: Vec<Path>,
-    next: Vec<Path>,
+    groups: Groups,
     spare: RayBatch,
 }
 
 impl PathWave {
-    /// An empty wave of at most `capacity` paths.
-    pub fn new(capacity: usize) -> Self {
+    /// An empty wave of `capacity` paths for the instruction set `isa` (sixteen lanes per group
+    /// for [`Isa::Avx512`] when the processor has it, eight otherwise), rounded up to a whole
+    /// number of groups.
+    pub fn new(capacity: usize, isa: Isa) -> Self {
+        let capacity = capacity.max(1);
+        let groups = match lanes(isa) {
+            16 => Groups::Sixteen(vec![Group::EMPTY; capacity.div_ceil(16)]),
+            _ => Groups::Eight(vec![Group::EMPTY; capacity.div_ceil(8)]),
+        };
         PathWave {
-            capacity,
-            paths: Vec::with_capacity(capacity),
-            next: Vec::with_capacity(capacity),
+            groups,
             spare: RayBatch::default(),
+        }
+    }
+
+    /// Lanes per group.
+    pub fn lanes(&self) -> usize {
+        match self.groups {
+            Groups::Eight(_) => 8,
+            Groups::Sixteen(_) => 16,
         }
     }
 
     /// Fills the wave with camera paths and returns the first batch (empty when the source is
     /// exhausted).
-    pub fn start(&mut self, ctx: &PathContext, source: &mut SampleSource) -> RayBatch {
+    pub fn start(&mut self, ctx: &RenderContext, source: &mut SampleSource) -> RayBatch {
+        fn fill<const N: usize>(
+            groups: &mut [Group<N>],
+            ctx: &RenderContext,
+            source: &mut SampleSource,
+            batch: &mut RayBatch,
+        ) {
+            for g in groups {
+                *g = Group::EMPTY;
+                start_lanes(g, Mx::ALL, ctx, source, batch);
+            }
+        }
         let mut batch = std::mem::take(&mut self.spare);
         batch.clear();
-        self.paths.clear();
-        while self.paths.len() < self.capacity {
-            let Some((pixel, sample)) = source.next_sample() else {
-                break;
-            };
-            let p = camera_path(ctx, pixel, sample, &mut batch);
-            self.paths.push(p);
+        match &mut self.groups {
+            Groups::Eight(g) => fill(g, ctx, source, &mut batch),
+            Groups::Sixteen(g) => fill(g, ctx, source, &mut batch),
         }
         batch
+    }
+
+    /// Whether the wave has no path left.
+    pub fn is_empty(&self) -> bool {
+        match &self.groups {
+            Groups::Eight(g) => g.iter().all(|g| !g.live.iter().any(|&b| b)),
+            Groups::Sixteen(g) => g.iter().all(|g| !g.live.iter().any(|&b| b)),
+        }
     }
 
     /// Shades the traced `batch`, ends and regenerates paths, and returns the next batch.
     pub fn advance(
         &mut self,
-        ctx: &PathContext,
+        ctx: &RenderContext,
+        shading: Shading,
         batch: RayBatch,
         source: &mut SampleSource,
         film: &mut FilmWriter,
@@ -130,178 +295,581 @@ impl PathWave {
     ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
         out.clear();
-        self.next.clear();
-        let settings = ctx.settings;
-        let scene = ctx.scene;
-        let lights = &scene.lights;
-        let has_lights = scene.plan.has_lights();
-        let has_env = scene.plan.environment.is_some();
-        for i in 0..self.paths.len() {
-            let mut path = self.paths[i];
-            if path.shadow != NONE && batch.occluded[path.shadow as usize] == 0 {
-                path.radiance += path.pending;
-            }
-            path.shadow = NONE;
-            if path.ray == NONE {
-                self.finish(path, source, film, stats);
-                continue;
-            }
-            let ray = batch.closest[path.ray as usize];
-            let hit = batch.hits[path.ray as usize];
-            path.ray = NONE;
-            let dir = ray.d();
-            if !hit.is_hit() {
-                if has_env {
-                    let le = lights.environment_radiance(dir);
-                    let w = if path.depth == 1 || path.prev_delta {
-                        1.0
-                    } else {
-                        power_heuristic(path.prev_pdf, lights.pdf_environment(dir))
-                    };
-                    path.radiance += path.throughput * le * w;
-                }
-                self.finish(path, source, film, stats);
-                continue;
-            }
-            let sp = scene.surface(&hit);
-            let wo = -dir;
-            let le = sp.emitted(wo);
-            if le != Vec3::ZERO {
-                let w = if path.depth == 1 || path.prev_delta {
-                    1.0
-                } else {
-                    power_heuristic(
-                        path.prev_pdf,
-                        lights.pdf_area_light(hit.prim, ray.o(), sp.p),
-                    )
-                };
-                path.radiance += path.throughput * le * w;
-            }
-            if path.depth >= settings.max_depth {
-                self.finish(path, source, film, stats);
-                continue;
-            }
-            let key = path.key;
-            let base = CAMERA_DIMS + (path.depth - 1) * VERTEX_DIMS;
-            let bsdf_is_delta = sp.scatter.bsdf.is_delta();
-
-            // Next-event estimation.
-            if has_lights && !bsdf_is_delta {
-                if let Some(ls) = lights.sample(sp.p, key.uniform(base), key.uniform2(base + 1)) {
-                    let (f, pdf_bsdf) = sp.scatter.eval_cos_pdf(wo, ls.wi, TransportMode::Radiance);
-                    if f != Vec3::ZERO && ls.pdf_solid_angle > 0.0 {
-                        let w = power_heuristic(ls.pdf_solid_angle, pdf_bsdf);
-                        let c = path.throughput * f * ls.radiance * (w / ls.pdf_solid_angle);
-                        if c != Vec3::ZERO {
-                            let r = if ls.is_environment {
-                                spawn_ray(sp.p, sp.p_error, sp.ng, ls.wi)
-                            } else {
-                                spawn_ray_to(sp.p, sp.p_error, sp.ng, ls.p, ls.p_error, ls.n)
-                            };
-                            path.pending = c;
-                            path.shadow = out.shadow.len() as u32;
-                            out.shadow.push(r);
-                        }
-                    }
-                }
-            }
-
-            // BSDF sampling for the next segment.
-            let Some((wi, weight, s)) = sp.scatter.sample(
-                wo,
-                key.uniform(base + 3),
-                key.uniform2(base + 4),
-                TransportMode::Radiance,
-            ) else {
-                self.finish(path, source, film, stats);
-                continue;
-            };
-            path.throughput *= weight;
-            path.prev_pdf = s.pdf;
-            path.prev_delta = s.is_delta;
-            if let Some(rr) = settings.rr_depth {
-                if path.depth >= rr {
-                    let q = path.throughput.max_element().min(0.95);
-                    if !(key.uniform(base + 6) < q) {
-                        self.finish(path, source, film, stats);
-                        continue;
-                    }
-                    path.throughput /= q;
-                }
-            }
-            if path.throughput == Vec3::ZERO {
-                self.finish(path, source, film, stats);
-                continue;
-            }
-            path.depth += 1;
-            path.ray = out.closest.len() as u32;
-            out.closest.push(spawn_ray(sp.p, sp.p_error, sp.ng, wi));
-            self.next.push(path);
+        let mut sink = Sink {
+            source,
+            out: &mut out,
+            film,
+            stats,
+        };
+        match &mut self.groups {
+            Groups::Eight(g) => shade_groups(g, ctx, shading, &batch, &mut sink),
+            // SAFETY: sixteen-lane groups are built only when the processor has AVX-512
+            // (`lanes`).
+            Groups::Sixteen(g) => unsafe {
+                shade_groups_avx512(g, ctx, shading, &batch, &mut sink)
+            },
         }
-        // Keep the wave full with new camera samples.
-        while self.next.len() < self.capacity {
-            let Some((pixel, sample)) = source.next_sample() else {
-                break;
-            };
-            let p = camera_path(ctx, pixel, sample, &mut out);
-            self.next.push(p);
-        }
-        std::mem::swap(&mut self.paths, &mut self.next);
         self.spare = batch;
         out
     }
+}
 
-    /// Ends `path`: it waits one more batch if its shadow ray is in flight, else its radiance
-    /// goes to the film.
-    #[inline]
-    fn finish(
-        &mut self,
-        path: Path,
-        source: &mut SampleSource,
-        film: &mut FilmWriter,
-        stats: &mut WorkerStats,
-    ) {
-        if path.shadow != NONE {
-            self.next.push(path);
-            return;
+/// Where a step's results go: new samples come from `source`, rays go to `out`, finished
+/// samples to `film` and `stats`.
+struct Sink<'s, 'a, 'f> {
+    source: &'s mut SampleSource<'a>,
+    out: &'s mut RayBatch,
+    film: &'s mut FilmWriter<'f>,
+    stats: &'s mut WorkerStats,
+}
+
+/// `f32` lanes from their bit patterns.
+#[inline(always)]
+fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
+    array(|l| f32::from_bits(b[l]))
+}
+
+/// Lanes where `v` is finite keep it; the others become zero (`bsdf::finite_or_zero`).
+#[inline(always)]
+fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
+    Vx::<N>::select(v.is_finite(), v, Vx::<N>::ZERO)
+}
+
+/// Shades every group of a wave.
+#[inline(always)]
+fn shade_groups<const N: usize>(
+    groups: &mut [Group<N>],
+    ctx: &RenderContext,
+    shading: Shading,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    for g in groups {
+        let ending = shade_hits(g, ctx, shading, batch, sink.out, sink.stats);
+        finish(g, ending, ctx, sink);
+    }
+}
+
+/// [`shade_groups`] compiled with AVX-512, so that each sixteen-lane loop is one 512-bit
+/// instruction. Elsewhere than on x86-64 it is the portable code (no sixteen-lane group is
+/// built there).
+///
+/// # Safety
+/// On x86-64 the processor must have AVX-512 F, VL, BW and DQ ([`isa::detected`]).
+#[cfg_attr(
+    target_arch = "x86_64",
+    target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")
+)]
+unsafe fn shade_groups_avx512<const N: usize>(
+    groups: &mut [Group<N>],
+    ctx: &RenderContext,
+    shading: Shading,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    shade_groups(groups, ctx, shading, batch, sink)
+}
+
+/// One step of the group `g` up to its ends: the answers to its rays in `batch` through every
+/// stage, and its next rays onto `out`. Returns the lanes whose paths end (missed, reached the
+/// depth limit, or did not continue).
+#[inline(always)]
+fn shade_hits<const N: usize>(
+    g: &mut Group<N>,
+    ctx: &RenderContext,
+    shading: Shading,
+    batch: &RayBatch,
+    out: &mut RayBatch,
+    stats: &mut WorkerStats,
+) -> Mx<N> {
+    let scene = ctx.scene;
+    let settings = ctx.settings;
+    let mesh = &scene.scene.mesh;
+    let lights = &scene.lights;
+    let tables = shading.materials;
+    let zero = Fx::<N>::splat(0.0);
+
+    // Stage 1, shadow answers, gathered for every lane without branches on the answers (an
+    // empty lane or one without a ray reads entry 0, or a miss, and is masked).
+    let live = Mx::<N>::from_fn(|l| g.live[l]);
+    if !batch.occluded.is_empty() {
+        let occluded: &[[u32; 1]] = bytemuck::cast_slice(&batch.occluded);
+        let answer = gather_column(occluded, &g.shadow, 0);
+        let visible = Mx::from_fn(|l| g.shadow[l] != NONE && answer[l] == 0);
+        g.radiance = Vx::select(visible, g.radiance + g.pending, g.radiance);
+    }
+    g.shadow = [NONE; N];
+    if batch.hits.is_empty() || batch.hits.len() != batch.closest.len() {
+        return live;
+    }
+    // The closest hits. Lanes without a ray read the last entry and are masked.
+    let hits: &[[u32; 4]] = bytemuck::cast_slice(&batch.hits);
+    let rays: &[[f32; 8]] = bytemuck::cast_slice(&batch.closest);
+    let hit_prim = gather_column(hits, &g.ray, 0);
+    let has_ray = Mx::<N>::from_fn(|l| g.ray[l] != NONE);
+    let prim: [u32; N] = array(|l| {
+        if g.ray[l] == NONE {
+            u32::MAX
+        } else {
+            hit_prim[l]
         }
-        record_sample(film, source, stats, path.pixel, path.sample, path.radiance);
+    });
+    let b1 = Fx(bits_to_f32(gather_column(hits, &g.ray, 2)));
+    let b2 = Fx(bits_to_f32(gather_column(hits, &g.ray, 3)));
+    let o = gather3(rays, &g.ray, 0);
+    let d = gather3(rays, &g.ray, 4);
+    let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
+    // Misses and paths that only waited for their shadow ray end.
+    let mut ending = live & !hit;
+
+    // Stage 2, escaped rays: the environment (lane by lane: a lookup per direction).
+    if scene.plan.environment.is_some() {
+        for l in (ending & has_ray).bits() {
+            let dir = d.get(l);
+            let le = lights.environment_radiance(dir);
+            let w = if g.depth[l] == 1 || g.prev_delta.get(l) {
+                1.0
+            } else {
+                power_heuristic(g.prev_pdf.0[l], lights.pdf_environment(dir))
+            };
+            let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
+            g.radiance.set(l, r);
+        }
+    }
+    if !hit.any() {
+        return ending;
     }
 
-    /// Whether the wave has no path left.
-    pub fn is_empty(&self) -> bool {
-        self.paths.is_empty()
+    // Stage 3, the surface points. Lanes that did not hit read triangle 0 (there is one: some
+    // lane hit) and are masked.
+    let t: [u32; N] = array(|l| if hit.get(l) { prim[l] } else { 0 });
+    let positions: &[[f32; 9]] = bytemuck::cast_slice(&mesh.positions);
+    let normals: &[[f32; 3]] = bytemuck::cast_slice(&scene.geometric_normals);
+    // (Written out: `[0, 3, 6].map(…)` was compiled as a closure out of line, without the
+    // AVX-512 build's target features.)
+    let tri = [
+        gather3(positions, &t, 0),
+        gather3(positions, &t, 3),
+        gather3(positions, &t, 6),
+    ];
+    let ng = gather3(normals, &t, 0);
+    let materials: &[[u32; 1]] = bytemuck::cast_slice(&mesh.material);
+    let material = gather_column(materials, &t, 0);
+    let emission = gather3(&tables.emission, &material, 0);
+    let (p, p_error) = barycentric_point_lanes(&tri, b1, b2);
+    let wo = -d;
+    let cos_o = wo.dot(ng);
+
+    // Stage 4, emission found by the ray just traced (rare: lane by lane), then the depth limit.
+    for l in (hit & cos_o.gt(zero) & !emission.is_zero()).bits() {
+        let le = emission.get(l);
+        let w = if g.depth[l] == 1 || g.prev_delta.get(l) {
+            1.0
+        } else {
+            power_heuristic(
+                g.prev_pdf.0[l],
+                lights.pdf_area_light(prim[l], o.get(l), p.get(l)),
+            )
+        };
+        let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
+        g.radiance.set(l, r);
     }
+    let last = hit & Mx::from_fn(|l| g.depth[l] >= settings.max_depth);
+    hit = hit & !last;
+    ending = ending | last;
+    if !hit.any() {
+        return ending;
+    }
+
+    // Stage 5, scattering by BSDF kind.
+    let kernel = gather_column(&tables.kernel, &material, 0);
+    let lambertian = if shading.lane_kernels {
+        hit & Mx::from_fn(|l| kernel[l] != VertexKernel::Generic as u32)
+    } else {
+        Mx::NONE
+    };
+    let generic = hit & !lambertian;
+    let mut cont = Mx::<N>::NONE;
+    if lambertian.any() {
+        let textured =
+            lambertian & Mx::from_fn(|l| kernel[l] == VertexKernel::TexturedLambertian as u32);
+        let mut albedo = gather3(&tables.albedo, &material, 0);
+        for l in textured.bits() {
+            albedo.set(
+                l,
+                texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
+            );
+        }
+        let surface = SurfaceLanes {
+            p,
+            p_error,
+            ng,
+            wo,
+            cos_o,
+            albedo,
+        };
+        cont = lambertian_lanes(g, lambertian, &surface, ctx, out);
+        stats.lane_vertices += lambertian.bits().count() as u64;
+    }
+    for l in generic.bits() {
+        let h = Hit {
+            prim: prim[l],
+            t: 0.0,
+            u: b1.0[l],
+            v: b2.0[l],
+        };
+        if generic_lane(g, l, &h, d.get(l), ctx, out) {
+            cont.set(l, true);
+        }
+        stats.generic_vertices += 1;
+    }
+    ending | (hit & !cont)
 }
 
-/// The camera ray of the sample keyed `key` in pixel `pixel`: a box-filtered jittered position
-/// in the pixel from dimensions 0 and 1.
-#[inline]
-pub(super) fn camera_ray(ctx: &PathContext, key: SampleKey, pixel: u32) -> Ray {
-    let s = ctx.settings;
-    let j = key.uniform2(0);
-    let x = (pixel % s.width) as f32 + j.x;
-    let y = (pixel / s.width) as f32 + j.y;
-    ctx.camera.generate(x, y)
+/// The albedo of textured material `material` at barycentrics `(b1, b2)` of triangle `prim`,
+/// as `ShadingScene::surface` builds it (`Bsdf::lambertian` of the texture's colour).
+#[inline(never)]
+fn texture_albedo(scene: &ShadingScene, prim: u32, material: u32, b1: f32, b2: f32) -> Vec3 {
+    let h = Hit {
+        prim,
+        t: 0.0,
+        u: b1,
+        v: b2,
+    };
+    scene
+        .texture_colour(&h, material)
+        .map_or(Vec3::ZERO, clamp_unit)
 }
 
-/// A new path for sample `sample` of pixel `pixel`, its camera ray pushed onto `batch`.
-#[inline]
-fn camera_path(ctx: &PathContext, pixel: u32, sample: u32, batch: &mut RayBatch) -> Path {
-    let key = SampleKey::new(ctx.settings.seed, pixel, sample);
-    let idx = batch.closest.len() as u32;
-    batch.closest.push(camera_ray(ctx, key, pixel));
-    Path {
-        pixel,
-        sample,
-        key,
-        depth: 1,
-        throughput: Vec3::ONE,
-        radiance: Vec3::ZERO,
-        pending: Vec3::ZERO,
-        prev_pdf: 0.0,
-        prev_delta: false,
-        ray: idx,
-        shadow: NONE,
+/// The lanes' surface points, as the Lambertian kernel reads them.
+struct SurfaceLanes<const N: usize> {
+    p: Vx<N>,
+    p_error: Vx<N>,
+    ng: Vx<N>,
+    wo: Vx<N>,
+    cos_o: Fx<N>,
+    albedo: Vx<N>,
+}
+
+/// The Lambertian lane kernel on the lanes `on` of `g`: next-event estimation and BSDF sampling
+/// as [`generic_lane`] does them for a Lambertian surface without shading normals, lane by lane
+/// the same operations. Pushes the lanes' shadow and extension rays; returns the lanes that
+/// continue.
+#[inline(always)]
+fn lambertian_lanes<const N: usize>(
+    g: &mut Group<N>,
+    on: Mx<N>,
+    s: &SurfaceLanes<N>,
+    ctx: &RenderContext,
+    out: &mut RayBatch,
+) -> Mx<N> {
+    let settings = ctx.settings;
+    let lights = &ctx.scene.lights;
+    let zero = Fx::<N>::splat(0.0);
+    let SurfaceLanes {
+        p,
+        p_error,
+        ng,
+        wo: _,
+        cos_o,
+        albedo,
+    } = *s;
+
+    // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
+    // each lane samples.
+    let dims: [VertexDims; N] = array(|l| EyeDims::vertex(g.depth[l]));
+    let draw = |k: fn(VertexDims) -> u32| uniform_lanes(&g.key, dims.map(k));
+    let u_light = draw(VertexDims::light_choice);
+    let u_l1 = draw(VertexDims::light_point);
+    let u_l2 = draw(|v| v.light_point() + 1);
+    let u_d1 = draw(VertexDims::bsdf_direction);
+    let u_d2 = draw(|v| v.bsdf_direction() + 1);
+    let u_rr = if settings.rr_depth.is_some() {
+        draw(VertexDims::roulette)
+    } else {
+        zero
+    };
+    let mut area_ok = Mx::<N>::NONE;
+    let mut env = Mx::<N>::NONE;
+    let mut lp = [Vx::<N>::ZERO; 3];
+    let (mut ln, mut le) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
+    let (mut l_area, mut l_pick) = (zero, zero);
+    let area_lights = lights.area_lights();
+    for l in 0..N {
+        // Every lane picks (a pure function of its number); lanes that are off are masked.
+        // (Copied lane by lane: sixteen-column gathers of the light rows measured slower.)
+        if let Some((k, pick)) = lights.choose(u_light.0[l]) {
+            l_pick.0[l] = pick;
+            if let Some(light) = area_lights.get(k) {
+                area_ok.set(l, true);
+                for j in 0..3 {
+                    lp[j].set(l, light.p[j]);
+                }
+                ln.set(l, light.n);
+                le.set(l, light.radiance);
+                l_area.0[l] = light.area;
+            } else {
+                env.set(l, true);
+            }
+        }
+    }
+    env = env & on;
+
+    // Next-event estimation: the point on the light (`LightSet::sample`), f·cos and the BSDF
+    // density (`SurfaceScatter::eval_cos_pdf` for a Lambertian surface), the MIS weight.
+    let su = u_l1.sqrt();
+    let (q, q_error) = barycentric_point_lanes(&lp, su * (1.0 - u_l2), su * u_l2);
+    let to_light = q - p;
+    let dist2 = to_light.dot(to_light);
+    let mut wi = to_light.div_scalar(dist2.sqrt());
+    let cos_l = -wi.dot(ln);
+    let mut pdf_light = (l_pick * dist2) / (l_area * cos_l);
+    // Lanes that chose the environment: a direction from it (lane by lane, as rare as the
+    // environment's share of the light power).
+    for l in env.bits() {
+        let (dir, radiance) = lights.sample_environment(Vec2::new(u_l1.0[l], u_l2.0[l]));
+        wi.set(l, dir);
+        le.set(l, radiance);
+        pdf_light.0[l] = l_pick.0[l] * UNIFORM_SPHERE_PDF;
+    }
+    let cos_i = wi.dot(ng);
+    let same_side = (cos_o * cos_i).gt(zero);
+    let f = finite_or_zero(Vx::<N>::select(
+        same_side,
+        albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
+        Vx::<N>::ZERO,
+    ));
+    let both_sides_ok = (cos_o * cos_o).gt(zero) & (cos_i * cos_i).gt(zero);
+    let f = Vx::<N>::select(
+        both_sides_ok,
+        finite_or_zero(f.scale(cos_i.abs())),
+        Vx::<N>::ZERO,
+    );
+    let pdf_bsdf = Fx::<N>::select(same_side, cos_i.abs().max(zero) * FRAC_1_PI, zero);
+    let pdf_bsdf = Fx::<N>::select(pdf_bsdf.is_finite() & pdf_bsdf.gt(zero), pdf_bsdf, zero);
+    let weight = power_heuristic_lanes(pdf_light, pdf_bsdf);
+    let contribution = (g.throughput * f * le).scale(weight / pdf_light);
+    let light_ok = env | (area_ok & dist2.gt(zero) & !cos_l.le(zero));
+    let nee = on & light_ok & !f.is_zero() & pdf_light.gt(zero) & !contribution.is_zero();
+    let shadow_o = offset_ray_origin_lanes(p, p_error, ng, Vx::select(env, wi, q - p));
+    let shadow_to = offset_ray_origin_lanes(q, q_error, ln, shadow_o - q);
+    let shadow_d = Vx::select(env, wi, shadow_to - shadow_o);
+
+    // The next direction: cosine-weighted on the side of `wo`, in the frame of the geometric
+    // normal (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
+    // A lane loop over the scalar frame: the compiler vectorises it (branch-free).
+    let (mut fs, mut ft) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
+    for l in 0..N {
+        let frame = Frame::from_normal(ng.get(l));
+        fs.set(l, frame.s);
+        ft.set(l, frame.t);
+    }
+    let mut local = Vx::<N>::ZERO;
+    for l in 0..N {
+        local.set(l, cosine_hemisphere(Vec2::new(u_d1.0[l], u_d2.0[l])));
+    }
+    local.z = Fx::<N>::select(cos_o.lt(zero), -local.z, local.z);
+    let pdf = local.z.abs().max(zero) * FRAC_1_PI;
+    let f_sample = albedo.scale(Fx::<N>::splat(FRAC_1_PI));
+    let dir = fs.scale(local.x) + ft.scale(local.y) + ng.scale(local.z);
+    let gi = dir.dot(ng);
+    let sample_weight = f_sample.scale(local.z.abs()).div_scalar(pdf);
+    let mut cont = on
+        & cos_o.abs().gt(zero)
+        & pdf.is_finite()
+        & local.is_finite()
+        & f_sample.is_finite()
+        & (cos_o * cos_o).gt(zero)
+        & (gi * local.z).gt(zero)
+        & pdf.gt(zero)
+        & dir.is_finite()
+        & sample_weight.is_finite();
+    let mut throughput = g.throughput * sample_weight;
+    if let Some(rr) = settings.rr_depth {
+        let roulette = cont & Mx::from_fn(|l| g.depth[l] >= rr);
+        if roulette.any() {
+            let q = throughput.max_element().min(Fx::<N>::splat(0.95));
+            let survive = u_rr.lt(q);
+            cont = cont & (!roulette | survive);
+            throughput = Vx::<N>::select(roulette, throughput.div_scalar(q), throughput);
+        }
+    }
+    cont = cont & !throughput.is_zero();
+    let next_o = offset_ray_origin_lanes(p, p_error, ng, dir);
+    g.throughput = Vx::<N>::select(on, throughput, g.throughput);
+    g.prev_pdf = Fx::<N>::select(on, pdf, g.prev_pdf);
+    g.prev_delta = g.prev_delta & !on;
+
+    // The rays, lane by lane over the lanes that spawn them.
+    g.pending = Vx::select(nee, contribution, g.pending);
+    for l in nee.bits() {
+        g.shadow[l] = out.shadow.len() as u32;
+        let tmax = if env.get(l) {
+            f32::INFINITY
+        } else {
+            1.0 - 1e-4
+        };
+        out.shadow
+            .push(Ray::new(shadow_o.get(l), shadow_d.get(l), 0.0, tmax));
+    }
+    for l in cont.bits() {
+        g.depth[l] += 1;
+        g.ray[l] = out.closest.len() as u32;
+        out.closest
+            .push(Ray::new(next_o.get(l), dir.get(l), 0.0, f32::INFINITY));
+    }
+    cont
+}
+
+/// The generic per-lane code of the scattering stage for lane `l` of `g`, whose ray along `dir`
+/// hit `hit` (an emitter's contribution and the depth limit are already handled): next-event
+/// estimation and BSDF sampling through the scalar [`SurfaceScatter`](crate::bsdf::SurfaceScatter)
+/// for any BSDF. Pushes the lane's shadow and extension rays; returns whether the path goes on.
+#[inline(never)]
+fn generic_lane<const N: usize>(
+    g: &mut Group<N>,
+    l: usize,
+    hit: &Hit,
+    dir: Vec3,
+    ctx: &RenderContext,
+    out: &mut RayBatch,
+) -> bool {
+    let scene = ctx.scene;
+    let settings = ctx.settings;
+    let lights = &scene.lights;
+    let sp = scene.surface(hit);
+    let wo = -dir;
+    let key = SampleKey(g.key[l]);
+    let dims = EyeDims::vertex(g.depth[l]);
+    let mut throughput = g.throughput.get(l);
+
+    // Next-event estimation.
+    if scene.plan.has_lights() && !sp.scatter.bsdf.is_delta() {
+        if let Some(ls) = lights.sample(
+            sp.p,
+            key.uniform(dims.light_choice()),
+            key.uniform2(dims.light_point()),
+        ) {
+            let (f, pdf_bsdf) = sp.scatter.eval_cos_pdf(wo, ls.wi, TransportMode::Radiance);
+            if f != Vec3::ZERO && ls.pdf_solid_angle > 0.0 {
+                let w = power_heuristic(ls.pdf_solid_angle, pdf_bsdf);
+                let c = throughput * f * ls.radiance * (w / ls.pdf_solid_angle);
+                if c != Vec3::ZERO {
+                    let r = if ls.is_environment {
+                        spawn_ray(sp.p, sp.p_error, sp.ng, ls.wi)
+                    } else {
+                        spawn_ray_to(sp.p, sp.p_error, sp.ng, ls.p, ls.p_error, ls.n)
+                    };
+                    g.pending.set(l, c);
+                    g.shadow[l] = out.shadow.len() as u32;
+                    out.shadow.push(r);
+                }
+            }
+        }
+    }
+
+    // BSDF sampling for the next segment.
+    let Some((wi, weight, s)) = sp.scatter.sample(
+        wo,
+        key.uniform(dims.bsdf_lobe()),
+        key.uniform2(dims.bsdf_direction()),
+        TransportMode::Radiance,
+    ) else {
+        return false;
+    };
+    throughput *= weight;
+    g.prev_pdf.0[l] = s.pdf;
+    g.prev_delta.set(l, s.is_delta);
+    if let Some(rr) = settings.rr_depth {
+        if g.depth[l] >= rr {
+            let q = throughput.max_element().min(0.95);
+            if !(key.uniform(dims.roulette()) < q) {
+                g.throughput.set(l, throughput);
+                return false;
+            }
+            throughput /= q;
+        }
+    }
+    g.throughput.set(l, throughput);
+    if throughput == Vec3::ZERO {
+        return false;
+    }
+    g.depth[l] += 1;
+    g.ray[l] = out.closest.len() as u32;
+    out.closest.push(spawn_ray(sp.p, sp.p_error, sp.ng, wi));
+    true
+}
+
+/// Ends the paths of the lanes `ending`: a lane whose shadow ray is in flight waits one more
+/// batch; the others go to the film and take the next camera samples, whose keys and rays are
+/// computed for all lanes at once.
+#[inline(always)]
+fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &RenderContext, sink: &mut Sink) {
+    let mut free = Mx::<N>::NONE;
+    for l in ending.bits() {
+        g.ray[l] = NONE;
+        if g.shadow[l] != NONE {
+            continue;
+        }
+        record_sample(
+            sink.film,
+            sink.source,
+            sink.stats,
+            g.pixel[l],
+            g.sample[l],
+            g.radiance.get(l),
+        );
+        free.set(l, true);
+    }
+    start_lanes(g, free, ctx, sink.source, sink.out);
+}
+
+/// Starts the source's next samples in the lanes `free`, lowest lane first, and pushes their
+/// camera rays onto `out`; a lane the source has no sample for is left empty. The camera rays
+/// are computed for all lanes at once and kept where a sample started.
+#[inline(always)]
+fn start_lanes<const N: usize>(
+    g: &mut Group<N>,
+    free: Mx<N>,
+    ctx: &RenderContext,
+    source: &mut SampleSource,
+    out: &mut RayBatch,
+) {
+    let mut fresh = Mx::<N>::NONE;
+    let (mut px, mut py) = ([0u32; N], [0u32; N]);
+    let (width, seed) = (ctx.settings.width, ctx.settings.seed);
+    for l in free.bits() {
+        match source.next_sample() {
+            Some((pixel, sample)) => {
+                fresh.set(l, true);
+                g.live[l] = true;
+                g.pixel[l] = pixel;
+                g.sample[l] = sample;
+                // Lane by lane: a few lanes start per step, and the 64-bit products do not
+                // vectorise well.
+                g.key[l] = SampleKey::new(seed, pixel, sample).0;
+                (px[l], py[l]) = (pixel % width, pixel / width);
+            }
+            None => g.live[l] = false,
+        }
+    }
+    if !fresh.any() {
+        return;
+    }
+    let jitter = EyeDims::PIXEL_JITTER;
+    let x = Fx::from_fn(|l| px[l] as f32) + uniform_lanes(&g.key, [jitter; N]);
+    let y = Fx::from_fn(|l| py[l] as f32) + uniform_lanes(&g.key, [jitter + 1; N]);
+    let dir = ctx.camera.directions(x, y);
+    let origin = ctx.camera.origin();
+    g.throughput = Vx::select(fresh, Vx::splat(Vec3::ONE), g.throughput);
+    g.radiance = Vx::select(fresh, Vx::ZERO, g.radiance);
+    g.pending = Vx::select(fresh, Vx::ZERO, g.pending);
+    g.prev_pdf = Fx::select(fresh, Fx::splat(0.0), g.prev_pdf);
+    g.prev_delta = g.prev_delta & !fresh;
+    for l in fresh.bits() {
+        g.depth[l] = 1;
+        g.ray[l] = out.closest.len() as u32;
+        out.closest
+            .push(Ray::new(origin, dir.get(l), 0.0, f32::INFINITY));
     }
 }

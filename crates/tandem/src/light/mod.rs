@@ -201,6 +201,14 @@ impl LightSet {
         })
     }
 
+    /// The direction and radiance [`LightSet::sample`] draws from the environment with numbers
+    /// `u` once it has chosen the environment (zero radiance when there is none).
+    #[inline]
+    pub fn sample_environment(&self, u: Vec2) -> (Vec3, Vec3) {
+        let radiance = self.environment.map_or(Vec3::ZERO, |e| e.radiance);
+        (uniform_sphere(u), radiance)
+    }
+
     /// Density per unit solid angle with which [`LightSet::sample`] chooses the point `q` on
     /// triangle `triangle` as seen from `p`; zero when the triangle does not emit towards `p`.
     #[inline]

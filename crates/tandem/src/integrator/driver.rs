@@ -1,0 +1,487 @@
+//! The render driver: worker threads, work items, waves, and statistics.
+//!
+//! The image is cut into tiles and the samples into passes; a work item is one tile for one
+//! pass. Workers take items from a shared counter. Each worker owns two or more waves of paths
+//! and a [`TraceQueue`]: while one wave's batch is being traced, it shades another. Every random
+//! number is keyed by (seed, pixel, sample, dimension) and the film accumulates exactly, so the
+//! image does not depend on the thread count, the wave size, or which tracer answered.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use super::context::RenderContext;
+use super::path::{self, MaterialLanes, PathWave, Shading};
+use crate::film::{Film, FilmWriter};
+use crate::interaction::ShadingScene;
+use crate::isa::{self, Isa};
+use crate::scene::RenderSettings;
+use crate::tracer::{RayBatch, TraceQueue, Tracer};
+
+/// The largest wave: 2²⁰ paths, whose batches stay far below what the wide wave's gathers
+/// address ([`lanes::MAX_GATHER_ELEMENTS`](crate::lanes::MAX_GATHER_ELEMENTS)) and beyond
+/// which a larger wave gains nothing.
+pub const MAX_WAVE_SIZE: usize = 1 << 20;
+
+/// How a render is run (as opposed to what it computes, which is [`RenderSettings`]).
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    /// Worker threads.
+    pub threads: usize,
+    /// Stop after this long (samples in flight still finish), or run to the full sample count.
+    pub time_limit: Option<Duration>,
+    /// Paths per wave (each wave submits batches of about this many closest-hit rays), from 1
+    /// to [`MAX_WAVE_SIZE`] (larger values are clamped).
+    pub wave_size: usize,
+    /// Waves per worker: at least two, so one is shaded while another is traced.
+    pub waves_per_worker: usize,
+    /// Tile edge in pixels.
+    pub tile_size: u32,
+    /// Samples per pixel in one pass over the image.
+    pub samples_per_pass: u32,
+    /// Shade the vertices of the BSDF kinds that have a lane kernel (Lambertian) a group of
+    /// eight or sixteen paths per instruction ([`path`]); false runs every vertex through the
+    /// generic per-lane code. The image is the same either way.
+    pub wide_shading: bool,
+    /// The instruction set of the wave: [`Isa::Avx512`] shades sixteen lanes per group where
+    /// the processor has AVX-512, [`Isa::Baseline`] eight with the AVX2 build. Defaults to
+    /// [`isa::active`]; the image is the same either way.
+    pub isa: Isa,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            time_limit: None,
+            wave_size: 4096,
+            waves_per_worker: 2,
+            tile_size: 16,
+            samples_per_pass: 4,
+            wide_shading: true,
+            isa: isa::active(),
+        }
+    }
+}
+
+/// Shared between the render and whoever watches it (a progress bar, a Ctrl-C handler).
+#[derive(Debug, Default)]
+pub struct RenderControl {
+    /// Set to stop early: no new samples start; those in flight finish and are kept.
+    pub cancel: AtomicBool,
+    /// Samples finished so far.
+    pub samples_done: AtomicU64,
+}
+
+/// Counts one worker keeps without sharing.
+#[derive(Clone, Debug, Default)]
+pub struct WorkerStats {
+    /// Samples finished.
+    pub samples: u64,
+    /// Closest-hit rays submitted.
+    pub closest_rays: u64,
+    /// Shadow rays submitted.
+    pub shadow_rays: u64,
+    /// Batches submitted.
+    pub batches: u64,
+    /// Time spent shading (generating, shading, splatting).
+    pub shade_time: Duration,
+    /// Time spent handing batches to the tracer (the CPU tracer traces inside this).
+    pub submit_time: Duration,
+    /// Time spent blocked waiting for traced batches.
+    pub wait_time: Duration,
+    /// Vertices shaded by a lane kernel ([`path`], stage 5).
+    pub lane_vertices: u64,
+    /// Vertices shaded by the generic per-lane code.
+    pub generic_vertices: u64,
+    /// Samples whose radiance was NaN or infinite (kept out of the image).
+    pub nonfinite: u64,
+    /// The first such sample: (pixel, sample index), for replay.
+    pub first_nonfinite: Option<(u32, u32)>,
+}
+
+impl WorkerStats {
+    fn record_nonfinite(&mut self, pixel: u32, sample: u32) {
+        self.nonfinite += 1;
+        if self.first_nonfinite.is_none() {
+            self.first_nonfinite = Some((pixel, sample));
+        }
+    }
+
+    fn merge(&mut self, o: &WorkerStats) {
+        self.samples += o.samples;
+        self.closest_rays += o.closest_rays;
+        self.shadow_rays += o.shadow_rays;
+        self.batches += o.batches;
+        self.shade_time += o.shade_time;
+        self.submit_time += o.submit_time;
+        self.wait_time += o.wait_time;
+        self.lane_vertices += o.lane_vertices;
+        self.generic_vertices += o.generic_vertices;
+        self.nonfinite += o.nonfinite;
+        if self.first_nonfinite.is_none() {
+            self.first_nonfinite = o.first_nonfinite;
+        }
+    }
+}
+
+/// What a finished render reports.
+#[derive(Clone, Debug)]
+pub struct RenderStats {
+    /// Wall-clock time of the render.
+    pub wall: Duration,
+    /// Worker threads used.
+    pub threads: usize,
+    /// The tracer's name.
+    pub tracer: String,
+    /// Totals over all workers (times are summed over workers).
+    pub totals: WorkerStats,
+    /// Whether the render stopped before its full sample count.
+    pub stopped_early: bool,
+    /// Whether the lane kernels ran ([`RenderOptions::wide_shading`]).
+    pub wide_shading: bool,
+    /// Lanes per group of the wave (8 or 16).
+    pub lanes: usize,
+}
+
+impl RenderStats {
+    /// Samples per second of wall time.
+    pub fn samples_per_second(&self) -> f64 {
+        self.totals.samples as f64 / self.wall.as_secs_f64().max(1e-9)
+    }
+
+    /// Rays (closest-hit and shadow) per second of wall time.
+    pub fn rays_per_second(&self) -> f64 {
+        (self.totals.closest_rays + self.totals.shadow_rays) as f64
+            / self.wall.as_secs_f64().max(1e-9)
+    }
+
+    /// Mean rays per batch.
+    pub fn mean_batch_size(&self) -> f64 {
+        (self.totals.closest_rays + self.totals.shadow_rays) as f64
+            / self.totals.batches.max(1) as f64
+    }
+}
+
+/// A finished sample of pixel `pixel`: its radiance goes to the film when finite and is counted
+/// as non-finite otherwise; either way the sample is done.
+#[inline]
+pub(super) fn record_sample(
+    film: &mut FilmWriter,
+    source: &mut SampleSource,
+    stats: &mut WorkerStats,
+    pixel: u32,
+    sample: u32,
+    radiance: glam::Vec3,
+) {
+    if radiance.is_finite() {
+        film.add_sample(pixel, radiance);
+    } else {
+        stats.record_nonfinite(pixel, sample);
+    }
+    stats.samples += 1;
+    source.sample_done();
+}
+
+/// The work items of a render and the shared counter that hands them out.
+pub(super) struct WorkQueue {
+    next: AtomicU64,
+    tiles_x: u32,
+    tiles: u64,
+    /// Item count, or `u64::MAX` for a time-limited render without a sample count.
+    items: u64,
+    tile: u32,
+    spp: u32,
+    per_pass: u32,
+    width: u32,
+    height: u32,
+    deadline: Option<Instant>,
+}
+
+impl WorkQueue {
+    fn take(&self, control: &RenderControl) -> Option<Item> {
+        if control.cancel.load(Ordering::Relaxed)
+            || self.deadline.is_some_and(|d| Instant::now() >= d)
+        {
+            return None;
+        }
+        let i = self.next.fetch_add(1, Ordering::Relaxed);
+        if i >= self.items {
+            return None;
+        }
+        let pass = i / self.tiles;
+        let t = (i % self.tiles) as u32;
+        let (tx, ty) = (t % self.tiles_x, t / self.tiles_x);
+        let s0 = (pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
+        let s1 = s0.saturating_add(self.per_pass).min(self.spp);
+        let x0 = tx * self.tile;
+        let y0 = ty * self.tile;
+        Some(Item {
+            x0,
+            x1: (x0 + self.tile).min(self.width),
+            y1: (y0 + self.tile).min(self.height),
+            s1,
+            x: x0,
+            y: y0,
+            s: s0,
+            y0,
+        })
+    }
+}
+
+/// One tile for one pass, iterated sample-major then row-major.
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    x0: u32,
+    x1: u32,
+    y0: u32,
+    y1: u32,
+    s1: u32,
+    x: u32,
+    y: u32,
+    s: u32,
+}
+
+/// A worker's supply of (pixel, sample) pairs.
+pub struct SampleSource<'a> {
+    queue: &'a WorkQueue,
+    /// A single sample to replay instead of the queue's items.
+    single: Option<Option<(u32, u32)>>,
+    control: &'a RenderControl,
+    item: Option<Item>,
+    done_unreported: u64,
+}
+
+impl SampleSource<'_> {
+    /// The next sample to start, or `None` when the render has no more to start.
+    #[inline]
+    pub fn next_sample(&mut self) -> Option<(u32, u32)> {
+        if let Some(one) = &mut self.single {
+            return one.take();
+        }
+        loop {
+            if let Some(it) = &mut self.item {
+                if it.s < it.s1 {
+                    let r = (it.y * self.queue.width + it.x, it.s);
+                    it.x += 1;
+                    if it.x == it.x1 {
+                        it.x = it.x0;
+                        it.y += 1;
+                        if it.y == it.y1 {
+                            it.y = it.y0;
+                            it.s += 1;
+                        }
+                    }
+                    return Some(r);
+                }
+            }
+            self.item = Some(self.queue.take(self.control)?);
+        }
+    }
+
+    /// Counts a finished sample for progress reporting.
+    #[inline]
+    pub fn sample_done(&mut self) {
+        self.done_unreported += 1;
+        if self.done_unreported >= 1024 {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        self.control
+            .samples_done
+            .fetch_add(self.done_unreported, Ordering::Relaxed);
+        self.done_unreported = 0;
+    }
+}
+
+/// Renders `scene` with `settings` into `film` through `tracer`.
+///
+/// Returns when every sample is done, the time limit has passed, or `control.cancel` was set;
+/// samples already started always finish, so the film holds every sample counted.
+pub fn render(
+    scene: &ShadingScene,
+    settings: &RenderSettings,
+    tracer: &dyn Tracer,
+    film: &Film,
+    options: &RenderOptions,
+    control: &RenderControl,
+) -> RenderStats {
+    let start = Instant::now();
+    let tile = options.tile_size.max(1);
+    let tiles_x = settings.width.div_ceil(tile);
+    let tiles = tiles_x as u64 * settings.height.div_ceil(tile) as u64;
+    let per_pass = options.samples_per_pass.max(1);
+    let passes = settings.spp.div_ceil(per_pass) as u64;
+    let queue = WorkQueue {
+        next: AtomicU64::new(0),
+        tiles_x,
+        tiles,
+        items: tiles * passes,
+        tile,
+        spp: settings.spp,
+        per_pass,
+        width: settings.width,
+        height: settings.height,
+        deadline: options.time_limit.map(|t| start + t),
+    };
+    let ctx = RenderContext::new(scene, settings, film);
+    let threads = options.threads.max(1);
+    let waves = options.waves_per_worker.max(1);
+    let wave_size = options.wave_size.clamp(1, MAX_WAVE_SIZE);
+    let materials = MaterialLanes::new(scene);
+    let kind = WaveKind {
+        shading: Shading {
+            materials: &materials,
+            lane_kernels: options.wide_shading,
+        },
+        size: wave_size,
+        isa: options.isa,
+        own_film: FilmWriter::own_bytes(film) * threads as u64 <= OWN_FILM_BUDGET,
+    };
+    let mut totals = WorkerStats::default();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| s.spawn(|| worker(&ctx, tracer, &queue, control, waves, kind)))
+            .collect();
+        for h in handles {
+            match h.join() {
+                Ok(st) => totals.merge(&st),
+                Err(e) => std::panic::resume_unwind(e),
+            }
+        }
+    });
+    let stopped_early =
+        totals.samples < settings.width as u64 * settings.height as u64 * settings.spp as u64;
+    RenderStats {
+        wall: start.elapsed(),
+        threads,
+        tracer: tracer.name(),
+        totals,
+        stopped_early,
+        wide_shading: options.wide_shading,
+        lanes: path::lanes(options.isa),
+    }
+}
+
+/// The waves a worker runs (their shading, size and instruction set), and whether it keeps its
+/// own copy of the film's sums.
+#[derive(Clone, Copy)]
+struct WaveKind<'a> {
+    shading: Shading<'a>,
+    size: usize,
+    isa: Isa,
+    own_film: bool,
+}
+
+/// Workers keep their own copies of the film's sums (plain adds instead of atomic ones, merged
+/// when they end) while all copies together take at most this many bytes.
+const OWN_FILM_BUDGET: u64 = 256 << 20;
+
+fn worker(
+    ctx: &RenderContext,
+    tracer: &dyn Tracer,
+    queue: &WorkQueue,
+    control: &RenderControl,
+    waves: usize,
+    kind: WaveKind,
+) -> WorkerStats {
+    let mut stats = WorkerStats::default();
+    let mut source = SampleSource {
+        queue,
+        single: None,
+        control,
+        item: None,
+        done_unreported: 0,
+    };
+    let mut film = if kind.own_film {
+        FilmWriter::own(ctx.film)
+    } else {
+        FilmWriter::Shared(ctx.film)
+    };
+    let mut q = tracer.queue();
+    let mut wave: Vec<PathWave> = (0..waves)
+        .map(|_| PathWave::new(kind.size, kind.isa))
+        .collect();
+    let submit = |q: &mut dyn TraceQueue, tag: usize, batch: RayBatch, stats: &mut WorkerStats| {
+        if batch.is_empty() {
+            return;
+        }
+        stats.closest_rays += batch.closest.len() as u64;
+        stats.shadow_rays += batch.shadow.len() as u64;
+        stats.batches += 1;
+        let t = Instant::now();
+        q.submit(tag, batch);
+        stats.submit_time += t.elapsed();
+    };
+    for (tag, w) in wave.iter_mut().enumerate() {
+        let t = Instant::now();
+        let b = w.start(ctx, &mut source);
+        stats.shade_time += t.elapsed();
+        submit(&mut *q, tag, b, &mut stats);
+    }
+    loop {
+        let t = Instant::now();
+        let Some((tag, batch)) = q.receive() else {
+            break;
+        };
+        stats.wait_time += t.elapsed();
+        let t = Instant::now();
+        let next = wave[tag].advance(ctx, kind.shading, batch, &mut source, &mut film, &mut stats);
+        stats.shade_time += t.elapsed();
+        submit(&mut *q, tag, next, &mut stats);
+    }
+    film.flush();
+    source.flush();
+    stats
+}
+
+/// Renders one sample alone and returns its radiance (NaN and all), for replaying a sample that
+/// a render reported as non-finite. The result equals that sample's contribution in the render.
+pub fn replay_sample(
+    scene: &ShadingScene,
+    settings: &RenderSettings,
+    tracer: &dyn Tracer,
+    pixel: u32,
+    sample: u32,
+) -> glam::Vec3 {
+    let film = Film::new(settings.width, settings.height);
+    let queue = WorkQueue {
+        next: AtomicU64::new(0),
+        tiles_x: 1,
+        tiles: 1,
+        items: 0,
+        tile: 1,
+        spp: 0,
+        per_pass: 1,
+        width: settings.width,
+        height: settings.height,
+        deadline: None,
+    };
+    let control = RenderControl::default();
+    let mut source = SampleSource {
+        queue: &queue,
+        single: Some(Some((pixel, sample))),
+        control: &control,
+        item: None,
+        done_unreported: 0,
+    };
+    let ctx = RenderContext::new(scene, settings, &film);
+    let mut stats = WorkerStats::default();
+    let mut writer = FilmWriter::Shared(&film);
+    let materials = MaterialLanes::new(scene);
+    let shading = Shading {
+        materials: &materials,
+        lane_kernels: true,
+    };
+    let mut wave = PathWave::new(1, isa::active());
+    let mut batch = wave.start(&ctx, &mut source);
+    while !batch.is_empty() || !wave.is_empty() {
+        tracer.trace(&mut batch);
+        batch = wave.advance(&ctx, shading, batch, &mut source, &mut writer, &mut stats);
+    }
+    if stats.nonfinite > 0 {
+        return glam::Vec3::NAN;
+    }
+    film.image()[pixel as usize]
+}
