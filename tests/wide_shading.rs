@@ -1,6 +1,7 @@
-//! The wide path tracer (`integrator::wide`, eight lanes and, where the processor has AVX-512,
-//! sixteen) computes the scalar path tracer's image bit for bit, with the same rays traced, on
-//! every scene the render plan gives it; scenes it cannot shade go to the scalar wave.
+//! The staged wave's lane kernels (`integrator::path`, eight lanes and, where the processor has
+//! AVX-512, sixteen) compute the generic per-lane code's image bit for bit, with the same rays
+//! traced, on every scene: all-diffuse ones and scenes that mix diffuse vertices with mirrors,
+//! glass, shading normals and an environment, whose diffuse vertices still run in lanes.
 
 mod common;
 
@@ -14,7 +15,7 @@ use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene, 
 
 fn run(
     scene: &Scene,
-    wide: bool,
+    lane_kernels: bool,
     isa: Isa,
     wave_size: usize,
     threads: usize,
@@ -22,29 +23,34 @@ fn run(
     let options = RenderOptions {
         threads,
         wave_size,
-        wide_shading: wide,
+        wide_shading: lane_kernels,
         isa,
         ..RenderOptions::default()
     };
     render_cpu(scene, &options)
 }
 
-/// Renders `scene` with the scalar wave and with the wide wave at both widths (eight lanes, and
-/// sixteen where the processor has AVX-512), and requires identical images, sample counts and
-/// ray counts.
-fn assert_wide_equals_scalar(scene: &Scene, wave_size: usize, threads: usize) {
+/// Renders `scene` with every vertex through the generic per-lane code and with the lane
+/// kernels at both widths (eight lanes, and sixteen where the processor has AVX-512), and
+/// requires identical images, sample counts and ray counts. Returns the lane-kernel render's
+/// statistics.
+fn assert_kernels_agree(scene: &Scene, wave_size: usize, threads: usize) -> RenderStats {
     let (a, sa) = run(scene, false, Isa::Baseline, wave_size, threads);
-    assert!(!sa.wide_shading, "the scalar render used the wide wave");
-    assert_eq!(sa.lanes, 1);
+    assert!(!sa.wide_shading);
+    assert_eq!(
+        sa.totals.lane_vertices, 0,
+        "a lane kernel ran when told not to"
+    );
     let mut widths = vec![(Isa::Baseline, 8)];
     if isa::detected() == Isa::Avx512 {
         widths.push((Isa::Avx512, 16));
     } else {
         eprintln!("NOTE: no AVX-512 on this processor; the sixteen-lane wave is not tested");
     }
+    let mut last = None;
     for (isa, lanes) in widths {
         let (b, sb) = run(scene, true, isa, wave_size, threads);
-        assert!(sb.wide_shading, "the plan did not choose the wide wave");
+        assert!(sb.wide_shading);
         assert_eq!(sb.lanes, lanes, "lanes for {isa:?}");
         assert_eq!(sa.totals.samples, sb.totals.samples);
         assert_eq!(sa.totals.nonfinite, sb.totals.nonfinite);
@@ -56,22 +62,29 @@ fn assert_wide_equals_scalar(scene: &Scene, wave_size: usize, threads: usize) {
             sa.totals.shadow_rays, sb.totals.shadow_rays,
             "shadow rays ({lanes} lanes)"
         );
+        assert_eq!(
+            sa.totals.generic_vertices,
+            sb.totals.lane_vertices + sb.totals.generic_vertices,
+            "vertices shaded ({lanes} lanes)"
+        );
         let differing: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
         assert!(
             differing.is_empty(),
-            "{} of {} pixels differ with {lanes} lanes; first {}: scalar {} wide {}",
+            "{} of {} pixels differ with {lanes} lanes; first {}: generic {} lanes {}",
             differing.len(),
             a.len(),
             differing[0],
             a[differing[0]],
             b[differing[0]]
         );
+        last = Some(sb);
     }
     let sum: f32 = a.iter().map(|p| p.x + p.y + p.z).sum();
     assert!(
         sum > 0.0,
         "the image is black: the test would prove nothing"
     );
+    last.unwrap()
 }
 
 fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> [[Vec3; 3]; 2] {
@@ -186,24 +199,24 @@ fn settings(max_depth: u32, rr_depth: Option<u32>) -> RenderSettings {
 }
 
 #[test]
-fn procedural_room_wide_equals_scalar() {
+fn procedural_room_lanes_equal_generic() {
     for (max_depth, rr) in [(8, None), (5, Some(2)), (2, None), (1, None)] {
         let scene = procedural_room(settings(max_depth, rr));
-        assert_wide_equals_scalar(&scene, 256, 2);
+        assert_kernels_agree(&scene, 256, 2);
     }
 }
 
 #[test]
-fn partial_groups_and_tiny_waves_equal_scalar() {
+fn partial_groups_and_tiny_waves_equal_generic() {
     // Waves of 1, 13 and 20 paths leave lanes of the last group empty from the start.
     let scene = procedural_room(settings(6, Some(3)));
     for wave in [1, 13, 20] {
-        assert_wide_equals_scalar(&scene, wave, 1);
+        assert_kernels_agree(&scene, wave, 1);
     }
 }
 
 #[test]
-fn furnace_wide_equals_scalar() {
+fn furnace_lanes_equal_generic() {
     // Every vertex hits an emitter: the lane-by-lane emission code runs at every step.
     let camera = Camera::look_at(
         Vec3::new(0.1, -0.05, 0.02),
@@ -219,11 +232,11 @@ fn furnace_wide_equals_scalar() {
         None,
         settings(6, Some(3)),
     );
-    assert_wide_equals_scalar(&scene, 64, 2);
+    assert_kernels_agree(&scene, 64, 2);
 }
 
 #[test]
-fn cornell_box_wide_equals_scalar() {
+fn cornell_box_lanes_equal_generic() {
     let Some(mut scene) = cornell_box_original() else {
         return;
     };
@@ -233,7 +246,7 @@ fn cornell_box_wide_equals_scalar() {
             height: 64,
             ..settings(8, rr)
         };
-        assert_wide_equals_scalar(&scene, 1024, 2);
+        assert_kernels_agree(&scene, 1024, 2);
     }
 }
 
@@ -246,36 +259,87 @@ fn mirror_material(name: &str) -> Material {
     }
 }
 
+fn glass_material(name: &str) -> Material {
+    Material {
+        surface: SurfaceModel::Glass { ior: 1.5 },
+        ..Material::lambertian(name, Vec3::ONE)
+    }
+}
+
+/// Per-vertex normals tilted away from the geometric normal by a smooth function of position,
+/// so that the shading frame differs from the geometric one (and sometimes falls on the other
+/// side of a direction).
+fn tilted_normals(positions: &[[Vec3; 3]]) -> Vec<[Vec3; 3]> {
+    positions
+        .iter()
+        .map(|p| {
+            let ng = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
+            p.map(|v| {
+                (ng + 0.35 * Vec3::new((7.0 * v.y).sin(), (5.0 * v.z).cos(), (3.0 * v.x).sin()))
+                    .normalize()
+            })
+        })
+        .collect()
+}
+
 #[test]
-fn scenes_the_wide_wave_cannot_shade_use_the_scalar_wave() {
-    let base = procedural_room(settings(4, None));
+fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
+    let base = procedural_room(settings(6, Some(3)));
+    // The sphere shares material 0 with the walls: give it its own, after the five walls' ten
+    // triangles.
     let mut mirror = base.clone();
-    mirror.materials[0] = mirror_material("mirror");
+    mirror.materials.push(mirror_material("mirror"));
+    let mut glass = base.clone();
+    glass.materials.push(glass_material("glass"));
+    let sphere_tris = icosphere(Vec3::new(0.3, 0.45, -0.2), 0.45, 2, false).len();
+    let first_sphere = 10;
+    for scene in [&mut mirror, &mut glass] {
+        let m = scene.materials.len() as u32 - 1;
+        for t in first_sphere..first_sphere + sphere_tris {
+            scene.mesh.material[t] = m;
+        }
+    }
     let mut dome = base.clone();
     dome.environment = Some(Environment::Uniform {
-        radiance: Vec3::splat(0.5),
+        radiance: Vec3::new(0.5, 0.6, 0.9),
     });
     let mut normals = base.clone();
-    normals.mesh.normals = normals
-        .mesh
-        .positions
-        .iter()
-        .map(|p| [(p[1] - p[0]).cross(p[2] - p[0]).normalize(); 3])
-        .collect();
-    for (name, scene) in [
-        ("mirror", mirror),
-        ("environment", dome),
-        ("normals", normals),
+    normals.mesh.normals = tilted_normals(&normals.mesh.positions);
+    let mut everything = glass.clone();
+    everything.environment = dome.environment.clone();
+    everything.mesh.normals = tilted_normals(&everything.mesh.positions);
+    for (name, scene, generic) in [
+        ("mirror", mirror, true),
+        ("glass", glass, true),
+        ("environment", dome, false),
+        ("normals", normals, false),
+        ("glass, environment and normals", everything, true),
     ] {
-        let (_, stats) = run(&scene, true, isa::active(), 256, 2);
+        let stats = assert_kernels_agree(&scene, 256, 2);
         assert!(
-            !stats.wide_shading,
-            "{name}: the wide wave cannot shade this"
+            stats.totals.lane_vertices > 0,
+            "{name}: no diffuse vertex was shaded in lanes"
+        );
+        assert_eq!(
+            stats.totals.generic_vertices > 0,
+            generic,
+            "{name}: generic vertices {}",
+            stats.totals.generic_vertices
         );
     }
-    // A mirror material that no triangle uses does not matter.
-    let mut unused = base;
-    unused.materials.push(mirror_material("unused"));
-    let (_, stats) = run(&unused, true, isa::active(), 256, 2);
-    assert!(stats.wide_shading);
+}
+
+#[test]
+fn cornell_box_sphere_lanes_equal_generic() {
+    let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
+        return;
+    };
+    let mut scene = tandem::scene::load(std::path::Path::new(&obj)).unwrap();
+    scene.settings = RenderSettings {
+        width: 48,
+        height: 48,
+        ..settings(8, Some(4))
+    };
+    let stats = assert_kernels_agree(&scene, 512, 2);
+    assert!(stats.totals.lane_vertices > 0 && stats.totals.generic_vertices > 0);
 }

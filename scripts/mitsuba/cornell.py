@@ -57,7 +57,8 @@ def _strip(line):
 
 
 def parse_mtl(path):
-    """Returns {name: {"Kd": [r,g,b], "Ke": [r,g,b]}}; unknown keys are ignored."""
+    """Returns {name: {"Kd": [r,g,b], "Ke": [r,g,b], "Ks": [r,g,b], "Ni": x, "illum": n}};
+    unknown keys are ignored."""
     mats = {}
     cur = None
     with open(path) as f:
@@ -68,8 +69,18 @@ def parse_mtl(path):
             key, *rest = line.split()
             if key == "newmtl":
                 cur = rest[0]
-                mats[cur] = {"Kd": [0.0, 0.0, 0.0], "Ke": [0.0, 0.0, 0.0]}
-            elif key in ("Kd", "Ke"):
+                mats[cur] = {
+                    "Kd": [0.0, 0.0, 0.0],
+                    "Ke": [0.0, 0.0, 0.0],
+                    "Ks": [0.0, 0.0, 0.0],
+                    "Ni": 1.5,
+                    "illum": 2,
+                }
+            elif key == "Ni" and cur is not None and rest:
+                mats[cur]["Ni"] = float(rest[0])
+            elif key == "illum" and cur is not None and rest:
+                mats[cur]["illum"] = int(rest[0])
+            elif key in ("Kd", "Ke", "Ks"):
                 if cur is None or len(rest) != 3:
                     raise ValueError(f"{path}:{lineno}: expected '{key} r g b' inside a newmtl")
                 mats[cur][key] = [float(x) for x in rest]
@@ -128,7 +139,7 @@ def face_normal(p, tri):
 def write_material_objs(obj_path, outdir):
     """Writes one triangle-only OBJ (positions, no normals) per material into outdir.
 
-    Returns [(material name, obj file, Kd, Ke, triangle count)].
+    Returns [(material name, obj file, MTL entry, triangle count)].
     """
     pos, tris, mtllib = parse_obj(obj_path)
     if mtllib is None:
@@ -146,8 +157,29 @@ def write_material_objs(obj_path, outdir):
                 f.write("v {:.9g} {:.9g} {:.9g}\n".format(*pos[i]))
             for t in tlist:
                 f.write("f {} {} {}\n".format(*(remap[i] + 1 for i in t)))
-        out.append((name, fn, mats[name]["Kd"], mats[name]["Ke"], len(tlist)))
+        out.append((name, fn, mats[name], len(tlist)))
     return out
+
+
+def bsdf_dict(mtl):
+    """Tandem's MTL mapping (docs/scene-format.md) in Mitsuba terms: illum 3, 5, 8 a perfect
+    mirror of reflectance Ks (1 where Ks is zero); illum 4, 6, 7, 9 a smooth dielectric of index
+    Ni; everything else a two-sided diffuse of reflectance Kd (the Cornell boxes have no
+    glossy Ks on other models)."""
+    illum = mtl["illum"]
+    if illum in (3, 5, 8):
+        ks = mtl["Ks"] if any(x > 0 for x in mtl["Ks"]) else [1.0, 1.0, 1.0]
+        return {
+            "type": "conductor",
+            "material": "none",
+            "specular_reflectance": {"type": "rgb", "value": ks},
+        }
+    if illum in (4, 6, 7, 9):
+        return {"type": "dielectric", "int_ior": mtl["Ni"], "ext_ior": 1.0}
+    return {
+        "type": "twosided",
+        "material": {"type": "diffuse", "reflectance": {"type": "rgb", "value": mtl["Kd"]}},
+    }
 
 
 def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA):
@@ -179,18 +211,13 @@ def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA):
             "sampler": {"type": "independent", "sample_count": 1},
         },
     }
-    for name, fn, kd, ke, _ in write_material_objs(obj_path, tmpdir):
+    for name, fn, mtl, _ in write_material_objs(obj_path, tmpdir):
+        ke = mtl["Ke"]
         shape = {
             "type": "obj",
             "filename": fn,
             "face_normals": True,  # never interpolate normals: flat, geometric normal
-            "bsdf": {
-                "type": "twosided",
-                "material": {
-                    "type": "diffuse",
-                    "reflectance": {"type": "rgb", "value": kd},
-                },
-            },
+            "bsdf": bsdf_dict(mtl),
         }
         if any(x > 0 for x in ke):
             shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": ke}}

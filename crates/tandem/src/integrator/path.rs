@@ -21,10 +21,10 @@
 //!    gathered for every lane without branches;
 //! 4. **emitter hits**: emitted radiance, MIS-weighted (rare: lane by lane);
 //! 5. **scattering by BSDF kind**: the lanes whose material the Lambertian lane kernel shades
-//!    (a Lambertian BSDF, textured or not, on a surface without shading normals) run it all at
+//!    (a Lambertian BSDF, textured or not, with or without shading normals) run it all at
 //!    once: light choice and sample, the BSDF value and both densities, the MIS weight, the
 //!    shadow ray, a cosine-weighted direction, Russian roulette, the extension ray. Every other
-//!    lane (mirror, glass, gloss, rough metal and glass, shading normals) runs the generic
+//!    lane (mirror, glass, gloss, rough metal and glass) runs the generic
 //!    per-lane code of the same stage: the scalar [`SurfaceScatter`](crate::bsdf::SurfaceScatter)
 //!    and [`LightSet::sample`](crate::light::LightSet::sample). A scene with two glass spheres
 //!    shades its diffuse walls as fast as an all-diffuse box;
@@ -77,7 +77,7 @@ pub enum VertexKernel {
     Lambertian,
     /// The Lambertian lane kernel, with the albedo looked up in the material's texture.
     TexturedLambertian,
-    /// The generic per-lane code (every other BSDF, and every surface with shading normals).
+    /// The generic per-lane code (every other BSDF).
     Generic,
 }
 
@@ -104,12 +104,11 @@ impl MaterialLanes {
             scene.scene.mesh.positions.len() <= MAX_GATHER_ELEMENTS / 9,
             "the wave's gathers address at most 2^31 / 9 triangles"
         );
-        let shading_normals = scene.plan.shading_normals;
         let kernel = scene
             .bsdfs
             .iter()
             .enumerate()
-            .map(|(i, b)| Self::kernel_of(scene, i, b, shading_normals) as u32)
+            .map(|(i, b)| Self::kernel_of(scene, i, b) as u32)
             .map(|k| [k])
             .collect();
         let albedo = scene
@@ -128,15 +127,9 @@ impl MaterialLanes {
         }
     }
 
-    fn kernel_of(
-        scene: &ShadingScene,
-        material: usize,
-        bsdf: &Bsdf,
-        normals: bool,
-    ) -> VertexKernel {
+    fn kernel_of(scene: &ShadingScene, material: usize, bsdf: &Bsdf) -> VertexKernel {
         let textured = scene.plan.textures && scene.textures[material].is_some();
         match bsdf {
-            Bsdf::Lambertian(_) if normals => VertexKernel::Generic,
             Bsdf::Lambertian(_) if textured => VertexKernel::TexturedLambertian,
             Bsdf::Lambertian(_) => VertexKernel::Lambertian,
             _ => VertexKernel::Generic,
@@ -500,12 +493,24 @@ fn shade_hits<const N: usize>(
                 texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
             );
         }
+        let frame = if scene.plan.shading_normals {
+            let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
+            let n = [
+                gather3(vertex_normals, &t, 0),
+                gather3(vertex_normals, &t, 3),
+                gather3(vertex_normals, &t, 6),
+            ];
+            shading_frame(&n, b1, b2, ng)
+        } else {
+            // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
+            ShadingLanes { n: ng, ng }
+        };
         let surface = SurfaceLanes {
             p,
             p_error,
             ng,
+            frame,
             wo,
-            cos_o,
             albedo,
         };
         cont = lambertian_lanes(g, lambertian, &surface, ctx, out);
@@ -542,17 +547,65 @@ fn texture_albedo(scene: &ShadingScene, prim: u32, material: u32, b1: f32, b2: f
 }
 
 /// The lanes' surface points, as the Lambertian kernel reads them.
+#[derive(Clone, Copy)]
 struct SurfaceLanes<const N: usize> {
     p: Vx<N>,
     p_error: Vx<N>,
+    /// The unit geometric normal that rays are spawned along (`SurfacePoint::ng`).
     ng: Vx<N>,
+    /// The shading normal and the geometric normal of the BSDF's side tests.
+    frame: ShadingLanes<N>,
     wo: Vx<N>,
-    cos_o: Fx<N>,
     albedo: Vx<N>,
 }
 
+/// What `SurfaceScatter` holds of its frame, per lane: the shading normal `n` (the frame's z)
+/// and the geometric normal `ng` its side tests use.
+#[derive(Clone, Copy)]
+struct ShadingLanes<const N: usize> {
+    n: Vx<N>,
+    ng: Vx<N>,
+}
+
+/// glam's `Vec3::normalize_or` per lane: `v · (1 / |v|)` where that reciprocal is finite and
+/// positive, else `fallback`.
+#[inline(always)]
+fn normalize_or<const N: usize>(v: Vx<N>, fallback: Vx<N>) -> Vx<N> {
+    let rcp = 1.0 / v.dot(v).sqrt();
+    Vx::select(
+        rcp.is_finite() & rcp.gt(Fx::splat(0.0)),
+        v.scale(rcp),
+        fallback,
+    )
+}
+
+/// The shading frames of `ShadingScene::surface` and `SurfaceScatter::new` per lane, from the
+/// vertex normals `n` at barycentrics `(b1, b2)` and the unit geometric normal `ng`.
+#[inline(always)]
+fn shading_frame<const N: usize>(
+    n: &[Vx<N>; 3],
+    b1: Fx<N>,
+    b2: Fx<N>,
+    ng: Vx<N>,
+) -> ShadingLanes<N> {
+    // `ShadingScene::surface`: the interpolated normal, or `ng` where it cannot be normalised.
+    let b0 = 1.0 - b1 - b2;
+    let ns = n[0].scale(b0) + n[1].scale(b1) + n[2].scale(b2);
+    let ns = normalize_or(ns, ng);
+    let ns = Vx::select(ns.is_finite(), ns, ng);
+    // `SurfaceScatter::new`: both normalised again; a shading normal that is zero, not finite
+    // or perpendicular to the geometric one falls back to it.
+    let ng = normalize_or(ng, Vx::ZERO);
+    let n = normalize_or(ns, Vx::ZERO);
+    let bad = !n.is_finite() | n.is_zero() | n.dot(ng).abs().lt(Fx::splat(1e-6));
+    ShadingLanes {
+        n: Vx::select(bad, ng, n),
+        ng,
+    }
+}
+
 /// The Lambertian lane kernel on the lanes `on` of `g`: next-event estimation and BSDF sampling
-/// as [`generic_lane`] does them for a Lambertian surface without shading normals, lane by lane
+/// as [`generic_lane`] does them for a Lambertian surface, lane by lane
 /// the same operations. Pushes the lanes' shadow and extension rays; returns the lanes that
 /// continue.
 #[inline(always)]
@@ -570,10 +623,14 @@ fn lambertian_lanes<const N: usize>(
         p,
         p_error,
         ng,
-        wo: _,
-        cos_o,
+        frame,
+        wo,
         albedo,
     } = *s;
+    // The cosines against the shading normal (`Frame::to_local(..).z`) and the geometric one
+    // of the side tests: `so`, `go` for `wo`; `si`, `gi` for each sampled direction.
+    let so = wo.dot(frame.n);
+    let go = wo.dot(frame.ng);
 
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
     // each lane samples.
@@ -632,20 +689,21 @@ fn lambertian_lanes<const N: usize>(
         le.set(l, radiance);
         pdf_light.0[l] = l_pick.0[l] * UNIFORM_SPHERE_PDF;
     }
-    let cos_i = wi.dot(ng);
-    let same_side = (cos_o * cos_i).gt(zero);
+    let si = wi.dot(frame.n);
+    let gi = wi.dot(frame.ng);
+    let same_side = (so * si).gt(zero);
     let f = finite_or_zero(Vx::<N>::select(
         same_side,
         albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
         Vx::<N>::ZERO,
     ));
-    let both_sides_ok = (cos_o * cos_o).gt(zero) & (cos_i * cos_i).gt(zero);
+    let both_sides_ok = (go * so).gt(zero) & (gi * si).gt(zero);
     let f = Vx::<N>::select(
         both_sides_ok,
-        finite_or_zero(f.scale(cos_i.abs())),
+        finite_or_zero(f.scale(si.abs())),
         Vx::<N>::ZERO,
     );
-    let pdf_bsdf = Fx::<N>::select(same_side, cos_i.abs().max(zero) * FRAC_1_PI, zero);
+    let pdf_bsdf = Fx::<N>::select(same_side, si.abs().max(zero) * FRAC_1_PI, zero);
     let pdf_bsdf = Fx::<N>::select(pdf_bsdf.is_finite() & pdf_bsdf.gt(zero), pdf_bsdf, zero);
     let weight = power_heuristic_lanes(pdf_light, pdf_bsdf);
     let contribution = (g.throughput * f * le).scale(weight / pdf_light);
@@ -655,31 +713,31 @@ fn lambertian_lanes<const N: usize>(
     let shadow_to = offset_ray_origin_lanes(q, q_error, ln, shadow_o - q);
     let shadow_d = Vx::select(env, wi, shadow_to - shadow_o);
 
-    // The next direction: cosine-weighted on the side of `wo`, in the frame of the geometric
-    // normal (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
+    // The next direction: cosine-weighted on the side of `wo`, in the shading frame
+    // (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
     // A lane loop over the scalar frame: the compiler vectorises it (branch-free).
     let (mut fs, mut ft) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
     for l in 0..N {
-        let frame = Frame::from_normal(ng.get(l));
-        fs.set(l, frame.s);
-        ft.set(l, frame.t);
+        let f = Frame::from_normal(frame.n.get(l));
+        fs.set(l, f.s);
+        ft.set(l, f.t);
     }
     let mut local = Vx::<N>::ZERO;
     for l in 0..N {
         local.set(l, cosine_hemisphere(Vec2::new(u_d1.0[l], u_d2.0[l])));
     }
-    local.z = Fx::<N>::select(cos_o.lt(zero), -local.z, local.z);
+    local.z = Fx::<N>::select(so.lt(zero), -local.z, local.z);
     let pdf = local.z.abs().max(zero) * FRAC_1_PI;
     let f_sample = albedo.scale(Fx::<N>::splat(FRAC_1_PI));
-    let dir = fs.scale(local.x) + ft.scale(local.y) + ng.scale(local.z);
-    let gi = dir.dot(ng);
+    let dir = fs.scale(local.x) + ft.scale(local.y) + frame.n.scale(local.z);
+    let gi = dir.dot(frame.ng);
     let sample_weight = f_sample.scale(local.z.abs()).div_scalar(pdf);
     let mut cont = on
-        & cos_o.abs().gt(zero)
+        & so.abs().gt(zero)
         & pdf.is_finite()
         & local.is_finite()
         & f_sample.is_finite()
-        & (cos_o * cos_o).gt(zero)
+        & (go * so).gt(zero)
         & (gi * local.z).gt(zero)
         & pdf.gt(zero)
         & dir.is_finite()
