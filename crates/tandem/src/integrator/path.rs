@@ -55,17 +55,14 @@ use super::context::RenderContext;
 use super::driver::{record_sample, SampleSource, WorkerStats};
 use crate::bsdf::{clamp_unit, Bsdf, TransportMode};
 use crate::film::FilmWriter;
-use crate::geometry::spawn::{
-    barycentric_point_lanes, offset_ray_origin_lanes, spawn_ray, spawn_ray_to,
-};
+use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes, spawn_ray};
 use crate::geometry::{Hit, Ray};
 use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
 use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx, MAX_GATHER_ELEMENTS};
+use crate::light::{Light, LightContext};
 use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
-use crate::sampling::{
-    cosine_hemisphere, power_heuristic, power_heuristic_lanes, Frame, UNIFORM_SPHERE_PDF,
-};
+use crate::sampling::{cosine_hemisphere, power_heuristic, power_heuristic_lanes, Frame};
 use crate::tracer::RayBatch;
 
 const NONE: u32 = u32::MAX;
@@ -168,6 +165,8 @@ struct Group<const N: usize> {
     prev_pdf: Fx<N>,
     /// Whether that sample came from a delta lobe (its emission hit takes no MIS weight).
     prev_delta: Mx<N>,
+    /// The surface point that sample left from (where light sampling would have been done).
+    prev_p: Vx<N>,
 }
 
 impl<const N: usize> Group<N> {
@@ -184,6 +183,7 @@ impl<const N: usize> Group<N> {
         pending: Vx::<N>::ZERO,
         prev_pdf: Fx([0.0; N]),
         prev_delta: Mx::<N>::NONE,
+        prev_p: Vx::<N>::ZERO,
     };
 }
 
@@ -409,7 +409,6 @@ fn shade_hits<const N: usize>(
     });
     let b1 = Fx(bits_to_f32(gather_column(hits, &g.ray, 2)));
     let b2 = Fx(bits_to_f32(gather_column(hits, &g.ray, 3)));
-    let o = gather3(rays, &g.ray, 0);
     let d = gather3(rays, &g.ray, 4);
     let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
     // Misses and paths that only waited for their shadow ray end.
@@ -418,14 +417,16 @@ fn shade_hits<const N: usize>(
     // Stage 2, escaped rays: the environment (lane by lane: a lookup per direction).
     if scene.plan.environment.is_some() {
         for l in (ending & has_ray).bits() {
-            let dir = d.get(l);
-            let le = lights.environment_radiance(dir);
-            let w = if g.depth[l] == 1 || g.prev_delta.get(l) {
-                1.0
-            } else {
-                power_heuristic(g.prev_pdf.0[l], lights.pdf_environment(dir))
-            };
-            let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
+            let unweighted = g.depth[l] == 1 || g.prev_delta.get(l);
+            let mut r = g.radiance.get(l);
+            for (le, pdf_light) in lights.escaped(d.get(l)) {
+                let w = if unweighted {
+                    1.0
+                } else {
+                    power_heuristic(g.prev_pdf.0[l], pdf_light)
+                };
+                r += g.throughput.get(l) * le * w;
+            }
             g.radiance.set(l, r);
         }
     }
@@ -459,9 +460,18 @@ fn shade_hits<const N: usize>(
         let w = if g.depth[l] == 1 || g.prev_delta.get(l) {
             1.0
         } else {
+            // The density light sampling would have given this point from the previous
+            // vertex (the surface point, as next-event estimation used, not the ray's offset
+            // origin).
+            let from = LightContext {
+                p: g.prev_p.get(l),
+                p_error: Vec3::ZERO,
+                n: Vec3::ZERO,
+                ng: Vec3::ZERO,
+            };
             power_heuristic(
                 g.prev_pdf.0[l],
-                lights.pdf_area_light(prim[l], o.get(l), p.get(l)),
+                lights.pdf_area_light(prim[l], &from, p.get(l)),
             )
         };
         let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
@@ -647,48 +657,62 @@ fn lambertian_lanes<const N: usize>(
         zero
     };
     let mut area_ok = Mx::<N>::NONE;
-    let mut env = Mx::<N>::NONE;
+    let mut infinite = Mx::<N>::NONE;
+    let mut choice = [0u32; N];
     let mut lp = [Vx::<N>::ZERO; 3];
     let (mut ln, mut le) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
     let (mut l_area, mut l_pick) = (zero, zero);
-    let area_lights = lights.area_lights();
+    let all_lights = lights.lights();
     for l in 0..N {
         // Every lane picks (a pure function of its number); lanes that are off are masked.
         // (Copied lane by lane: sixteen-column gathers of the light rows measured slower.)
         if let Some((k, pick)) = lights.choose(u_light.0[l]) {
             l_pick.0[l] = pick;
-            if let Some(light) = area_lights.get(k) {
-                area_ok.set(l, true);
-                for j in 0..3 {
-                    lp[j].set(l, light.p[j]);
+            choice[l] = k as u32;
+            match &all_lights[k] {
+                Light::Area(light) => {
+                    area_ok.set(l, true);
+                    for j in 0..3 {
+                        lp[j].set(l, light.p[j]);
+                    }
+                    ln.set(l, light.n);
+                    le.set(l, light.radiance);
+                    l_area.0[l] = light.area;
                 }
-                ln.set(l, light.n);
-                le.set(l, light.radiance);
-                l_area.0[l] = light.area;
-            } else {
-                env.set(l, true);
+                _ => infinite.set(l, true),
             }
         }
     }
-    env = env & on;
+    infinite = infinite & on;
 
-    // Next-event estimation: the point on the light (`LightSet::sample`), f·cos and the BSDF
-    // density (`SurfaceScatter::eval_cos_pdf` for a Lambertian surface), the MIS weight.
+    // Next-event estimation: the point on the light (`AreaLight::sample_li`), f·cos and the
+    // BSDF density (`SurfaceScatter::eval_cos_pdf` for a Lambertian surface), the MIS weight.
     let su = u_l1.sqrt();
     let (q, q_error) = barycentric_point_lanes(&lp, su * (1.0 - u_l2), su * u_l2);
     let to_light = q - p;
     let dist2 = to_light.dot(to_light);
     let mut wi = to_light.div_scalar(dist2.sqrt());
     let cos_l = -wi.dot(ln);
-    let mut pdf_light = (l_pick * dist2) / (l_area * cos_l);
-    // Lanes that chose the environment: a direction from it (lane by lane, as rare as the
-    // environment's share of the light power).
-    for l in env.bits() {
-        let (dir, radiance) = lights.sample_environment(Vec2::new(u_l1.0[l], u_l2.0[l]));
-        wi.set(l, dir);
-        le.set(l, radiance);
-        pdf_light.0[l] = l_pick.0[l] * UNIFORM_SPHERE_PDF;
+    let mut pdf_light = (dist2 / (l_area * cos_l)) * l_pick;
+    // Lanes that chose a light at infinity: its own sampling, lane by lane (as rare as those
+    // lights' share of the power).
+    let mut infinite_ok = Mx::<N>::NONE;
+    for l in infinite.bits() {
+        let ctx_l = LightContext {
+            p: p.get(l),
+            p_error: p_error.get(l),
+            n: frame.n.get(l),
+            ng: ng.get(l),
+        };
+        let u = Vec2::new(u_l1.0[l], u_l2.0[l]);
+        if let Some(s) = all_lights[choice[l] as usize].sample_li(&ctx_l, u) {
+            infinite_ok.set(l, true);
+            wi.set(l, s.wi);
+            le.set(l, s.radiance);
+            pdf_light.0[l] = s.pdf_solid_angle * l_pick.0[l];
+        }
     }
+    let env = infinite_ok;
     let si = wi.dot(frame.n);
     let gi = wi.dot(frame.ng);
     let same_side = (so * si).gt(zero);
@@ -707,7 +731,7 @@ fn lambertian_lanes<const N: usize>(
     let pdf_bsdf = Fx::<N>::select(pdf_bsdf.is_finite() & pdf_bsdf.gt(zero), pdf_bsdf, zero);
     let weight = power_heuristic_lanes(pdf_light, pdf_bsdf);
     let contribution = (g.throughput * f * le).scale(weight / pdf_light);
-    let light_ok = env | (area_ok & dist2.gt(zero) & !cos_l.le(zero));
+    let light_ok = infinite_ok | (area_ok & dist2.gt(zero) & !cos_l.le(zero));
     let nee = on & light_ok & !f.is_zero() & pdf_light.gt(zero) & !contribution.is_zero();
     let shadow_o = offset_ray_origin_lanes(p, p_error, ng, Vx::select(env, wi, q - p));
     let shadow_to = offset_ray_origin_lanes(q, q_error, ln, shadow_o - q);
@@ -757,6 +781,7 @@ fn lambertian_lanes<const N: usize>(
     g.throughput = Vx::<N>::select(on, throughput, g.throughput);
     g.prev_pdf = Fx::<N>::select(on, pdf, g.prev_pdf);
     g.prev_delta = g.prev_delta & !on;
+    g.prev_p = Vx::<N>::select(on, p, g.prev_p);
 
     // The rays, lane by lane over the lanes that spawn them.
     g.pending = Vx::select(nee, contribution, g.pending);
@@ -801,10 +826,17 @@ fn generic_lane<const N: usize>(
     let dims = EyeDims::vertex(g.depth[l]);
     let mut throughput = g.throughput.get(l);
 
+    let here = LightContext {
+        p: sp.p,
+        p_error: sp.p_error,
+        n: sp.scatter.frame.n,
+        ng: sp.ng,
+    };
+
     // Next-event estimation.
     if scene.plan.has_lights() && !sp.scatter.bsdf.is_delta() {
         if let Some(ls) = lights.sample(
-            sp.p,
+            &here,
             key.uniform(dims.light_choice()),
             key.uniform2(dims.light_point()),
         ) {
@@ -813,14 +845,9 @@ fn generic_lane<const N: usize>(
                 let w = power_heuristic(ls.pdf_solid_angle, pdf_bsdf);
                 let c = throughput * f * ls.radiance * (w / ls.pdf_solid_angle);
                 if c != Vec3::ZERO {
-                    let r = if ls.is_environment {
-                        spawn_ray(sp.p, sp.p_error, sp.ng, ls.wi)
-                    } else {
-                        spawn_ray_to(sp.p, sp.p_error, sp.ng, ls.p, ls.p_error, ls.n)
-                    };
                     g.pending.set(l, c);
                     g.shadow[l] = out.shadow.len() as u32;
-                    out.shadow.push(r);
+                    out.shadow.push(ls.shadow_ray(&here));
                 }
             }
         }
@@ -838,6 +865,7 @@ fn generic_lane<const N: usize>(
     throughput *= weight;
     g.prev_pdf.0[l] = s.pdf;
     g.prev_delta.set(l, s.is_delta);
+    g.prev_p.set(l, sp.p);
     if let Some(rr) = settings.rr_depth {
         if g.depth[l] >= rr {
             let q = throughput.max_element().min(0.95);

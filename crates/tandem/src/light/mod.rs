@@ -1,61 +1,36 @@
-//! Lights: emissive triangles (area lights) and light from infinity, sampled together.
+//! Lights: one [`Light`] kind per emitter type, and the [`LightSet`] that chooses among them.
 //!
-//! One light is chosen in proportion to its power (an [`AliasTable`]); on an area light a point
-//! is chosen uniformly by area. [`LightSet::sample`] returns the density of the whole choice per
-//! unit solid angle at the receiving point, and [`LightSet::pdf_area_light`] /
-//! [`LightSet::pdf_environment`] return the same density for a direction found by BSDF sampling,
-//! which is what multiple importance sampling needs.
+//! Every kind answers the same questions, which is what unidirectional and bidirectional
+//! techniques need:
+//! - incident radiance at a shading point ([`LightContext`]): sample a direction or point with
+//!   its density per unit solid angle (`sample_li`), and the density of a given one (`pdf_li`);
+//! - emitted radiance towards a direction;
+//! - an emitted ray for light paths with its positional and directional densities
+//!   (`sample_le`), and those densities for a given ray (`pdf_le`);
+//! - total power, by which [`LightSet`] chooses a light (an [`AliasTable`]);
+//! - a preprocess step that receives the scene's bounds ([`SceneBounds`]), which lights at
+//!   infinity need for their power and emitted rays.
+//!
+//! Kinds: [`AreaLight`] (an emissive triangle) and [`UniformEnvironment`] (light from infinity);
+//! environment maps, the sun and sky, and portal-sampled lights join as further variants.
+//! Densities returned by [`LightSet`] include the probability of choosing the light, which is
+//! what multiple importance sampling needs.
 
 // `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use glam::{Vec2, Vec3};
-use std::f32::consts::PI;
+mod area;
+mod environment;
 
-use crate::geometry::spawn::barycentric_point;
-use crate::sampling::{uniform_sphere, uniform_triangle, AliasTable, UNIFORM_SPHERE_PDF};
+use glam::{Vec2, Vec3};
+
+use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
+use crate::geometry::Ray;
+use crate::sampling::AliasTable;
 use crate::scene::{Environment, Scene};
 
-/// One emissive triangle.
-#[derive(Clone, Copy, Debug)]
-pub struct AreaLight {
-    /// Index of the triangle in the scene mesh.
-    pub triangle: u32,
-    /// Vertices.
-    pub p: [Vec3; 3],
-    /// Unit geometric normal, the side light leaves from.
-    pub n: Vec3,
-    /// Area.
-    pub area: f32,
-    /// Emitted radiance.
-    pub radiance: Vec3,
-}
-
-/// Light arriving from a direction, infinitely far.
-#[derive(Clone, Copy, Debug)]
-pub struct UniformEnvironment {
-    /// Radiance from every direction.
-    pub radiance: Vec3,
-}
-
-/// A sampled light point or direction, as seen from a receiving point.
-#[derive(Clone, Copy, Debug)]
-pub struct LightSample {
-    /// Unit direction from the receiver towards the light.
-    pub wi: Vec3,
-    /// Point on the light (area lights only).
-    pub p: Vec3,
-    /// Rounding-error bound of `p`.
-    pub p_error: Vec3,
-    /// Unit normal at `p` (area lights only).
-    pub n: Vec3,
-    /// Whether the sample is on the environment (the shadow ray is then unbounded).
-    pub is_environment: bool,
-    /// Radiance arriving along `-wi`.
-    pub radiance: Vec3,
-    /// Density of the sample per unit solid angle at the receiver, light choice included.
-    pub pdf_solid_angle: f32,
-}
+pub use area::AreaLight;
+pub use environment::UniformEnvironment;
 
 /// Luminance of linear sRGB/Rec.709 RGB.
 #[inline]
@@ -63,68 +38,246 @@ pub fn luminance(c: Vec3) -> f32 {
     c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
+/// The sphere bounding a scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SceneBounds {
+    /// Centre.
+    pub centre: Vec3,
+    /// Radius (positive).
+    pub radius: f32,
+}
+
+impl SceneBounds {
+    /// The unit sphere at the origin (for a scene without geometry).
+    pub const UNIT: SceneBounds = SceneBounds {
+        centre: Vec3::ZERO,
+        radius: 1.0,
+    };
+
+    /// The sphere around the bounding box of the triangles `positions` (the unit sphere when
+    /// there is none).
+    pub fn of_triangles(positions: &[[Vec3; 3]]) -> SceneBounds {
+        let (lo, hi) = positions.iter().flatten().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        if lo.x <= hi.x {
+            SceneBounds {
+                centre: 0.5 * (lo + hi),
+                radius: (0.5 * (hi - lo).length()).max(f32::MIN_POSITIVE),
+            }
+        } else {
+            SceneBounds::UNIT
+        }
+    }
+}
+
+/// The shading point a light is sampled from: position with its error bound, the shading
+/// normal and the geometric normal (portals and cosine-aware sampling use the normals).
+#[derive(Clone, Copy, Debug)]
+pub struct LightContext {
+    /// Position.
+    pub p: Vec3,
+    /// Rounding-error bound of `p`, per axis.
+    pub p_error: Vec3,
+    /// Unit shading normal (the geometric one where the surface has none).
+    pub n: Vec3,
+    /// Unit geometric normal, which shadow rays leave along.
+    pub ng: Vec3,
+}
+
+/// Where a light sample lies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightPoint {
+    /// A point on a surface emitter.
+    Surface {
+        /// The point.
+        p: Vec3,
+        /// Rounding-error bound of `p`.
+        p_error: Vec3,
+        /// Unit normal of the emitter at `p`.
+        n: Vec3,
+    },
+    /// Infinitely far along the sample's direction: the shadow ray is unbounded.
+    Infinite,
+}
+
+/// A sampled light point or direction, as seen from a receiving point.
+#[derive(Clone, Copy, Debug)]
+pub struct LightSample {
+    /// Unit direction from the receiver towards the light.
+    pub wi: Vec3,
+    /// Radiance arriving along `-wi`.
+    pub radiance: Vec3,
+    /// Density of the sample per unit solid angle at the receiver (from [`LightSet`]: the
+    /// choice of the light included; from a [`Light`]: the light's alone).
+    pub pdf_solid_angle: f32,
+    /// Where the sample lies.
+    pub point: LightPoint,
+}
+
+impl LightSample {
+    /// The shadow ray from the receiver of `ctx` to the sample: stopping just short of a point
+    /// on a surface emitter, unbounded towards a light at infinity.
+    #[inline]
+    pub fn shadow_ray(&self, ctx: &LightContext) -> Ray {
+        match self.point {
+            LightPoint::Surface { p, p_error, n } => {
+                spawn_ray_to(ctx.p, ctx.p_error, ctx.ng, p, p_error, n)
+            }
+            LightPoint::Infinite => spawn_ray(ctx.p, ctx.p_error, ctx.ng, self.wi),
+        }
+    }
+}
+
+/// A ray leaving a light, for light paths.
+#[derive(Clone, Copy, Debug)]
+pub struct EmittedRay {
+    /// The ray (its origin offset off an emitting surface).
+    pub ray: Ray,
+    /// Unit normal at the origin: the emitter's, or the ray's direction for a light at
+    /// infinity (whose origin lies on a disk perpendicular to it).
+    pub n: Vec3,
+    /// Radiance carried along the ray.
+    pub radiance: Vec3,
+    /// Density of the origin per unit area (of the emitter, or of the disk).
+    pub pdf_position: f32,
+    /// Density of the direction per unit solid angle.
+    pub pdf_direction: f32,
+}
+
+/// One light of a scene.
+#[derive(Clone, Copy, Debug)]
+pub enum Light {
+    /// An emissive triangle.
+    Area(AreaLight),
+    /// Uniform light from infinity.
+    Uniform(UniformEnvironment),
+}
+
+impl Light {
+    /// Whether the light lies at infinity (rays that escape the scene see it).
+    #[inline]
+    pub fn is_infinite(&self) -> bool {
+        matches!(self, Light::Uniform(_))
+    }
+
+    /// Receives the scene's bounds (lights at infinity need them).
+    pub fn preprocess(&mut self, bounds: SceneBounds) {
+        match self {
+            Light::Area(_) => {}
+            Light::Uniform(e) => e.preprocess(bounds),
+        }
+    }
+
+    /// Samples incident radiance at the receiver of `ctx` with numbers `u`; the density is the
+    /// light's alone, per unit solid angle.
+    #[inline]
+    pub fn sample_li(&self, ctx: &LightContext, u: Vec2) -> Option<LightSample> {
+        match self {
+            Light::Area(l) => l.sample_li(ctx, u),
+            Light::Uniform(e) => Some(e.sample_li(ctx, u)),
+        }
+    }
+
+    /// An emitted ray from numbers `u_pos` (its origin) and `u_dir` (its direction).
+    #[inline]
+    pub fn sample_le(&self, u_pos: Vec2, u_dir: Vec2) -> Option<EmittedRay> {
+        match self {
+            Light::Area(l) => l.sample_le(u_pos, u_dir),
+            Light::Uniform(e) => e.sample_le(u_pos, u_dir),
+        }
+    }
+
+    /// The densities (per unit area, per unit solid angle) with which
+    /// [`Light::sample_le`] emits a ray travelling along `dir` from a point of the light.
+    #[inline]
+    pub fn pdf_le(&self, dir: Vec3) -> (f32, f32) {
+        match self {
+            Light::Area(l) => l.pdf_le(dir),
+            Light::Uniform(e) => e.pdf_le(dir),
+        }
+    }
+
+    /// Emitted power in luminance units.
+    #[inline]
+    pub fn power(&self) -> f32 {
+        match self {
+            Light::Area(l) => l.power(),
+            Light::Uniform(e) => e.power(),
+        }
+    }
+}
+
 /// Every light of a scene, with the distribution used to choose among them.
 #[derive(Clone, Debug, Default)]
 pub struct LightSet {
+    lights: Vec<Light>,
+    /// The area lights (copies of those in `lights`, in the same order, for the lane kernels).
     area: Vec<AreaLight>,
-    environment: Option<UniformEnvironment>,
-    /// Per scene triangle: index into `area`, or `u32::MAX`.
+    /// Indices into `lights` of the lights at infinity.
+    infinite: Vec<u32>,
+    /// Per scene triangle: index into `lights` of its area light, or `u32::MAX`.
     triangle_light: Vec<u32>,
-    /// Over `area` followed by the environment.
+    /// Over `lights`, by power.
     choice: Option<AliasTable>,
 }
 
 impl LightSet {
-    /// Collects the emissive triangles and the environment of `scene`.
+    /// Collects the emissive triangles and the environment of `scene` (degenerate triangles,
+    /// which could never be sampled, are left out), preprocesses them with the scene's bounds,
+    /// and builds the choice by power.
     pub fn new(scene: &Scene) -> LightSet {
         let mesh = &scene.mesh;
-        let mut area = Vec::new();
+        let mut lights = Vec::new();
         let mut triangle_light = vec![u32::MAX; mesh.len()];
         for (i, p) in mesh.positions.iter().enumerate() {
             let m = &scene.materials[mesh.material[i] as usize];
             if !m.is_emissive() {
                 continue;
             }
-            let c = (p[1] - p[0]).cross(p[2] - p[0]);
-            let a = 0.5 * c.length();
-            if !(a > 0.0) || !a.is_finite() {
-                continue;
+            if let Some(l) = AreaLight::new(i as u32, *p, m.emission) {
+                triangle_light[i] = lights.len() as u32;
+                lights.push(Light::Area(l));
             }
-            triangle_light[i] = area.len() as u32;
-            area.push(AreaLight {
-                triangle: i as u32,
-                p: *p,
-                n: c / (2.0 * a),
-                area: a,
-                radiance: m.emission,
+        }
+        if let Some(e) = &scene.environment {
+            lights.push(match e {
+                Environment::Uniform { radiance } => {
+                    Light::Uniform(UniformEnvironment::new(*radiance))
+                }
             });
         }
-        let environment = scene.environment.as_ref().map(|e| match e {
-            Environment::Uniform { radiance } => UniformEnvironment {
-                radiance: *radiance,
-            },
-        });
-        let (lo, hi) = mesh.positions.iter().flatten().fold(
-            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        let radius = if lo.x <= hi.x {
-            0.5 * (hi - lo).length()
-        } else {
-            1.0
-        };
-        let mut weights: Vec<f32> = area
-            .iter()
-            .map(|l| luminance(l.radiance).max(1e-12) * l.area * PI)
-            .collect();
-        if let Some(env) = &environment {
-            // Power entering a sphere of the scene's radius (pbrt-v4's UniformInfiniteLight::Phi).
-            weights.push(4.0 * PI * PI * radius * radius * luminance(env.radiance).max(1e-12));
+        let bounds = SceneBounds::of_triangles(&mesh.positions);
+        for l in &mut lights {
+            l.preprocess(bounds);
         }
+        LightSet::from_lights(lights, triangle_light)
+    }
+
+    /// The set of `lights`, with `triangle_light` mapping scene triangles to their indices.
+    fn from_lights(lights: Vec<Light>, triangle_light: Vec<u32>) -> LightSet {
+        // A light whose power underflows to zero keeps the smallest positive weight, so that it
+        // is still sampled (rarely) and MIS stays unbiased.
+        let weights: Vec<f32> = lights
+            .iter()
+            .map(|l| l.power().max(f32::MIN_POSITIVE))
+            .collect();
         let choice = AliasTable::new(&weights);
+        let area = lights
+            .iter()
+            .filter_map(|l| match l {
+                Light::Area(a) => Some(*a),
+                _ => None,
+            })
+            .collect();
+        let infinite = (0..lights.len() as u32)
+            .filter(|&i| lights[i as usize].is_infinite())
+            .collect();
         LightSet {
+            lights,
             area,
-            environment,
+            infinite,
             triangle_light,
             choice,
         }
@@ -135,108 +288,97 @@ impl LightSet {
         self.choice.is_none()
     }
 
-    /// The area lights.
+    /// Every light, in the order [`LightSet::choose`] indexes them: the area lights first (in
+    /// triangle order), then the lights at infinity.
+    pub fn lights(&self) -> &[Light] {
+        &self.lights
+    }
+
+    /// The area lights (the first `area_lights().len()` entries of [`LightSet::lights`]).
     pub fn area_lights(&self) -> &[AreaLight] {
         &self.area
     }
 
-    /// The environment, if any.
-    pub fn environment(&self) -> Option<&UniformEnvironment> {
-        self.environment.as_ref()
+    /// The lights at infinity.
+    pub fn infinite_lights(&self) -> impl Iterator<Item = &Light> + '_ {
+        self.infinite.iter().map(|&i| &self.lights[i as usize])
     }
 
-    /// Radiance from the environment along direction `-dir` (i.e. seen looking along `dir`).
+    /// The uniform environment, if any.
+    pub fn environment(&self) -> Option<&UniformEnvironment> {
+        self.infinite_lights().find_map(|l| match l {
+            Light::Uniform(e) => Some(e),
+            _ => None,
+        })
+    }
+
+    /// The probability that [`LightSet::choose`] picks light `k`.
     #[inline]
-    pub fn environment_radiance(&self, _dir: Vec3) -> Vec3 {
-        self.environment.map_or(Vec3::ZERO, |e| e.radiance)
+    pub fn pmf(&self, k: usize) -> f32 {
+        self.choice.as_ref().map_or(0.0, |t| t.pmf(k))
     }
 
     /// The light that [`LightSet::sample`] chooses with `u_choice`, and the probability of that
-    /// choice: an index into [`LightSet::area_lights`], or `area_lights().len()` for the
-    /// environment.
+    /// choice: an index into [`LightSet::lights`].
     #[inline]
     pub fn choose(&self, u_choice: f32) -> Option<(usize, f32)> {
         Some(self.choice.as_ref()?.sample(u_choice))
     }
 
-    /// Samples a light as seen from `p` with numbers `u_choice` and `u`.
+    /// Samples a light as seen from the receiver of `ctx` with numbers `u_choice` (the light)
+    /// and `u` (the point or direction on it); the density includes the choice.
     #[inline]
-    pub fn sample(&self, p: Vec3, u_choice: f32, u: Vec2) -> Option<LightSample> {
+    pub fn sample(&self, ctx: &LightContext, u_choice: f32, u: Vec2) -> Option<LightSample> {
         let (k, pick) = self.choose(u_choice)?;
-        if k == self.area.len() {
-            let env = self.environment?;
-            let wi = uniform_sphere(u);
-            return Some(LightSample {
-                wi,
-                p: Vec3::ZERO,
-                p_error: Vec3::ZERO,
-                n: Vec3::ZERO,
-                is_environment: true,
-                radiance: env.radiance,
-                pdf_solid_angle: pick * UNIFORM_SPHERE_PDF,
-            });
-        }
-        let l = &self.area[k];
-        let (b1, b2) = uniform_triangle(u);
-        let (q, q_error) = barycentric_point(&l.p, b1, b2);
-        let d = q - p;
-        let dist2 = d.length_squared();
-        if !(dist2 > 0.0) {
-            return None;
-        }
-        let wi = d / dist2.sqrt();
-        let cos_l = -wi.dot(l.n);
-        if cos_l <= 0.0 {
-            // One-sided emitter seen from behind.
-            return None;
-        }
-        Some(LightSample {
-            wi,
-            p: q,
-            p_error: q_error,
-            n: l.n,
-            is_environment: false,
-            radiance: l.radiance,
-            pdf_solid_angle: pick * dist2 / (l.area * cos_l),
-        })
-    }
-
-    /// The direction and radiance [`LightSet::sample`] draws from the environment with numbers
-    /// `u` once it has chosen the environment (zero radiance when there is none).
-    #[inline]
-    pub fn sample_environment(&self, u: Vec2) -> (Vec3, Vec3) {
-        let radiance = self.environment.map_or(Vec3::ZERO, |e| e.radiance);
-        (uniform_sphere(u), radiance)
+        let mut s = self.lights[k].sample_li(ctx, u)?;
+        s.pdf_solid_angle *= pick;
+        Some(s)
     }
 
     /// Density per unit solid angle with which [`LightSet::sample`] chooses the point `q` on
-    /// triangle `triangle` as seen from `p`; zero when the triangle does not emit towards `p`.
+    /// triangle `triangle` as seen from the receiver of `ctx`; zero when the triangle does not
+    /// emit towards it.
     #[inline]
-    pub fn pdf_area_light(&self, triangle: u32, p: Vec3, q: Vec3) -> f32 {
-        let Some(table) = &self.choice else {
-            return 0.0;
-        };
+    pub fn pdf_area_light(&self, triangle: u32, ctx: &LightContext, q: Vec3) -> f32 {
         let k = self.triangle_light[triangle as usize];
         if k == u32::MAX {
             return 0.0;
         }
-        let l = &self.area[k as usize];
-        let d = q - p;
-        let dist2 = d.length_squared();
-        let cos_l = -d.dot(l.n) / dist2.sqrt();
-        if !(cos_l > 0.0) {
-            return 0.0;
-        }
-        table.pmf(k as usize) * dist2 / (l.area * cos_l)
-    }
-
-    /// Density per unit solid angle with which [`LightSet::sample`] picks direction `dir` on the
-    /// environment.
-    #[inline]
-    pub fn pdf_environment(&self, _dir: Vec3) -> f32 {
-        match (&self.choice, &self.environment) {
-            (Some(t), Some(_)) => t.pmf(self.area.len()) * UNIFORM_SPHERE_PDF,
+        match &self.lights[k as usize] {
+            Light::Area(l) => self.pmf(k as usize) * l.pdf_li(ctx, q),
             _ => 0.0,
         }
     }
+
+    /// What a ray travelling along `dir` out of the scene receives from each light at
+    /// infinity: its radiance and the density per unit solid angle with which
+    /// [`LightSet::sample`] would have chosen that direction on it (the choice included), for
+    /// weighting each light's share by MIS.
+    #[inline]
+    pub fn escaped(&self, dir: Vec3) -> impl Iterator<Item = (Vec3, f32)> + '_ {
+        self.infinite
+            .iter()
+            .filter_map(move |&k| match &self.lights[k as usize] {
+                Light::Uniform(e) => {
+                    Some((e.radiance_along(dir), self.pmf(k as usize) * e.pdf_li(dir)))
+                }
+                Light::Area(_) => None,
+            })
+    }
+
+    /// An emitted ray of a light chosen by power with `u_choice`, and the probability of that
+    /// choice (light paths start here).
+    #[inline]
+    pub fn sample_emission(
+        &self,
+        u_choice: f32,
+        u_pos: Vec2,
+        u_dir: Vec2,
+    ) -> Option<(EmittedRay, f32)> {
+        let (k, pick) = self.choose(u_choice)?;
+        Some((self.lights[k].sample_le(u_pos, u_dir)?, pick))
+    }
 }
+
+#[cfg(test)]
+mod tests;

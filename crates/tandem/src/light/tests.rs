@@ -1,0 +1,209 @@
+//! The light interface: sampled densities agree with the stated ones, and each density
+//! integrates to one over its domain (estimated against closed forms).
+
+use super::*;
+use crate::sampling::uniform_sphere;
+use glam::{Vec2, Vec3};
+use std::f32::consts::PI;
+
+/// Low-discrepancy-enough numbers for the estimates (a 2D lattice of `n` points).
+fn lattice(n: u32) -> impl Iterator<Item = Vec2> {
+    let g = 0.618_034_f64;
+    (0..n).map(move |i| {
+        let x = (i as f64 + 0.5) / n as f64;
+        let y = (i as f64 * g).fract();
+        Vec2::new(x as f32, y as f32)
+    })
+}
+
+fn context(p: Vec3) -> LightContext {
+    LightContext {
+        p,
+        p_error: Vec3::ZERO,
+        n: Vec3::Y,
+        ng: Vec3::Y,
+    }
+}
+
+/// The solid angle a triangle subtends at `o` (Van Oosterom and Strackee 1983).
+fn solid_angle(o: Vec3, t: [Vec3; 3]) -> f64 {
+    let [a, b, c] = t.map(|v| (v - o).as_dvec3());
+    let (la, lb, lc) = (a.length(), b.length(), c.length());
+    let num = a.dot(b.cross(c)).abs();
+    let den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
+    2.0 * num.atan2(den)
+}
+
+fn triangle() -> AreaLight {
+    // Facing -y (light leaves downwards).
+    AreaLight::new(
+        0,
+        [
+            Vec3::new(-0.5, 2.0, -0.3),
+            Vec3::new(0.6, 2.0, -0.5),
+            Vec3::new(0.4, 2.0, 0.6),
+        ],
+        Vec3::new(4.0, 2.0, 1.0),
+    )
+    .unwrap()
+}
+
+#[test]
+fn area_light_densities_integrate_to_its_solid_angle() {
+    let l = triangle();
+    assert!(l.n.y < 0.0, "the test light faces down");
+    let ctx = context(Vec3::new(0.2, 0.3, 0.1));
+    let n = 200_000;
+    let mut sum = 0.0f64;
+    for u in lattice(n) {
+        let s = l.sample_li(&ctx, u).expect("the receiver sees the light");
+        let LightPoint::Surface { p, .. } = s.point else {
+            panic!("an area light gives a point")
+        };
+        let pdf = l.pdf_li(&ctx, p);
+        assert!(
+            (pdf - s.pdf_solid_angle).abs() <= 1e-5 * pdf,
+            "{pdf} vs {}",
+            s.pdf_solid_angle
+        );
+        assert!((s.wi - (p - ctx.p).normalize()).length() < 1e-5);
+        assert_eq!(s.radiance, l.radiance);
+        sum += 1.0 / s.pdf_solid_angle as f64;
+    }
+    let omega = solid_angle(ctx.p, l.p);
+    let est = sum / n as f64;
+    assert!(
+        (est - omega).abs() < 2e-3 * omega,
+        "E[1/pdf] {est} vs solid angle {omega}"
+    );
+    // From above, the one-sided light is dark and never sampled.
+    let above = context(Vec3::new(0.0, 3.0, 0.0));
+    assert!(l.sample_li(&above, Vec2::splat(0.3)).is_none());
+    assert_eq!(l.pdf_li(&above, l.p[0] * 0.5 + l.p[1] * 0.5), 0.0);
+    assert_eq!(l.radiance_towards(Vec3::Y), Vec3::ZERO);
+    assert_eq!(l.radiance_towards(-Vec3::Y), l.radiance);
+}
+
+#[test]
+fn area_light_emission_carries_its_power() {
+    let l = triangle();
+    let n = 100_000;
+    let mut sum = 0.0f64;
+    for (u, v) in lattice(n).zip(lattice(n).map(|u| Vec2::new(u.y, u.x))) {
+        let e = l.sample_le(u, v).unwrap();
+        let d = e.ray.d();
+        let cos = d.dot(e.n);
+        assert!(cos > 0.0, "emitted towards the back");
+        let (pp, pd) = l.pdf_le(d);
+        assert!((pp - e.pdf_position).abs() <= 1e-6 * pp);
+        assert!((pd - e.pdf_direction).abs() <= 1e-4 * pd.max(1e-3));
+        // The origin is on the triangle's plane, just off it on the emitting side.
+        assert!((e.ray.o().y - 2.0).abs() < 1e-5 && e.ray.o().y <= 2.0);
+        sum += (luminance(e.radiance) * cos / (e.pdf_position * e.pdf_direction)) as f64;
+    }
+    let est = sum / n as f64;
+    let power = l.power() as f64;
+    assert!(
+        (est - power).abs() < 1e-3 * power,
+        "E[L cos / pdf] {est} vs power {power}"
+    );
+    assert!((power - (luminance(l.radiance) * l.area * PI) as f64).abs() < 1e-4 * power);
+}
+
+#[test]
+fn uniform_environment_emits_through_the_scene_sphere() {
+    let mut e = UniformEnvironment::new(Vec3::new(0.5, 1.0, 2.0));
+    let bounds = SceneBounds {
+        centre: Vec3::new(1.0, -2.0, 0.5),
+        radius: 3.0,
+    };
+    e.preprocess(bounds);
+    let n = 100_000;
+    let mut sum = 0.0f64;
+    let mut through = 0u32;
+    for (u, v) in lattice(n).zip(lattice(n).map(|u| Vec2::new(u.y, u.x))) {
+        let r = e.sample_le(u, v).unwrap();
+        let (o, d) = (r.ray.o(), r.ray.d());
+        assert!((d.length() - 1.0).abs() < 1e-5);
+        // The origin lies outside the bounding sphere, behind it along the ray.
+        assert!((o - bounds.centre).length() >= bounds.radius * 0.999);
+        let to_centre = bounds.centre - o;
+        let closest = (to_centre - d * to_centre.dot(d)).length();
+        assert!(
+            closest <= bounds.radius * 1.0001,
+            "the ray misses the scene sphere"
+        );
+        if closest < bounds.radius * 0.5 {
+            through += 1;
+        }
+        let (pp, pd) = e.pdf_le(d);
+        assert_eq!((pp, pd), (r.pdf_position, r.pdf_direction));
+        sum += (luminance(r.radiance) / (r.pdf_position * r.pdf_direction)) as f64;
+    }
+    // A quarter of the disk's area lies within half its radius.
+    let f = through as f64 / n as f64;
+    assert!(
+        (f - 0.25).abs() < 0.01,
+        "{f} of the rays within half the radius"
+    );
+    let est = sum / n as f64;
+    let power = e.power() as f64;
+    assert!((est - power).abs() < 1e-3 * power, "{est} vs power {power}");
+    // Incident sampling: uniform on the sphere, the stated density everywhere.
+    let ctx = context(Vec3::ZERO);
+    for u in lattice(1000) {
+        let s = e.sample_li(&ctx, u);
+        assert_eq!(s.point, LightPoint::Infinite);
+        assert_eq!(s.pdf_solid_angle, e.pdf_li(s.wi));
+        assert_eq!(s.wi, uniform_sphere(u));
+    }
+}
+
+#[test]
+fn the_set_chooses_by_power_and_its_densities_include_the_choice() {
+    let a = triangle();
+    let mut b = triangle();
+    b.radiance *= 3.0;
+    let mut env = UniformEnvironment::new(Vec3::splat(0.01));
+    env.preprocess(SceneBounds::UNIT);
+    let lights = vec![Light::Area(a), Light::Area(b), Light::Uniform(env)];
+    let set = LightSet::from_lights(lights, vec![0, 1, u32::MAX, u32::MAX, u32::MAX, u32::MAX]);
+    let total = a.power() + b.power() + env.power();
+    for (k, p) in [a.power(), b.power(), env.power()].into_iter().enumerate() {
+        assert!((set.pmf(k) - p / total).abs() < 1e-6);
+    }
+    assert_eq!(set.area_lights().len(), 2);
+    assert_eq!(set.infinite_lights().count(), 1);
+    let ctx = context(Vec3::new(0.1, 0.5, 0.0));
+    let mut seen = [0u32; 3];
+    for (i, u) in lattice(3000).enumerate() {
+        let uc = (i as f32 + 0.5) / 3000.0;
+        let (k, pick) = set.choose(uc).unwrap();
+        seen[k] += 1;
+        let s = set.sample(&ctx, uc, u).unwrap();
+        match s.point {
+            LightPoint::Surface { p, .. } => {
+                let pdf = set.pdf_area_light(k as u32, &ctx, p);
+                assert!((pdf - s.pdf_solid_angle).abs() <= 1e-5 * pdf);
+            }
+            LightPoint::Infinite => {
+                let (le, pdf): (Vec3, f32) = set.escaped(s.wi).next().unwrap();
+                assert_eq!(le, s.radiance);
+                assert!((pdf - pick * UNIFORM_SPHERE_PDF_TEST).abs() < 1e-9);
+                assert_eq!(pdf, s.pdf_solid_angle);
+            }
+        }
+    }
+    for k in 0..3 {
+        let want = set.pmf(k) * 3000.0;
+        assert!(
+            (seen[k] as f32 - want).abs() < 3.0,
+            "light {k}: {} vs {want}",
+            seen[k]
+        );
+    }
+    // A triangle that is not a light has no density.
+    assert_eq!(set.pdf_area_light(5, &ctx, Vec3::ZERO), 0.0);
+}
+
+const UNIFORM_SPHERE_PDF_TEST: f32 = 1.0 / (4.0 * PI);
