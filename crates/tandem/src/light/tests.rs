@@ -194,13 +194,9 @@ fn the_set_chooses_by_power_and_its_densities_include_the_choice() {
             }
         }
     }
-    for k in 0..3 {
+    for (k, &n) in seen.iter().enumerate() {
         let want = set.pmf(k) * 3000.0;
-        assert!(
-            (seen[k] as f32 - want).abs() < 3.0,
-            "light {k}: {} vs {want}",
-            seen[k]
-        );
+        assert!((n as f32 - want).abs() < 3.0, "light {k}: {n} vs {want}");
     }
     // A triangle that is not a light has no density.
     assert_eq!(set.pdf_area_light(5, &ctx, Vec3::ZERO), 0.0);
