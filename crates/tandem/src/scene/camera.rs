@@ -1,6 +1,6 @@
 //! Cameras: where primary rays come from.
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use crate::lanes::{Fx, Vx};
 
@@ -146,9 +146,172 @@ impl FilmRays {
     }
 }
 
+/// The camera seen from a scene point, for light paths connecting to it
+/// ([`FilmRays::sample_incident`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraSample {
+    /// Unit direction from the scene point towards the lens point.
+    pub wi: Vec3,
+    /// The lens point (the pinhole).
+    pub lens: Vec3,
+    /// Distance from the scene point to `lens`.
+    pub distance: f32,
+    /// Importance `W_e` of the ray leaving `lens` towards the scene point.
+    pub importance: f32,
+    /// Density of choosing `lens`, per unit solid angle at the scene point.
+    pub pdf_solid_angle: f32,
+    /// Where on the film the ray from `lens` lands, in pixels (origin at the top-left corner).
+    pub raster: Vec2,
+}
+
+/// The camera as an endpoint of light transport: its importance `W_e`, the densities with
+/// which [`FilmRays::generate`] emits rays, and sampling the lens from a scene point.
+///
+/// Importance is normalised as pbrt-v4 normalises it: for the pinhole,
+/// `W_e(ω) = 1 / (A cos⁴θ)` on the film and zero elsewhere, where `A` is the area of the image
+/// rectangle at unit distance and `θ` the angle to the viewing direction, so that
+/// `∫ W_e cos θ dω = 1` over the whole film. A light path therefore estimates the whole image:
+/// the film divides splats by the number of light paths and multiplies by the pixel count
+/// (`film`).
+impl FilmRays {
+    /// Area of the image rectangle at unit distance from the pinhole.
+    #[inline]
+    fn plane_area(&self) -> f32 {
+        (2.0 * self.tan_half * self.aspect) * (2.0 * self.tan_half)
+    }
+
+    /// Where a ray leaving the pinhole along unit direction `dir` meets the film, in pixels;
+    /// `None` behind the camera or outside the film.
+    #[inline]
+    pub fn raster(&self, dir: Vec3) -> Option<Vec2> {
+        let c = &self.camera;
+        let cos = dir.dot(c.forward);
+        if !(cos > 0.0) {
+            return None;
+        }
+        let q = dir / cos;
+        let sx = q.dot(c.right) / (self.tan_half * self.aspect);
+        let sy = q.dot(c.up) / self.tan_half;
+        let x = 0.5 * (sx + 1.0) * self.width;
+        let y = 0.5 * (1.0 - sy) * self.height;
+        (x >= 0.0 && x < self.width && y >= 0.0 && y < self.height).then_some(Vec2::new(x, y))
+    }
+
+    /// Importance `W_e` of a ray leaving the pinhole along unit direction `dir` (zero off the
+    /// film).
+    #[inline]
+    pub fn importance(&self, dir: Vec3) -> f32 {
+        if self.raster(dir).is_none() {
+            return 0.0;
+        }
+        let cos = dir.dot(self.camera.forward);
+        let cos2 = cos * cos;
+        1.0 / (self.plane_area() * cos2 * cos2)
+    }
+
+    /// The densities with which the camera emits a ray along unit direction `dir`: per unit
+    /// area of the lens (1 for the pinhole's single point, pbrt's convention for a delta
+    /// position) and per unit solid angle (`1 / (A cos³θ)` on the film, zero elsewhere).
+    #[inline]
+    pub fn pdf_importance(&self, dir: Vec3) -> (f32, f32) {
+        if self.raster(dir).is_none() {
+            return (0.0, 0.0);
+        }
+        let cos = dir.dot(self.camera.forward);
+        (1.0, 1.0 / (self.plane_area() * cos * cos * cos))
+    }
+
+    /// The lens point seen from scene point `p`, with the importance of the ray from it to `p`
+    /// and where that ray lands on the film; `None` when `p` is behind the camera, off the
+    /// film, or at the pinhole. (The pinhole has one lens point, so nothing is drawn.)
+    #[inline]
+    pub fn sample_incident(&self, p: Vec3) -> Option<CameraSample> {
+        let lens = self.camera.position;
+        let d = lens - p;
+        let dist2 = d.length_squared();
+        if !(dist2 > 0.0) || !dist2.is_finite() {
+            return None;
+        }
+        let distance = dist2.sqrt();
+        let wi = d / distance;
+        let raster = self.raster(-wi)?;
+        let cos = (-wi).dot(self.camera.forward);
+        Some(CameraSample {
+            wi,
+            lens,
+            distance,
+            importance: self.importance(-wi),
+            // The single lens point has density 1 per unit area (`pdf_importance`), which per
+            // unit solid angle at `p` is dist² / |cos| (the lens faces along `forward`).
+            pdf_solid_angle: dist2 / cos.abs(),
+            raster,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn cornell_camera() -> Camera {
+        Camera::look_at(
+            Vec3::new(278.0, 273.0, -800.0),
+            Vec3::new(278.0, 273.0, 0.0),
+            Vec3::new(0.3, 1.0, 0.1),
+            39.3077,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn raster_positions_invert_the_primary_rays() {
+        let film = cornell_camera().film_rays(300, 200);
+        for i in 0..500 {
+            let (x, y) = ((i * 37 % 300) as f32 + 0.37, (i * 11 % 200) as f32 + 0.81);
+            let r = film.generate(x, y);
+            let p = film.raster(r.d()).expect("a primary ray lands on the film");
+            assert!(
+                (p.x - x).abs() < 2e-3 && (p.y - y).abs() < 2e-3,
+                "{x} {y} -> {p}"
+            );
+            let s = film.sample_incident(r.o() + 123.0 * r.d()).unwrap();
+            assert!((s.raster - p).length() < 2e-3);
+            assert!((s.wi + r.d()).length() < 1e-5);
+            assert!((s.distance - 123.0).abs() < 1e-2);
+            assert_eq!(s.importance, film.importance(-s.wi));
+        }
+        assert!(film.raster(-cornell_camera().forward).is_none(), "behind");
+        assert!(film.raster(cornell_camera().right).is_none(), "beside");
+        assert_eq!(film.importance(cornell_camera().right), 0.0);
+    }
+
+    #[test]
+    fn importance_integrates_to_one_over_the_film() {
+        // Directions uniform in a cone around the view direction that contains the film;
+        // E[W_e cos θ / pdf] = ∫ W_e cos θ dω = 1, and the directional density integrates to
+        // one as well.
+        let cam = cornell_camera();
+        let film = cam.film_rays(320, 180);
+        let cos_max = 0.8f64; // 36.9°: beyond the corners (the diagonal half-angle is ~30°)
+        let frame = crate::sampling::Frame::from_normal(cam.forward);
+        let n = 400_000;
+        let (mut we, mut pdf) = (0.0f64, 0.0f64);
+        for i in 0..n {
+            let u1 = (i as f64 + 0.5) / n as f64;
+            let u2 = (i as f64 * 0.618_033_988_75).fract();
+            let z = 1.0 - u1 * (1.0 - cos_max);
+            let r = (1.0 - z * z).sqrt();
+            let phi = 2.0 * std::f64::consts::PI * u2;
+            let local = Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
+            let dir = frame.to_world(local).normalize();
+            let inv_pdf = 2.0 * std::f64::consts::PI * (1.0 - cos_max);
+            we += film.importance(dir) as f64 * dir.dot(cam.forward) as f64 * inv_pdf;
+            pdf += film.pdf_importance(dir).1 as f64 * inv_pdf;
+        }
+        let (we, pdf) = (we / n as f64, pdf / n as f64);
+        assert!((we - 1.0).abs() < 5e-3, "∫ W_e cos dω = {we}");
+        assert!((pdf - 1.0).abs() < 5e-3, "∫ pdf dω = {pdf}");
+    }
 
     #[test]
     fn lane_directions_are_the_rays_directions() {

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
 
-pub use camera::{Camera, FilmRays, Projection};
+pub use camera::{Camera, CameraSample, FilmRays, Projection};
 pub use error::SceneError;
 pub use material::{Material, MtlParams, SurfaceModel};
 
