@@ -1,5 +1,8 @@
 //! Cameras: where primary rays come from.
 
+// `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use glam::{Vec2, Vec3};
 
 use crate::lanes::{Fx, Vx};
