@@ -35,8 +35,8 @@ pub struct BenchArgs {
     /// Paths per wave (1 to 1048576; larger values are clamped).
     #[arg(long, default_value_t = 4096)]
     pub wave_size: usize,
-    /// Shade one path at a time even where the render plan allows eight at once (the image is
-    /// the same; for comparing the two).
+    /// Shade every vertex with the generic per-lane code, also those a lane kernel would shade
+    /// (the image is the same; for comparing the two).
     #[arg(long)]
     pub scalar_shading: bool,
     /// Print JSON instead of a table.

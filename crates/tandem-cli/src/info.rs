@@ -107,7 +107,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
     }
     println!("{}", shading.plan);
     let materials = tandem::integrator::path::MaterialLanes::new(&shading);
-    let mut used = vec![false; shading.bsdfs.len()];
+    let mut used = vec![false; shading.materials.bsdfs.len()];
     for &m in &scene.mesh.material {
         used[m as usize] = true;
     }

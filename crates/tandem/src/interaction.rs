@@ -1,27 +1,25 @@
-//! From a hit record to a shading point: position with its error bound, normals, material.
+//! From a hit record to a shading point: position with its error bound, normals, and the
+//! material's BSDF there ([`crate::material`]).
 
 use glam::Vec3;
 
-use crate::bsdf::{Bsdf, SurfaceScatter};
+use crate::bsdf::SurfaceScatter;
 use crate::geometry::spawn::barycentric_point;
 use crate::geometry::Hit;
 use crate::light::LightSet;
+use crate::material::MaterialTable;
 use crate::plan::RenderPlan;
-use crate::scene::{Scene, SurfaceModel};
+use crate::scene::Scene;
 
 /// A scene prepared for shading: per-material BSDFs and emission, the lights and the plan.
 pub struct ShadingScene<'a> {
     /// The loaded scene.
     pub scene: &'a Scene,
-    /// BSDF per material.
-    pub bsdfs: Vec<Bsdf>,
-    /// Emitted radiance per material.
-    pub emission: Vec<Vec3>,
+    /// BSDF, emission and texture per material.
+    pub materials: MaterialTable,
     /// Unit geometric normal per triangle (`(p1 − p0) × (p2 − p0)` normalised; `+z` for a
     /// degenerate triangle, which is never hit).
     pub geometric_normals: Vec<Vec3>,
-    /// Diffuse-colour texture per material (used only when the mesh has texture coordinates).
-    pub textures: Vec<Option<std::sync::Arc<crate::texture::Texture>>>,
     /// Every light.
     pub lights: LightSet,
     /// Which effects run.
@@ -31,37 +29,6 @@ pub struct ShadingScene<'a> {
 impl<'a> ShadingScene<'a> {
     /// Prepares `scene` for shading.
     pub fn new(scene: &'a Scene) -> Self {
-        let bsdfs = scene
-            .materials
-            .iter()
-            .map(|m| match m.surface {
-                SurfaceModel::Lambertian { albedo } => Bsdf::lambertian(albedo),
-                SurfaceModel::Mirror { reflectance } => Bsdf::mirror(reflectance),
-                SurfaceModel::Glass { ior } => Bsdf::dielectric(ior),
-                SurfaceModel::Glossy {
-                    diffuse,
-                    specular,
-                    exponent,
-                } => Bsdf::blinn_phong(diffuse, specular, exponent),
-                SurfaceModel::RoughConductor {
-                    reflectance,
-                    roughness,
-                } => Bsdf::rough_conductor_reflectance(roughness, reflectance),
-                SurfaceModel::RoughGlass { ior, roughness } => {
-                    Bsdf::rough_dielectric(ior, roughness)
-                }
-            })
-            .collect();
-        let emission = scene.materials.iter().map(|m| m.emission).collect();
-        let textures = scene
-            .materials
-            .iter()
-            .map(|m| {
-                m.albedo_texture
-                    .clone()
-                    .filter(|_| !scene.mesh.uvs.is_empty())
-            })
-            .collect();
         let geometric_normals = scene
             .mesh
             .positions
@@ -70,10 +37,8 @@ impl<'a> ShadingScene<'a> {
             .collect();
         ShadingScene {
             scene,
-            bsdfs,
-            emission,
+            materials: MaterialTable::new(scene),
             geometric_normals,
-            textures,
             lights: LightSet::new(scene),
             plan: RenderPlan::new(scene),
         }
@@ -98,15 +63,7 @@ impl<'a> ShadingScene<'a> {
             }
         });
         let material = mesh.material[tri];
-        let mut bsdf = self.bsdfs[material as usize];
-        if let Some(c) = self.texture_colour(hit, material) {
-            bsdf = match self.scene.materials[material as usize].surface {
-                SurfaceModel::Glossy {
-                    specular, exponent, ..
-                } => Bsdf::blinn_phong(c, specular, exponent),
-                _ => Bsdf::lambertian(c),
-            };
-        }
+        let bsdf = self.materials.bsdf_at(self.scene, hit, material);
         SurfacePoint {
             p: point,
             p_error: error,
@@ -115,23 +72,8 @@ impl<'a> ShadingScene<'a> {
                 Some(ns) => SurfaceScatter::new(bsdf, ns, ng),
                 None => SurfaceScatter::geometric(bsdf, ng),
             },
-            emission: self.emission[material as usize],
+            emission: self.materials.emission[material as usize],
         }
-    }
-}
-
-impl ShadingScene<'_> {
-    /// The diffuse colour that material `material`'s texture gives the point of `hit` (bilinear
-    /// at the interpolated texture coordinates), or `None` when the material has no texture.
-    #[inline]
-    pub fn texture_colour(&self, hit: &Hit, material: u32) -> Option<Vec3> {
-        if !self.plan.textures {
-            return None;
-        }
-        let tex = self.textures[material as usize].as_ref()?;
-        let t = &self.scene.mesh.uvs[hit.prim as usize];
-        let uv = (1.0 - hit.u - hit.v) * t[0] + hit.u * t[1] + hit.v * t[2];
-        Some(tex.sample(uv))
     }
 }
 

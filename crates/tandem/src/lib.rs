@@ -16,6 +16,7 @@ pub mod interaction;
 pub mod isa;
 pub mod lanes;
 pub mod light;
+pub mod material;
 pub mod plan;
 pub mod rayfile;
 pub mod rng;

@@ -102,6 +102,7 @@ impl MaterialLanes {
             "the wave's gathers address at most 2^31 / 9 triangles"
         );
         let kernel = scene
+            .materials
             .bsdfs
             .iter()
             .enumerate()
@@ -109,6 +110,7 @@ impl MaterialLanes {
             .map(|k| [k])
             .collect();
         let albedo = scene
+            .materials
             .bsdfs
             .iter()
             .map(|b| match b {
@@ -116,7 +118,12 @@ impl MaterialLanes {
                 _ => [0.0; 3],
             })
             .collect();
-        let emission = scene.emission.iter().map(|e| e.to_array()).collect();
+        let emission = scene
+            .materials
+            .emission
+            .iter()
+            .map(|e| e.to_array())
+            .collect();
         MaterialLanes {
             kernel,
             albedo,
@@ -125,7 +132,7 @@ impl MaterialLanes {
     }
 
     fn kernel_of(scene: &ShadingScene, material: usize, bsdf: &Bsdf) -> VertexKernel {
-        let textured = scene.plan.textures && scene.textures[material].is_some();
+        let textured = scene.materials.is_textured(material as u32);
         match bsdf {
             Bsdf::Lambertian(_) if textured => VertexKernel::TexturedLambertian,
             Bsdf::Lambertian(_) => VertexKernel::Lambertian,
@@ -552,7 +559,8 @@ fn texture_albedo(scene: &ShadingScene, prim: u32, material: u32, b1: f32, b2: f
         v: b2,
     };
     scene
-        .texture_colour(&h, material)
+        .materials
+        .texture_colour(scene.scene, &h, material)
         .map_or(Vec3::ZERO, clamp_unit)
 }
 
