@@ -116,31 +116,41 @@ impl VertexDims {
     /// Dimensions per vertex: light choice, light point (2), BSDF lobe, BSDF direction (2),
     /// Russian roulette, and one spare.
     pub const COUNT: u32 = 8;
+    /// Offset of [`VertexDims::light_choice`] in the block.
+    pub const LIGHT_CHOICE: u32 = 0;
+    /// Offset of [`VertexDims::light_point`] in the block.
+    pub const LIGHT_POINT: u32 = 1;
+    /// Offset of [`VertexDims::bsdf_lobe`] in the block.
+    pub const BSDF_LOBE: u32 = 3;
+    /// Offset of [`VertexDims::bsdf_direction`] in the block.
+    pub const BSDF_DIRECTION: u32 = 4;
+    /// Offset of [`VertexDims::roulette`] in the block.
+    pub const ROULETTE: u32 = 6;
 
     /// The choice of light for next-event estimation.
     #[inline(always)]
     pub const fn light_choice(self) -> u32 {
-        self.0
+        self.0.wrapping_add(Self::LIGHT_CHOICE)
     }
     /// The point on the chosen light: two dimensions.
     #[inline(always)]
     pub const fn light_point(self) -> u32 {
-        self.0.wrapping_add(1)
+        self.0.wrapping_add(Self::LIGHT_POINT)
     }
     /// The BSDF lobe choice.
     #[inline(always)]
     pub const fn bsdf_lobe(self) -> u32 {
-        self.0.wrapping_add(3)
+        self.0.wrapping_add(Self::BSDF_LOBE)
     }
     /// The BSDF direction: two dimensions.
     #[inline(always)]
     pub const fn bsdf_direction(self) -> u32 {
-        self.0.wrapping_add(4)
+        self.0.wrapping_add(Self::BSDF_DIRECTION)
     }
     /// Russian roulette.
     #[inline(always)]
     pub const fn roulette(self) -> u32 {
-        self.0.wrapping_add(6)
+        self.0.wrapping_add(Self::ROULETTE)
     }
 }
 

@@ -60,7 +60,7 @@ use crate::geometry::{Hit, Ray};
 use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
 use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx, MAX_GATHER_ELEMENTS};
-use crate::light::{Light, LightContext};
+use crate::light::LightContext;
 use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
 use crate::sampling::{cosine_hemisphere, power_heuristic, power_heuristic_lanes, Frame};
 use crate::tracer::RayBatch;
@@ -510,27 +510,29 @@ fn shade_hits<const N: usize>(
                 texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
             );
         }
-        let frame = if scene.plan.shading_normals {
+        // Two copies of the kernel: without shading normals the side tests and the frame
+        // use the geometric normal alone (half the dot products).
+        let surface = SurfaceLanes {
+            p,
+            p_error,
+            ng,
+            wo,
+            albedo,
+        };
+        cont = if scene.plan.shading_normals {
             let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
             let n = [
                 gather3(vertex_normals, &t, 0),
                 gather3(vertex_normals, &t, 3),
                 gather3(vertex_normals, &t, 6),
             ];
-            shading_frame(&n, b1, b2, ng)
+            let frame = shading_frame(&n, b1, b2, ng);
+            lambertian_lanes::<N, true>(g, lambertian, surface, frame, ctx, out)
         } else {
             // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
-            ShadingLanes { n: ng, ng }
+            let frame = ShadingLanes { n: ng, ng };
+            lambertian_lanes::<N, false>(g, lambertian, surface, frame, ctx, out)
         };
-        let surface = SurfaceLanes {
-            p,
-            p_error,
-            ng,
-            frame,
-            wo,
-            albedo,
-        };
-        cont = lambertian_lanes(g, lambertian, &surface, ctx, out);
         stats.lane_vertices += lambertian.bits().count() as u64;
     }
     for l in generic.bits() {
@@ -564,15 +566,14 @@ fn texture_albedo(scene: &ShadingScene, prim: u32, material: u32, b1: f32, b2: f
         .map_or(Vec3::ZERO, clamp_unit)
 }
 
-/// The lanes' surface points, as the Lambertian kernel reads them.
+/// The lanes' surface points, as the Lambertian kernel reads them (passed by value: a reference
+/// to it was copied field by field through the stack).
 #[derive(Clone, Copy)]
 struct SurfaceLanes<const N: usize> {
     p: Vx<N>,
     p_error: Vx<N>,
     /// The unit geometric normal that rays are spawned along (`SurfacePoint::ng`).
     ng: Vx<N>,
-    /// The shading normal and the geometric normal of the BSDF's side tests.
-    frame: ShadingLanes<N>,
     wo: Vx<N>,
     albedo: Vx<N>,
 }
@@ -627,10 +628,11 @@ fn shading_frame<const N: usize>(
 /// the same operations. Pushes the lanes' shadow and extension rays; returns the lanes that
 /// continue.
 #[inline(always)]
-fn lambertian_lanes<const N: usize>(
+fn lambertian_lanes<const N: usize, const NORMALS: bool>(
     g: &mut Group<N>,
     on: Mx<N>,
-    s: &SurfaceLanes<N>,
+    s: SurfaceLanes<N>,
+    frame: ShadingLanes<N>,
     ctx: &RenderContext,
     out: &mut RayBatch,
 ) -> Mx<N> {
@@ -641,26 +643,33 @@ fn lambertian_lanes<const N: usize>(
         p,
         p_error,
         ng,
-        frame,
         wo,
         albedo,
-    } = *s;
+    } = s;
     // The cosines against the shading normal (`Frame::to_local(..).z`) and the geometric one
     // of the side tests: `so`, `go` for `wo`; `si`, `gi` for each sampled direction.
-    let so = wo.dot(frame.n);
-    let go = wo.dot(frame.ng);
+    // (Without shading normals both are the same product, computed once.)
+    let cosines = |w: Vx<N>| {
+        if NORMALS {
+            (w.dot(frame.n), w.dot(frame.ng))
+        } else {
+            let c = w.dot(ng);
+            (c, c)
+        }
+    };
+    let (so, go) = cosines(wo);
 
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
     // each lane samples.
-    let dims: [VertexDims; N] = array(|l| EyeDims::vertex(g.depth[l]));
-    let draw = |k: fn(VertexDims) -> u32| uniform_lanes(&g.key, dims.map(k));
-    let u_light = draw(VertexDims::light_choice);
-    let u_l1 = draw(VertexDims::light_point);
-    let u_l2 = draw(|v| v.light_point() + 1);
-    let u_d1 = draw(VertexDims::bsdf_direction);
-    let u_d2 = draw(|v| v.bsdf_direction() + 1);
+    let base: [u32; N] = array(|l| EyeDims::vertex(g.depth[l]).light_choice());
+    let draw = |k: u32| uniform_lanes(&g.key, base.map(|b| b.wrapping_add(k)));
+    let u_light = draw(VertexDims::LIGHT_CHOICE);
+    let u_l1 = draw(VertexDims::LIGHT_POINT);
+    let u_l2 = draw(VertexDims::LIGHT_POINT + 1);
+    let u_d1 = draw(VertexDims::BSDF_DIRECTION);
+    let u_d2 = draw(VertexDims::BSDF_DIRECTION + 1);
     let u_rr = if settings.rr_depth.is_some() {
-        draw(VertexDims::roulette)
+        draw(VertexDims::ROULETTE)
     } else {
         zero
     };
@@ -671,23 +680,24 @@ fn lambertian_lanes<const N: usize>(
     let (mut ln, mut le) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
     let (mut l_area, mut l_pick) = (zero, zero);
     let all_lights = lights.lights();
+    let area_lights = lights.area_lights();
     for l in 0..N {
         // Every lane picks (a pure function of its number); lanes that are off are masked.
         // (Copied lane by lane: sixteen-column gathers of the light rows measured slower.)
+        // The area lights are the first entries of `lights()`.
         if let Some((k, pick)) = lights.choose(u_light.0[l]) {
             l_pick.0[l] = pick;
             choice[l] = k as u32;
-            match &all_lights[k] {
-                Light::Area(light) => {
-                    area_ok.set(l, true);
-                    for j in 0..3 {
-                        lp[j].set(l, light.p[j]);
-                    }
-                    ln.set(l, light.n);
-                    le.set(l, light.radiance);
-                    l_area.0[l] = light.area;
+            if let Some(light) = area_lights.get(k) {
+                area_ok.set(l, true);
+                for j in 0..3 {
+                    lp[j].set(l, light.p[j]);
                 }
-                _ => infinite.set(l, true),
+                ln.set(l, light.n);
+                le.set(l, light.radiance);
+                l_area.0[l] = light.area;
+            } else {
+                infinite.set(l, true);
             }
         }
     }
@@ -721,8 +731,7 @@ fn lambertian_lanes<const N: usize>(
         }
     }
     let env = infinite_ok;
-    let si = wi.dot(frame.n);
-    let gi = wi.dot(frame.ng);
+    let (si, gi) = cosines(wi);
     let same_side = (so * si).gt(zero);
     let f = finite_or_zero(Vx::<N>::select(
         same_side,
@@ -762,7 +771,11 @@ fn lambertian_lanes<const N: usize>(
     let pdf = local.z.abs().max(zero) * FRAC_1_PI;
     let f_sample = albedo.scale(Fx::<N>::splat(FRAC_1_PI));
     let dir = fs.scale(local.x) + ft.scale(local.y) + frame.n.scale(local.z);
-    let gi = dir.dot(frame.ng);
+    let gi = if NORMALS {
+        dir.dot(frame.ng)
+    } else {
+        dir.dot(ng)
+    };
     let sample_weight = f_sample.scale(local.z.abs()).div_scalar(pdf);
     let mut cont = on
         & so.abs().gt(zero)
