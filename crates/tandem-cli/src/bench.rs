@@ -6,7 +6,7 @@ use std::time::Duration;
 use anyhow::{bail, Result};
 use clap::Args;
 use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
+use tandem::film::{peak_radiance, Film};
 use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
 use tandem::interaction::ShadingScene;
 
@@ -95,7 +95,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let mut per_cpu_second = Vec::new();
         let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
             .map(|_| {
-                let film = Film::new(settings.width, settings.height);
+                let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
                 let cpu0 = process_cpu_seconds();
                 let stats = render(
                     &shading,

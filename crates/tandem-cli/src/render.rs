@@ -9,7 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tandem::accel::{Bvh, BvhKind};
-use tandem::film::Film;
+use tandem::film::{peak_radiance, Film};
 use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats};
 use tandem::interaction::ShadingScene;
 
@@ -93,7 +93,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     eprintln!("{mode_note}");
     let shading = ShadingScene::new(&scene);
     let settings = scene.settings.clone();
-    let film = Film::new(settings.width, settings.height);
+    let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
     let options = RenderOptions {
         threads: args
             .threads
