@@ -97,6 +97,12 @@ pub struct WorkerStats {
     pub nonfinite: u64,
     /// The first such sample: (pixel, sample index), for replay.
     pub first_nonfinite: Option<(u32, u32)>,
+    /// Light-path contributions splatted onto the film.
+    pub splats: u64,
+    /// Splats that fell outside the film (kept out of the image).
+    pub splats_outside: u64,
+    /// Splats whose value was NaN or infinite (kept out of the image).
+    pub nonfinite_splats: u64,
 }
 
 impl WorkerStats {
@@ -104,6 +110,29 @@ impl WorkerStats {
         self.nonfinite += 1;
         if self.first_nonfinite.is_none() {
             self.first_nonfinite = Some((pixel, sample));
+        }
+    }
+
+    /// Splats the light-path contribution `l` at film position `raster` (pixels) through
+    /// `film`, with the checks and counts that samples get: a non-finite value is counted and
+    /// kept out of the image, as is a position outside the film. Whether it was added.
+    #[inline]
+    pub fn record_splat(
+        &mut self,
+        film: &mut FilmWriter,
+        raster: glam::Vec2,
+        l: glam::Vec3,
+    ) -> bool {
+        if !l.is_finite() {
+            self.nonfinite_splats += 1;
+            return false;
+        }
+        if film.add_splat(raster.x, raster.y, l) {
+            self.splats += 1;
+            true
+        } else {
+            self.splats_outside += 1;
+            false
         }
     }
 
@@ -118,6 +147,9 @@ impl WorkerStats {
         self.lane_vertices += o.lane_vertices;
         self.generic_vertices += o.generic_vertices;
         self.nonfinite += o.nonfinite;
+        self.splats += o.splats;
+        self.splats_outside += o.splats_outside;
+        self.nonfinite_splats += o.nonfinite_splats;
         if self.first_nonfinite.is_none() {
             self.first_nonfinite = o.first_nonfinite;
         }
