@@ -3,7 +3,7 @@
 //! The crate is compiled for x86-64-v3 (AVX2 and FMA, see `.cargo/config.toml`), which every
 //! machine the project targets has. The hot loops are compiled a second time with AVX-512
 //! (`avx512f`, `vl`, `bw`, `dq`) and that copy runs when the processor has it: the wide wave
-//! with sixteen lanes per group (`integrator::wide`) and the small-scene ray packets with
+//! with sixteen lanes per group (`integrator::path`) and the small-scene ray packets with
 //! sixteen rays (`accel::packet`). Both copies perform the same IEEE operations in the same
 //! order, so images are bit for bit the same whichever runs (`tests/wide_shading.rs` and the
 //! packet tests check both widths).

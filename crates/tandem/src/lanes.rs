@@ -1,10 +1,11 @@
-//! Eight-lane vectors for shading several paths per instruction.
+//! Lane vectors (eight or sixteen lanes) for shading several paths per instruction.
 //!
-//! [`Fx<N>`], [`Mx<N>`] and [`Vx<N>`] are plain arrays whose operations are loops over the eight lanes;
-//! with AVX2 enabled (`.cargo/config.toml` builds for x86-64-v3) each loop compiles to one vector
-//! instruction, and without it the same code runs lane by lane. Every operation is the IEEE
+//! [`Fx<N>`], [`Mx<N>`] and [`Vx<N>`] are plain arrays whose operations are loops over their `N`
+//! lanes; with AVX2 enabled (`.cargo/config.toml` builds for x86-64-v3) each eight-lane loop
+//! compiles to one vector instruction (a sixteen-lane one to one AVX-512 instruction in the
+//! copies compiled with it), and without either the same code runs lane by lane. Every operation is the IEEE
 //! operation of the scalar code it mirrors, in the same order, so a lane computes bit for bit
-//! what the scalar path computes (see `integrator::wide`).
+//! what the scalar path computes (see `integrator::path`).
 //!
 //! Vector arithmetic follows glam's `Vec3` operation order (`dot` is `(x·x + y·y) + z·z`), which
 //! is what makes the lanes agree with the scalar integrator.
