@@ -8,6 +8,7 @@ pub mod camera;
 pub mod error;
 pub mod file;
 pub mod material;
+mod mtl;
 pub mod obj;
 pub mod transform;
 
