@@ -6,6 +6,7 @@
 
 use std::fmt;
 
+use crate::geometry::triangle_area;
 use crate::scene::{Environment, Scene, SurfaceModel};
 
 /// The kind of light from infinity a scene has.
@@ -18,7 +19,8 @@ pub enum EnvironmentKind {
 /// The effects a scene needs.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RenderPlan {
-    /// Number of emissive triangles.
+    /// Number of emissive triangles that are lights: those of non-zero, finite area
+    /// ([`triangle_area`]), as the light set counts them.
     pub area_lights: usize,
     /// The environment, if any.
     pub environment: Option<EnvironmentKind>,
@@ -58,11 +60,15 @@ impl RenderPlan {
                 .filter(|(_, &u)| u)
                 .map(|(m, _)| m)
         };
+        // The light set's rule: an emissive triangle of zero or non-finite area is no light.
         let area_lights = scene
             .mesh
             .material
             .iter()
-            .filter(|&&m| scene.materials[m as usize].is_emissive())
+            .zip(&scene.mesh.positions)
+            .filter(|(&m, p)| {
+                scene.materials[m as usize].is_emissive() && triangle_area(p).is_some()
+            })
             .count();
         RenderPlan {
             area_lights,
@@ -158,5 +164,67 @@ impl fmt::Display for RenderPlan {
             }
         )?;
         write!(f, "  camera             pinhole")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use glam::Vec3;
+
+    use super::*;
+    use crate::scene::{Camera, Material, Mesh, RenderSettings};
+
+    fn scene(positions: Vec<[Vec3; 3]>, materials: Vec<Material>, material: Vec<u32>) -> Scene {
+        Scene {
+            source: PathBuf::from("<plan test>"),
+            mesh: Mesh {
+                positions,
+                normals: Vec::new(),
+                uvs: Vec::new(),
+                material,
+            },
+            materials,
+            camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 40.0).unwrap(),
+            environment: None,
+            settings: RenderSettings::default(),
+            warnings: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn area_lights_skip_degenerate_emitters_like_the_light_set() {
+        let lamp = Material::lambertian("lamp", Vec3::splat(0.5)).with_emission(Vec3::ONE);
+        let grey = Material::lambertian("grey", Vec3::splat(0.5));
+        let (o, x, y) = (Vec3::ZERO, Vec3::X, Vec3::Y);
+        let positions = vec![
+            [o, x, y],                 // a light
+            [o, x, 2.0 * x],           // collinear: zero area
+            [o, o, y],                 // repeated vertex
+            [o, 1e-30 * x, 1e-30 * y], // the area underflows to 0
+            [o, 1e30 * x, 1e30 * y],   // the area overflows to infinity
+            [o, x, Vec3::new(f32::NAN, 0.0, 0.0)],
+            [o, y, x], // a light facing the other way
+            [o, x, y], // not emissive
+        ];
+        let material = vec![0, 0, 0, 0, 0, 0, 0, 1];
+        let s = scene(positions, vec![lamp, grey], material);
+        let plan = RenderPlan::new(&s);
+        assert_eq!(plan.area_lights, 2);
+        assert_eq!(
+            plan.area_lights,
+            crate::light::LightSet::new(&s).area_lights().len()
+        );
+        assert!(plan.has_lights());
+        assert!(plan.to_string().contains("2 emissive triangles"), "{plan}");
+        // Only degenerate emitters: no light at all.
+        let s = scene(
+            vec![[o, x, 2.0 * x]],
+            vec![Material::lambertian("lamp", Vec3::ONE).with_emission(Vec3::ONE)],
+            vec![0],
+        );
+        assert_eq!(RenderPlan::new(&s).area_lights, 0);
+        assert!(!RenderPlan::new(&s).has_lights());
     }
 }

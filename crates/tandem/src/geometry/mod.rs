@@ -6,4 +6,4 @@ pub mod spawn;
 pub mod triangle;
 
 pub use ray::{Hit, Ray};
-pub use triangle::Triangle;
+pub use triangle::{triangle_area, Triangle};

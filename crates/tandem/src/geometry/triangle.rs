@@ -41,10 +41,10 @@ impl Triangle {
         0.5 * self.normal_unnormalised().length()
     }
 
-    /// Whether the triangle has finite vertices and a non-zero, finite area.
+    /// Whether the triangle has finite vertices and a non-zero, finite area
+    /// ([`triangle_area`]).
     pub fn is_valid(&self) -> bool {
-        let a = self.area();
-        self.p.iter().all(|p| p.is_finite()) && a > 0.0 && a.is_finite()
+        self.p.iter().all(|p| p.is_finite()) && triangle_area(&self.p).is_some()
     }
 
     /// Watertight intersection (Woop, Benthin, Wald 2013): rays through shared edges and vertices
@@ -54,6 +54,24 @@ impl Triangle {
         let pre = WatertightRay::new(ray);
         pre.intersect(ray, &self.p)
     }
+}
+
+/// The area `a = 0.5 |(p1 − p0) × (p2 − p0)|` of the triangle `p`, or `None` when it is
+/// degenerate: unless `a > 0` and `a` is finite (zero area, an area that underflows or
+/// overflows, a non-finite vertex). The one rule for which triangles count: the scene loader
+/// skips the others, the light set does not sample them, the render plan does not count them.
+///
+/// ```
+/// use glam::Vec3;
+/// use tandem::geometry::triangle_area;
+/// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X, Vec3::Y]), Some(0.5));
+/// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X, 2.0 * Vec3::X]), None);
+/// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X * 1e30, Vec3::Y * 1e30]), None);
+/// ```
+#[inline]
+pub fn triangle_area(p: &[Vec3; 3]) -> Option<f32> {
+    let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+    (a > 0.0 && a.is_finite()).then_some(a)
 }
 
 /// Per-ray constants of the watertight test: the axis permutation and shear that map the ray to
