@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use glam::Vec3;
+use tandem::plan::RenderPlan;
 use tandem::scene::{self, Environment, SceneError, SurfaceModel};
 
 /// A fresh, empty folder under the system temp dir, unique to this test process and call, and
@@ -748,4 +749,94 @@ fn triangles_keep_the_file_order_across_groups_and_materials() {
         .map(|&m| scene.materials[m as usize].name.as_str())
         .collect();
     assert_eq!(names, ["b", "a", "b", "b", "b"]);
+}
+
+/// An OBJ with texture coordinates whose material `tex` has `map_Kd` (Lambertian), and `shiny`
+/// (illum 5, a mirror) with the same map, plus the image.
+fn textured_model(tag: &str, scene_toml: &str) -> TempDir {
+    let obj = "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n\
+               usemtl tex\nf 1/1 2/2 3/3\nusemtl shiny\nf 2/2 4/1 3/3\n";
+    let mtl = "newmtl tex\nKd 0.5 0.5 0.5\nmap_Kd python.png\n\
+               newmtl shiny\nillum 5\nKs 0.9 0.9 0.9\nmap_Kd python.png\n";
+    let dir = write_files(
+        tag,
+        &[("t.obj", obj), ("t.mtl", mtl), ("s.toml", scene_toml)],
+    );
+    std::fs::copy(
+        tandem::testdata::repo_root().join("tests/data/python.png"),
+        dir.join("python.png"),
+    )
+    .unwrap();
+    dir
+}
+
+#[test]
+fn surfaces_without_a_diffuse_colour_carry_no_texture() {
+    // The MTL mapping: map_Kd colours the Lambertian; on the illum 5 mirror it is not loaded.
+    let dir = textured_model("tex-mtl", "[[model]]\npath = \"t.obj\"\n");
+    let s = scene::load(&dir.join("s.toml")).unwrap();
+    let find =
+        |s: &scene::Scene, name: &str| s.materials.iter().find(|m| m.name == name).unwrap().clone();
+    assert!(find(&s, "tex").albedo_texture.is_some());
+    let shiny = find(&s, "shiny");
+    assert!(matches!(shiny.surface, SurfaceModel::Mirror { .. }));
+    assert!(shiny.albedo_texture.is_none());
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.contains("shiny") && w.contains("map_Kd python.png ignored")),
+        "{:?}",
+        s.warnings
+    );
+    assert!(RenderPlan::new(&s).textures);
+
+    // Overridden to a surface without a diffuse colour: the texture goes, with a warning, and
+    // the plan uses no texture (the mirror stays a mirror).
+    for (kind, expect) in [
+        ("mirror", "mirror"),
+        ("glass", "glass"),
+        ("conductor", "conductor"),
+        ("rough_glass", "rough_glass"),
+    ] {
+        let toml = format!("[[model]]\npath = \"t.obj\"\n[materials.tex]\nkind = \"{kind}\"\n");
+        let dir = textured_model("tex-override", &toml);
+        let s = scene::load(&dir.join("s.toml")).unwrap();
+        let tex = find(&s, "tex");
+        assert_eq!(tex.surface.kind(), expect);
+        assert!(tex.albedo_texture.is_none(), "{kind} kept its texture");
+        assert!(s.materials.iter().all(|m| m.albedo_texture.is_none()));
+        let plan = RenderPlan::new(&s);
+        assert!(!plan.textures, "{kind}");
+        assert!(plan.texture_coordinates);
+        assert!(
+            plan.to_string()
+                .contains("coordinates present, no texture used"),
+            "{plan}"
+        );
+        assert!(
+            s.warnings
+                .iter()
+                .any(|w| w.contains("s.toml:4: materials.tex.kind")
+                    && w.contains("map_Kd python.png")
+                    && w.contains("not used")),
+            "{:?}",
+            s.warnings
+        );
+    }
+
+    // Overridden to surfaces with a diffuse colour: the texture stays.
+    for kind in ["lambertian", "glossy"] {
+        let toml = format!("[[model]]\npath = \"t.obj\"\n[materials.tex]\nkind = \"{kind}\"\n");
+        let dir = textured_model("tex-keep", &toml);
+        let s = scene::load(&dir.join("s.toml")).unwrap();
+        let tex = find(&s, "tex");
+        assert_eq!(tex.surface.kind(), kind);
+        assert!(tex.albedo_texture.is_some(), "{kind} lost its texture");
+        assert!(RenderPlan::new(&s).textures);
+        assert!(
+            s.warnings.iter().all(|w| !w.contains("not used")),
+            "{:?}",
+            s.warnings
+        );
+    }
 }

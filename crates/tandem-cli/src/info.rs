@@ -63,12 +63,22 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 format!("rough glass (GGX) ior {ior} alpha {roughness}")
             }
         };
+        let texture = match &m.albedo_texture {
+            Some(_) => {
+                let file = m.mtl.as_ref().and_then(|p| p.textures.get("map_Kd"));
+                format!(
+                    ", diffuse texture {}",
+                    file.map_or("(map_Kd)", String::as_str)
+                )
+            }
+            None => String::new(),
+        };
         let e = if m.is_emissive() {
             format!(", emits {}", m.emission)
         } else {
             String::new()
         };
-        println!("    {:<20} {model}{e} ({n} triangles)", m.name);
+        println!("    {:<20} {model}{texture}{e} ({n} triangles)", m.name);
     }
     let lights = &shading.lights;
     let power: f32 = lights

@@ -36,7 +36,8 @@ pub struct RenderPlan {
     pub shading_normals: bool,
     /// Whether any triangle carries texture coordinates.
     pub texture_coordinates: bool,
-    /// Whether any used material has a diffuse texture that the mesh's coordinates can address.
+    /// Whether any used material has a diffuse texture that the mesh's coordinates can address,
+    /// on a surface that [uses a diffuse colour](SurfaceModel::uses_diffuse_colour).
     pub textures: bool,
     /// Whether the camera has a lens (depth of field).
     pub thin_lens: bool,
@@ -98,8 +99,11 @@ impl RenderPlan {
             }),
             shading_normals: !scene.mesh.normals.is_empty(),
             texture_coordinates: !scene.mesh.uvs.is_empty(),
+            // A texture counts only where it colours something. The loader never gives one to
+            // a surface without a diffuse colour; a hand-built scene might.
             textures: !scene.mesh.uvs.is_empty()
-                && used_materials().any(|m| m.albedo_texture.is_some()),
+                && used_materials()
+                    .any(|m| m.albedo_texture.is_some() && m.surface.uses_diffuse_colour()),
             thin_lens: false,
         }
     }
@@ -171,7 +175,7 @@ impl fmt::Display for RenderPlan {
 mod tests {
     use std::path::PathBuf;
 
-    use glam::Vec3;
+    use glam::{Vec2, Vec3};
 
     use super::*;
     use crate::scene::{Camera, Material, Mesh, RenderSettings};
@@ -226,5 +230,28 @@ mod tests {
         );
         assert_eq!(RenderPlan::new(&s).area_lights, 0);
         assert!(!RenderPlan::new(&s).has_lights());
+    }
+
+    #[test]
+    fn textures_count_only_on_surfaces_with_a_diffuse_colour() {
+        let texture = std::sync::Arc::new(crate::texture::Texture::constant(Vec3::ONE));
+        let mut m = Material::lambertian("tiles", Vec3::splat(0.5));
+        m.albedo_texture = Some(texture);
+        let mut s = scene(
+            vec![[Vec3::ZERO, Vec3::X, Vec3::Y]],
+            vec![m.clone()],
+            vec![0],
+        );
+        s.mesh.uvs = vec![[Vec2::ZERO, Vec2::X, Vec2::Y]];
+        assert!(RenderPlan::new(&s).textures);
+        // A mirror given a texture by hand: the texture colours nothing.
+        s.materials[0].surface = SurfaceModel::Mirror {
+            reflectance: Vec3::ONE,
+        };
+        assert!(!RenderPlan::new(&s).textures);
+        // Without texture coordinates no texture is used either.
+        s.materials[0] = m;
+        s.mesh.uvs.clear();
+        assert!(!RenderPlan::new(&s).textures);
     }
 }

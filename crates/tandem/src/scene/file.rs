@@ -357,7 +357,22 @@ pub fn load_scene_file(
                 },
                 _ => SurfaceModel::RoughGlass { ior, roughness },
             };
-            mat.surface = surface;
+            if mat.set_surface(surface).is_some() {
+                let file = mat
+                    .mtl
+                    .as_ref()
+                    .and_then(|p| p.textures.get("map_Kd"))
+                    .map(|f| format!(" {f}"))
+                    .unwrap_or_default();
+                let message = format!(
+                    "materials.{name}.kind = \"{kind}\": a {kind} surface has no diffuse colour; \
+                     its diffuse texture (map_Kd{file}) is not used"
+                );
+                let line = line_of_message_key(&text, &message)
+                    .map(|l| format!(":{l}"))
+                    .unwrap_or_default();
+                warnings.push(format!("{}{line}: {message}", path.display()));
+            }
             if let Some(e) = emission {
                 mat.emission = e;
             }

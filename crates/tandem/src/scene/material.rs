@@ -64,6 +64,15 @@ impl SurfaceModel {
         )
     }
 
+    /// Whether the model has a diffuse colour: Lambertian, and the base of a glossy surface.
+    /// These are the only models a diffuse texture (`map_Kd`) can colour.
+    pub fn uses_diffuse_colour(&self) -> bool {
+        matches!(
+            self,
+            SurfaceModel::Lambertian { .. } | SurfaceModel::Glossy { .. }
+        )
+    }
+
     /// The model's name as the scene file writes it (`kind = "..."`).
     pub fn kind(&self) -> &'static str {
         match self {
@@ -120,6 +129,8 @@ pub struct Material {
     pub mtl: Option<Box<MtlParams>>,
     /// A diffuse-colour texture (`map_Kd`), looked up bilinearly at the hit's interpolated
     /// texture coordinates; it replaces the diffuse albedo of Lambertian and glossy surfaces.
+    /// The loader gives one only to a surface that [uses a diffuse
+    /// colour](SurfaceModel::uses_diffuse_colour), and [`Material::set_surface`] keeps it so.
     pub albedo_texture: Option<std::sync::Arc<crate::texture::Texture>>,
 }
 
@@ -146,6 +157,38 @@ impl Material {
     pub fn with_emission(mut self, emission: Vec3) -> Material {
         self.emission = emission;
         self
+    }
+
+    /// Changes the surface model. A model without a diffuse colour
+    /// ([`SurfaceModel::uses_diffuse_colour`]) takes the diffuse texture off: it is returned, so
+    /// the caller can say so. Otherwise the texture stays and colours the new model.
+    ///
+    /// ```
+    /// use std::sync::Arc;
+    /// use glam::Vec3;
+    /// use tandem::scene::{Material, SurfaceModel};
+    /// use tandem::texture::Texture;
+    /// let mut m = Material::lambertian("tiles", Vec3::splat(0.5));
+    /// m.albedo_texture = Some(Arc::new(Texture::from_linear(1, 1, vec![Vec3::ONE]).unwrap()));
+    /// let glossy = SurfaceModel::Glossy {
+    ///     diffuse: Vec3::splat(0.5),
+    ///     specular: Vec3::splat(0.04),
+    ///     exponent: 20.0,
+    /// };
+    /// assert!(m.set_surface(glossy).is_none() && m.albedo_texture.is_some());
+    /// let dropped = m.set_surface(SurfaceModel::Mirror { reflectance: Vec3::ONE });
+    /// assert!(dropped.is_some() && m.albedo_texture.is_none());
+    /// ```
+    pub fn set_surface(
+        &mut self,
+        surface: SurfaceModel,
+    ) -> Option<std::sync::Arc<crate::texture::Texture>> {
+        self.surface = surface;
+        if self.surface.uses_diffuse_colour() {
+            None
+        } else {
+            self.albedo_texture.take()
+        }
     }
 
     /// Whether the material emits light.

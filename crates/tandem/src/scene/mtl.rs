@@ -197,13 +197,11 @@ pub(crate) fn convert_material(
             ),
         );
     }
-    // map_Kd is used; the other maps are not yet.
+    // map_Kd is used, and loaded only where it colours something (`Material::albedo_texture`);
+    // the other maps are not yet.
     let mut albedo_texture = None;
     if let Some(name) = params.textures.get("map_Kd") {
-        if matches!(
-            surface,
-            SurfaceModel::Lambertian { .. } | SurfaceModel::Glossy { .. }
-        ) {
+        if surface.uses_diffuse_colour() {
             let file = mtl_path.parent().unwrap_or(Path::new("")).join(name);
             match crate::texture::Texture::load(&file, crate::texture::ColorSpace::Srgb) {
                 Ok(t) => albedo_texture = Some(std::sync::Arc::new(t)),
