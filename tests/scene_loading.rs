@@ -751,6 +751,99 @@ fn triangles_keep_the_file_order_across_groups_and_materials() {
     assert_eq!(names, ["b", "a", "b", "b", "b"]);
 }
 
+/// One triangle in the plane z = 0 (geometric normal +z) whose vertex normals lean towards +x.
+const LEANING: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 1 0 1\nf 1//1 2//1 3//1\n";
+
+#[test]
+fn face_normals_ignore_the_vertex_normals_of_one_model() {
+    let lean = Vec3::new(1.0, 0.0, 1.0).normalize();
+    let dir = write_files(
+        "face-normals",
+        &[
+            ("lean.obj", LEANING),
+            ("flat.obj", TRIANGLE),
+            ("plain.toml", "[[model]]\npath = \"lean.obj\"\n"),
+            (
+                "faceted.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = true\n",
+            ),
+            (
+                "both-faceted.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = true\n\
+                 [[model]]\npath = \"lean.obj\"\nface_normals = true\n\
+                 [[model]]\npath = \"flat.obj\"\n",
+            ),
+            (
+                "mixed.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = true\n\
+                 [[model]]\npath = \"lean.obj\"\ntransform = [{ translate = [0, 0, 1] }]\n",
+            ),
+            (
+                "bad.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = 1\n",
+            ),
+            (
+                "zero.obj",
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n",
+            ),
+            (
+                "zero.toml",
+                "[[model]]\npath = \"zero.obj\"\nface_normals = true\n",
+            ),
+        ],
+    );
+    let load = |name: &str| scene::load(&dir.join(name)).unwrap();
+    let plan_text = |s: &scene::Scene| RenderPlan::new(s).to_string();
+
+    // Without the option, the file's normals shade.
+    let plain = load("plain.toml");
+    assert_eq!(plain.mesh.normals.len(), 1);
+    assert!((plain.mesh.normals[0][0] - lean).length() < 1e-6);
+    assert!(RenderPlan::new(&plain).shading_normals);
+    assert!(plan_text(&plain).contains("interpolated vertex normals"));
+
+    // With it, the model brings no normals: the plan shades with the geometric normal.
+    let faceted = load("faceted.toml");
+    assert_eq!(faceted.mesh.len(), 1);
+    assert!(faceted.mesh.normals.is_empty());
+    assert!(!RenderPlan::new(&faceted).shading_normals);
+    assert!(
+        plan_text(&faceted).contains("shading normals    geometric only"),
+        "{}",
+        plan_text(&faceted)
+    );
+    // The normals are not looked at: a zero one is no longer worth a warning.
+    let zero = load("zero.toml");
+    assert!(zero.mesh.normals.is_empty());
+    assert!(
+        zero.warnings.iter().all(|w| !w.contains("zero length")),
+        "{:?}",
+        zero.warnings
+    );
+    assert!(load("zero.obj")
+        .warnings
+        .iter()
+        .any(|w| w.contains("zero length")));
+    // Every model faceted, or without normals: still geometric only.
+    let both = load("both-faceted.toml");
+    assert_eq!(both.mesh.len(), 3);
+    assert!(both.mesh.normals.is_empty());
+    assert!(!RenderPlan::new(&both).shading_normals);
+
+    // Mixed with a model that keeps its normals: the mesh has normals, the faceted model's
+    // triangles carry their geometric normal, the other model's the file's.
+    let mixed = load("mixed.toml");
+    assert_eq!(mixed.mesh.len(), 2);
+    assert!(RenderPlan::new(&mixed).shading_normals);
+    assert_eq!(mixed.mesh.normals[0], [Vec3::Z; 3]);
+    assert_eq!(mixed.mesh.normals[0], [mixed.mesh.geometric_normal(0); 3]);
+    for n in mixed.mesh.normals[1] {
+        assert!((n - lean).length() < 1e-6, "{n}");
+    }
+
+    expect_error(&dir, "bad.toml", &["bad.toml", "face_normals"]);
+}
+
 /// An OBJ with texture coordinates whose material `tex` has `map_Kd` (Lambertian), and `shiny`
 /// (illum 5, a mirror) with the same map, plus the image.
 fn textured_model(tag: &str, scene_toml: &str) -> TempDir {

@@ -31,7 +31,7 @@ use serde::Deserialize;
 
 use super::error::{LineRef, SceneError};
 use super::material::SurfaceModel;
-use super::obj::{read_obj, read_text};
+use super::obj::{read_obj, read_text, ObjOptions};
 use super::transform::{compose, TransformOp};
 use super::{Camera, Environment, IntegratorKind, Mesh, RenderSettings, Scene};
 
@@ -77,6 +77,9 @@ struct ModelEntry {
     path: String,
     #[serde(default)]
     transform: Vec<TransformOp>,
+    /// Mitsuba's OBJ option: ignore the file's vertex normals and shade with the geometric one.
+    #[serde(default)]
+    face_normals: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -188,7 +191,10 @@ pub fn load_scene_file(
         }
         let matrix = compose(&entry.transform)
             .map_err(|e| invalid(format!("model[{i}] (\"{}\"): {e}", entry.path)))?;
-        let part = read_obj(&model_path, matrix).map_err(|e| match e {
+        let options = ObjOptions {
+            face_normals: entry.face_normals,
+        };
+        let part = read_obj(&model_path, matrix, options).map_err(|e| match e {
             SceneError::Io {
                 path: p,
                 what,

@@ -77,7 +77,7 @@ fn load_obj_with(
     path: &Path,
     adjust: impl FnOnce(&mut RenderSettings),
 ) -> Result<Scene, SceneError> {
-    let model = obj::read_obj(path, glam::Mat4::IDENTITY)?;
+    let model = obj::read_obj(path, glam::Mat4::IDENTITY, obj::ObjOptions::default())?;
     let mut settings = RenderSettings::default();
     adjust(&mut settings);
     check_adjusted(path, &settings)?;
@@ -106,7 +106,9 @@ pub struct Mesh {
     /// Vertex positions, world space.
     pub positions: Vec<[Vec3; 3]>,
     /// Per-vertex shading normals (unit length), or empty when no triangle has any. A triangle
-    /// without normals in a mesh that has some stores its geometric normal three times.
+    /// without normals in a mesh that has some stores its geometric normal three times; so does
+    /// every triangle of a model loaded with `face_normals = true`, whose vertex normals are
+    /// ignored.
     pub normals: Vec<[Vec3; 3]>,
     /// Per-vertex texture coordinates, or empty when no triangle has any.
     pub uvs: Vec<[Vec2; 3]>,

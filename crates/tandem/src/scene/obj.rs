@@ -41,26 +41,35 @@ pub struct ObjModel {
     pub warnings: Vec<String>,
 }
 
+/// How to read an OBJ file, beyond its transform: the options of a scene file's `[[model]]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ObjOptions {
+    /// Ignore the file's vertex normals (`vn`): every triangle shades with its geometric normal,
+    /// for a faceted look (Mitsuba's OBJ option of the same name). The model then adds no
+    /// shading normals to the mesh.
+    pub face_normals: bool,
+}
+
 /// Reads an OBJ file (and the MTL files it names) and applies `transform` (object to world,
 /// acting on column vectors) to every triangle.
 ///
 /// Errors name the file, the line and the problem: unreadable or missing OBJ or MTL files,
 /// malformed statements, face indices out of range, non-finite coordinates, or no renderable
 /// triangle at all. Zero-area triangles are skipped with one warning.
-pub fn read_obj(path: &Path, transform: Mat4) -> Result<ObjModel, SceneError> {
+pub fn read_obj(path: &Path, transform: Mat4, options: ObjOptions) -> Result<ObjModel, SceneError> {
     let mut warnings = Vec::new();
     let text = read_text(path, "OBJ file", &mut warnings)?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
 
     let mtl_state = RefCell::new(MtlState::default());
-    let options = tobj::LoadOptions {
+    let load_options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
     };
     let mut cursor = Cursor::new(text.as_bytes());
-    let result = tobj::load_obj_buf(&mut cursor, &options, |mtl_name: &Path| {
+    let result = tobj::load_obj_buf(&mut cursor, &load_options, |mtl_name: &Path| {
         let mut state = mtl_state.borrow_mut();
         match load_mtl_file(&dir, mtl_name, &mut state) {
             Ok(loaded) => loaded,
@@ -108,7 +117,7 @@ pub fn read_obj(path: &Path, transform: Mat4) -> Result<ObjModel, SceneError> {
         }
     }
 
-    let build = Builder::new(path, &text, &scan, transform);
+    let build = Builder::new(path, &text, &scan, transform, options);
     let mesh = build.run(&models, &mut materials, &mut warnings)?;
     Ok(ObjModel {
         mesh,
@@ -498,10 +507,18 @@ struct Builder<'a> {
     transform: Mat4,
     normal_matrix: Mat3,
     flip_winding: bool,
+    /// Vertex normals are ignored ([`ObjOptions::face_normals`]).
+    face_normals: bool,
 }
 
 impl<'a> Builder<'a> {
-    fn new(path: &'a Path, text: &'a str, scan: &'a ObjScan, transform: Mat4) -> Self {
+    fn new(
+        path: &'a Path,
+        text: &'a str,
+        scan: &'a ObjScan,
+        transform: Mat4,
+        options: ObjOptions,
+    ) -> Self {
         let linear = Mat3::from_mat4(transform);
         Builder {
             path,
@@ -510,6 +527,7 @@ impl<'a> Builder<'a> {
             transform,
             normal_matrix: linear.inverse().transpose(),
             flip_winding: linear.determinant() < 0.0,
+            face_normals: options.face_normals,
         }
     }
 
@@ -552,7 +570,9 @@ impl<'a> Builder<'a> {
                 self.scan.tris.len()
             ));
         }
-        let any_normals = if scan_ok {
+        let any_normals = if self.face_normals {
+            false
+        } else if scan_ok {
             self.scan.tris.iter().any(|t| t.has_normal != 0)
         } else {
             models.iter().any(|m| !m.mesh.normals.is_empty())
@@ -580,7 +600,8 @@ impl<'a> Builder<'a> {
 
         for model in models {
             let m = &model.mesh;
-            let has_n = !m.normals.is_empty() && m.normal_indices.len() == m.indices.len();
+            let has_n =
+                any_normals && !m.normals.is_empty() && m.normal_indices.len() == m.indices.len();
             let has_t = !m.texcoords.is_empty() && m.texcoord_indices.len() == m.indices.len();
             let material = match m.material_id {
                 Some(id) if id < materials.len() => id as u32,
