@@ -28,6 +28,17 @@ fn render_scene(scene: &Scene, threads: usize) -> Vec<Vec3> {
 fn furnace_scene(spp: u32, rr_depth: Option<u32>, max_depth: u32) -> Scene {
     // Camera at the centre of a closed sphere whose inside has albedo 0.5 and emits 0.5:
     // L = Le + ρ L  ⇒  L = 0.5 / (1 − 0.5) = 1 everywhere, for any closed surface.
+    let settings = RenderSettings {
+        width: 24,
+        height: 16,
+        spp,
+        max_depth,
+        rr_depth,
+        seed: 11,
+        ..RenderSettings::default()
+    };
+    // The scene file's rules apply: no depth beyond `MAX_DEPTH`.
+    settings.validate().expect("valid furnace settings");
     let tris = icosphere(Vec3::ZERO, 1.0, 3, true);
     let camera = Camera::look_at(
         Vec3::new(0.1, -0.05, 0.02),
@@ -36,26 +47,15 @@ fn furnace_scene(spp: u32, rr_depth: Option<u32>, max_depth: u32) -> Scene {
         90.0,
     )
     .unwrap();
-    single_material_scene(
-        tris,
-        diffuse("furnace", 0.5, 0.5),
-        camera,
-        None,
-        RenderSettings {
-            width: 24,
-            height: 16,
-            spp,
-            max_depth,
-            rr_depth,
-            seed: 11,
-            ..RenderSettings::default()
-        },
-    )
+    single_material_scene(tris, diffuse("furnace", 0.5, 0.5), camera, None, settings)
 }
 
 #[test]
 fn analytic_furnace_is_one() {
-    let scene = furnace_scene(64, Some(3), 10_000);
+    // The deepest valid path. Truncating at `MAX_DEPTH` segments drops
+    // Σ_{k ≥ MAX_DEPTH} ρ^k Le = 0.5^1024, far below the film's resolution (2⁻²⁸): the answer
+    // is still 1.
+    let scene = furnace_scene(64, Some(3), RenderSettings::MAX_DEPTH);
     let img = render_scene(&scene, 2);
     for c in 0..3 {
         let v: Vec<f32> = img.iter().map(|p| p[c]).collect();
