@@ -513,7 +513,32 @@ fn scene_file_errors_name_the_file_and_the_key() {
         (
             "thin-lens",
             &format!("{CAMERA}model = \"thin_lens\"\n"),
-            &["thin_lens", "not supported yet"],
+            &["s.toml:6: camera.model", "thin_lens", "not supported yet"],
+        ),
+        // The thin lens's keys are reserved: an error while it does not exist, with or without
+        // its model.
+        (
+            "lens-radius",
+            &format!("{CAMERA}lens_radius = 0.1\n"),
+            &[
+                "s.toml:6: camera.lens_radius",
+                "thin_lens",
+                "not supported yet",
+            ],
+        ),
+        (
+            "focus-distance",
+            &format!("{CAMERA}fov_y = 30\nfocus_distance = 5\n"),
+            &[
+                "s.toml:7: camera.focus_distance",
+                "thin_lens",
+                "not supported yet",
+            ],
+        ),
+        (
+            "thin-lens-with-keys",
+            &format!("{CAMERA}model = \"thin_lens\"\nlens_radius = 0.1\nfocus_distance = 5\n"),
+            &["s.toml:6: camera.model", "not supported yet"],
         ),
         (
             "zero-width",
@@ -544,6 +569,11 @@ fn scene_file_errors_name_the_file_and_the_key() {
             "depth-zero",
             "[render]\nmax_depth = 0\n",
             &["render.max_depth = 0"],
+        ),
+        (
+            "depth-too-deep",
+            "[render]\nmax_depth = 10000\n",
+            &["s.toml:4: render.max_depth = 10000", "1..=1024"],
         ),
         (
             "rr-word",
