@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use glam::Vec3;
+use tandem::plan::RenderPlan;
 use tandem::scene::{self, Environment, SceneError, SurfaceModel};
 
 /// A fresh, empty folder under the system temp dir, unique to this test process and call, and
@@ -512,7 +513,32 @@ fn scene_file_errors_name_the_file_and_the_key() {
         (
             "thin-lens",
             &format!("{CAMERA}model = \"thin_lens\"\n"),
-            &["thin_lens", "not supported yet"],
+            &["s.toml:6: camera.model", "thin_lens", "not supported yet"],
+        ),
+        // The thin lens's keys are reserved: an error while it does not exist, with or without
+        // its model.
+        (
+            "lens-radius",
+            &format!("{CAMERA}lens_radius = 0.1\n"),
+            &[
+                "s.toml:6: camera.lens_radius",
+                "thin_lens",
+                "not supported yet",
+            ],
+        ),
+        (
+            "focus-distance",
+            &format!("{CAMERA}fov_y = 30\nfocus_distance = 5\n"),
+            &[
+                "s.toml:7: camera.focus_distance",
+                "thin_lens",
+                "not supported yet",
+            ],
+        ),
+        (
+            "thin-lens-with-keys",
+            &format!("{CAMERA}model = \"thin_lens\"\nlens_radius = 0.1\nfocus_distance = 5\n"),
+            &["s.toml:6: camera.model", "not supported yet"],
         ),
         (
             "zero-width",
@@ -543,6 +569,11 @@ fn scene_file_errors_name_the_file_and_the_key() {
             "depth-zero",
             "[render]\nmax_depth = 0\n",
             &["render.max_depth = 0"],
+        ),
+        (
+            "depth-too-deep",
+            "[render]\nmax_depth = 10000\n",
+            &["s.toml:4: render.max_depth = 10000", "1..=1024"],
         ),
         (
             "rr-word",
@@ -748,4 +779,187 @@ fn triangles_keep_the_file_order_across_groups_and_materials() {
         .map(|&m| scene.materials[m as usize].name.as_str())
         .collect();
     assert_eq!(names, ["b", "a", "b", "b", "b"]);
+}
+
+/// One triangle in the plane z = 0 (geometric normal +z) whose vertex normals lean towards +x.
+const LEANING: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 1 0 1\nf 1//1 2//1 3//1\n";
+
+#[test]
+fn face_normals_ignore_the_vertex_normals_of_one_model() {
+    let lean = Vec3::new(1.0, 0.0, 1.0).normalize();
+    let dir = write_files(
+        "face-normals",
+        &[
+            ("lean.obj", LEANING),
+            ("flat.obj", TRIANGLE),
+            ("plain.toml", "[[model]]\npath = \"lean.obj\"\n"),
+            (
+                "faceted.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = true\n",
+            ),
+            (
+                "both-faceted.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = true\n\
+                 [[model]]\npath = \"lean.obj\"\nface_normals = true\n\
+                 [[model]]\npath = \"flat.obj\"\n",
+            ),
+            (
+                "mixed.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = true\n\
+                 [[model]]\npath = \"lean.obj\"\ntransform = [{ translate = [0, 0, 1] }]\n",
+            ),
+            (
+                "bad.toml",
+                "[[model]]\npath = \"lean.obj\"\nface_normals = 1\n",
+            ),
+            (
+                "zero.obj",
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n",
+            ),
+            (
+                "zero.toml",
+                "[[model]]\npath = \"zero.obj\"\nface_normals = true\n",
+            ),
+        ],
+    );
+    let load = |name: &str| scene::load(&dir.join(name)).unwrap();
+    let plan_text = |s: &scene::Scene| RenderPlan::new(s).to_string();
+
+    // Without the option, the file's normals shade.
+    let plain = load("plain.toml");
+    assert_eq!(plain.mesh.normals.len(), 1);
+    assert!((plain.mesh.normals[0][0] - lean).length() < 1e-6);
+    assert!(RenderPlan::new(&plain).shading_normals);
+    assert!(plan_text(&plain).contains("interpolated vertex normals"));
+
+    // With it, the model brings no normals: the plan shades with the geometric normal.
+    let faceted = load("faceted.toml");
+    assert_eq!(faceted.mesh.len(), 1);
+    assert!(faceted.mesh.normals.is_empty());
+    assert!(!RenderPlan::new(&faceted).shading_normals);
+    assert!(
+        plan_text(&faceted).contains("shading normals    geometric only"),
+        "{}",
+        plan_text(&faceted)
+    );
+    // The normals are not looked at: a zero one is no longer worth a warning.
+    let zero = load("zero.toml");
+    assert!(zero.mesh.normals.is_empty());
+    assert!(
+        zero.warnings.iter().all(|w| !w.contains("zero length")),
+        "{:?}",
+        zero.warnings
+    );
+    assert!(load("zero.obj")
+        .warnings
+        .iter()
+        .any(|w| w.contains("zero length")));
+    // Every model faceted, or without normals: still geometric only.
+    let both = load("both-faceted.toml");
+    assert_eq!(both.mesh.len(), 3);
+    assert!(both.mesh.normals.is_empty());
+    assert!(!RenderPlan::new(&both).shading_normals);
+
+    // Mixed with a model that keeps its normals: the mesh has normals, the faceted model's
+    // triangles carry their geometric normal, the other model's the file's.
+    let mixed = load("mixed.toml");
+    assert_eq!(mixed.mesh.len(), 2);
+    assert!(RenderPlan::new(&mixed).shading_normals);
+    assert_eq!(mixed.mesh.normals[0], [Vec3::Z; 3]);
+    assert_eq!(mixed.mesh.normals[0], [mixed.mesh.geometric_normal(0); 3]);
+    for n in mixed.mesh.normals[1] {
+        assert!((n - lean).length() < 1e-6, "{n}");
+    }
+
+    expect_error(&dir, "bad.toml", &["bad.toml", "face_normals"]);
+}
+
+/// An OBJ with texture coordinates whose material `tex` has `map_Kd` (Lambertian), and `shiny`
+/// (illum 5, a mirror) with the same map, plus the image.
+fn textured_model(tag: &str, scene_toml: &str) -> TempDir {
+    let obj = "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n\
+               usemtl tex\nf 1/1 2/2 3/3\nusemtl shiny\nf 2/2 4/1 3/3\n";
+    let mtl = "newmtl tex\nKd 0.5 0.5 0.5\nmap_Kd python.png\n\
+               newmtl shiny\nillum 5\nKs 0.9 0.9 0.9\nmap_Kd python.png\n";
+    let dir = write_files(
+        tag,
+        &[("t.obj", obj), ("t.mtl", mtl), ("s.toml", scene_toml)],
+    );
+    std::fs::copy(
+        tandem::testdata::repo_root().join("tests/data/python.png"),
+        dir.join("python.png"),
+    )
+    .unwrap();
+    dir
+}
+
+#[test]
+fn surfaces_without_a_diffuse_colour_carry_no_texture() {
+    // The MTL mapping: map_Kd colours the Lambertian; on the illum 5 mirror it is not loaded.
+    let dir = textured_model("tex-mtl", "[[model]]\npath = \"t.obj\"\n");
+    let s = scene::load(&dir.join("s.toml")).unwrap();
+    let find =
+        |s: &scene::Scene, name: &str| s.materials.iter().find(|m| m.name == name).unwrap().clone();
+    assert!(find(&s, "tex").albedo_texture.is_some());
+    let shiny = find(&s, "shiny");
+    assert!(matches!(shiny.surface, SurfaceModel::Mirror { .. }));
+    assert!(shiny.albedo_texture.is_none());
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.contains("shiny") && w.contains("map_Kd python.png ignored")),
+        "{:?}",
+        s.warnings
+    );
+    assert!(RenderPlan::new(&s).textures);
+
+    // Overridden to a surface without a diffuse colour: the texture goes, with a warning, and
+    // the plan uses no texture (the mirror stays a mirror).
+    for (kind, expect) in [
+        ("mirror", "mirror"),
+        ("glass", "glass"),
+        ("conductor", "conductor"),
+        ("rough_glass", "rough_glass"),
+    ] {
+        let toml = format!("[[model]]\npath = \"t.obj\"\n[materials.tex]\nkind = \"{kind}\"\n");
+        let dir = textured_model("tex-override", &toml);
+        let s = scene::load(&dir.join("s.toml")).unwrap();
+        let tex = find(&s, "tex");
+        assert_eq!(tex.surface.kind(), expect);
+        assert!(tex.albedo_texture.is_none(), "{kind} kept its texture");
+        assert!(s.materials.iter().all(|m| m.albedo_texture.is_none()));
+        let plan = RenderPlan::new(&s);
+        assert!(!plan.textures, "{kind}");
+        assert!(plan.texture_coordinates);
+        assert!(
+            plan.to_string()
+                .contains("coordinates present, no texture used"),
+            "{plan}"
+        );
+        assert!(
+            s.warnings
+                .iter()
+                .any(|w| w.contains("s.toml:4: materials.tex.kind")
+                    && w.contains("map_Kd python.png")
+                    && w.contains("not used")),
+            "{:?}",
+            s.warnings
+        );
+    }
+
+    // Overridden to surfaces with a diffuse colour: the texture stays.
+    for kind in ["lambertian", "glossy"] {
+        let toml = format!("[[model]]\npath = \"t.obj\"\n[materials.tex]\nkind = \"{kind}\"\n");
+        let dir = textured_model("tex-keep", &toml);
+        let s = scene::load(&dir.join("s.toml")).unwrap();
+        let tex = find(&s, "tex");
+        assert_eq!(tex.surface.kind(), kind);
+        assert!(tex.albedo_texture.is_some(), "{kind} lost its texture");
+        assert!(RenderPlan::new(&s).textures);
+        assert!(
+            s.warnings.iter().all(|w| !w.contains("not used")),
+            "{:?}",
+            s.warnings
+        );
+    }
 }
