@@ -230,6 +230,10 @@ fn min(a: f32, b: f32) -> f32 {
 }
 
 /// The candidate hits of a packet: lanes whose watertight test passed, with their `t`.
+///
+/// [`Packet::test`] builds one only when some lane passed: most packet tests find none, and
+/// writing these fourteen rows (zeros, for the early exits) on every test cost a store stream
+/// of 448 bytes per packet, 28 store slots on processors that split 256-bit stores.
 struct PacketHits {
     mask: u32,
     t: [f32; P],
@@ -239,15 +243,14 @@ struct PacketHits {
     x: [[f32; P]; 3],
     y: [[f32; P]; 3],
     z: [[f32; P]; 3],
-    /// Lanes whose edge functions had an exact zero: decided by the scalar test instead.
-    scalar: u32,
 }
 
 impl Packet {
-    /// The watertight test on all lanes, within `(tmin, tmax)`.
+    /// The watertight test on all lanes, within `(tmin, tmax)`: the lanes whose edge functions
+    /// had an exact zero (decided by the scalar test instead), and the candidate hits if any.
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     #[inline(always)]
-    fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
+    fn test(&self, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
         use super::simd::{distances, edge_functions};
         use std::arch::x86_64::*;
         const _: () = assert!(P == 8, "the AVX2 packet test is written for 8 lanes");
@@ -277,18 +280,8 @@ impl Packet {
             let (cx, cy, c_dz) = shear(2);
             let ([e0, e1, e2], scalar, outside) = edge_functions((ax, ay), (bx, by), (cx, cy));
             let cand = !outside & !scalar & 0xff;
-            let mut h = PacketHits {
-                mask: 0,
-                t: [0.0; P],
-                e: [[0.0; P]; 3],
-                inv_det: [0.0; P],
-                x: [[0.0; P]; 3],
-                y: [[0.0; P]; 3],
-                z: [[0.0; P]; 3],
-                scalar,
-            };
             if cand == 0 {
-                return h;
+                return (scalar, None);
             }
             let (az, bz, cz) = (
                 _mm256_mul_ps(sz, a_dz),
@@ -301,33 +294,32 @@ impl Packet {
                 _mm256_set1_ps(r.tmin),
                 _mm256_set1_ps(tmax),
             );
-            h.mask = ok & cand;
-            if h.mask == 0 {
-                return h;
+            let mask = ok & cand;
+            if mask == 0 {
+                return (scalar, None);
             }
-            let st = |dst: &mut [f32; P], v: __m256| _mm256_storeu_ps(dst.as_mut_ptr(), v);
-            st(&mut h.t, t);
-            st(&mut h.inv_det, id);
-            st(&mut h.e[0], e0);
-            st(&mut h.e[1], e1);
-            st(&mut h.e[2], e2);
-            st(&mut h.x[0], ax);
-            st(&mut h.x[1], bx);
-            st(&mut h.x[2], cx);
-            st(&mut h.y[0], ay);
-            st(&mut h.y[1], by);
-            st(&mut h.y[2], cy);
-            st(&mut h.z[0], az);
-            st(&mut h.z[1], bz);
-            st(&mut h.z[2], cz);
-            h
+            let row = |v: __m256| {
+                let mut a = [0.0f32; P];
+                _mm256_storeu_ps(a.as_mut_ptr(), v);
+                a
+            };
+            let h = PacketHits {
+                mask,
+                t: row(t),
+                e: [row(e0), row(e1), row(e2)],
+                inv_det: row(id),
+                x: [row(ax), row(bx), row(cx)],
+                y: [row(ay), row(by), row(cy)],
+                z: [row(az), row(bz), row(cz)],
+            };
+            (scalar, Some(h))
         }
     }
 
     /// Portable form of the AVX2 packet test above (same operations, same results).
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     #[inline(always)]
-    fn test(&self, r: &RayPre, tmax: f32) -> PacketHits {
+    fn test(&self, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
         let [kx, ky, kz] = r.wt.k;
         let (sx, sy, sz) = (r.wt.s.x, r.wt.s.y, r.wt.s.z);
         let (ox, oy, oz) = (r.o[kx], r.o[ky], r.o[kz]);
@@ -374,7 +366,7 @@ impl Packet {
             mask |= ((ok & !zero) as u32) << i;
             scalar |= (zero as u32) << i;
         }
-        PacketHits {
+        let h = PacketHits {
             mask,
             t,
             e,
@@ -382,8 +374,8 @@ impl Packet {
             x,
             y,
             z,
-            scalar,
-        }
+        };
+        (scalar, (mask != 0).then_some(h))
     }
 
     fn triangle(&self, lane: usize) -> [Vec3; 3] {
@@ -716,25 +708,24 @@ impl Wide8 {
 
     #[inline(always)]
     fn leaf_closest(&self, p: &Packet, ray: &Ray, r: &RayPre, tmax: &mut f32, best: &mut Hit) {
-        let h = p.test(r, *tmax);
-        if (h.mask | h.scalar) == 0 {
-            return;
-        }
-        let mut m = h.mask;
-        while m != 0 {
-            let i = m.trailing_zeros() as usize;
-            m &= m - 1;
-            if h.t[i] < *tmax && h.passes_error_bound(i) {
-                *tmax = h.t[i];
-                *best = Hit {
-                    prim: p.id[i],
-                    t: h.t[i],
-                    u: h.e[1][i] * h.inv_det[i],
-                    v: h.e[2][i] * h.inv_det[i],
-                };
+        let (scalar, hits) = p.test(r, *tmax);
+        if let Some(h) = hits {
+            let mut m = h.mask;
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if h.t[i] < *tmax && h.passes_error_bound(i) {
+                    *tmax = h.t[i];
+                    *best = Hit {
+                        prim: p.id[i],
+                        t: h.t[i],
+                        u: h.e[1][i] * h.inv_det[i],
+                        v: h.e[2][i] * h.inv_det[i],
+                    };
+                }
             }
         }
-        let mut m = h.scalar;
+        let mut m = scalar;
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
@@ -768,16 +759,18 @@ impl Wide8 {
                 let first = ((cur & !LEAF_BIT) >> 2) as usize;
                 let n = (cur & 3) as usize + 1;
                 for p in &self.packets[first..first + n] {
-                    let h = p.test(r, tmax);
-                    let mut m = h.mask;
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if h.passes_error_bound(i) {
-                            return true;
+                    let (scalar, hits) = p.test(r, tmax);
+                    if let Some(h) = hits {
+                        let mut m = h.mask;
+                        while m != 0 {
+                            let i = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            if h.passes_error_bound(i) {
+                                return true;
+                            }
                         }
                     }
-                    let mut m = h.scalar;
+                    let mut m = scalar;
                     while m != 0 {
                         let i = m.trailing_zeros() as usize;
                         m &= m - 1;
