@@ -669,8 +669,25 @@ impl Wide8 {
                         cur = node.child[mask.trailing_zeros() as usize];
                         continue;
                     }
-                    // Push the hit children far to near; continue with the nearest.
                     self.prefetch_children(node, mask);
+                    if cnt == 2 {
+                        // What the insertion sort below does with two children, by selects
+                        // instead of a branch on the distances (mispredicted about half the
+                        // time): lane `b` goes under lane `a` only if `a` is strictly nearer.
+                        let a = mask.trailing_zeros() as usize;
+                        let b = (mask & (mask - 1)).trailing_zeros() as usize;
+                        let (ca, cb) = (node.child[a], node.child[b]);
+                        let (da, db) = (tn[a], tn[b]);
+                        let a_first = da < db;
+                        let near = if a_first { ca } else { cb };
+                        let far = if a_first { cb } else { ca };
+                        let dfar = if a_first { db } else { da };
+                        stack[sp] = (far, dfar);
+                        sp += 1;
+                        cur = near;
+                        continue;
+                    }
+                    // Push the hit children far to near; continue with the nearest.
                     let base = sp;
                     let mut m = mask;
                     while m != 0 {
