@@ -30,11 +30,9 @@ impl AreaLight {
     /// The light of triangle `triangle` with vertices `p` emitting `radiance`, or `None` when
     /// the triangle is degenerate (zero or non-finite area: it could never be sampled).
     pub fn new(triangle: u32, p: [Vec3; 3], radiance: Vec3) -> Option<AreaLight> {
+        // The rule the render plan counts lights by (`geometry::triangle_area`).
+        let area = crate::geometry::triangle_area(&p)?;
         let c = (p[1] - p[0]).cross(p[2] - p[0]);
-        let area = 0.5 * c.length();
-        if !(area > 0.0) || !area.is_finite() {
-            return None;
-        }
         Some(AreaLight {
             triangle,
             p,
