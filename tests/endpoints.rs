@@ -13,8 +13,13 @@ use tandem::scene::Camera;
 #[test]
 fn light_tracing_a_wall_gives_its_radiance_in_every_pixel() {
     let (w, h) = (16u32, 12u32);
-    let camera = Camera::look_at(Vec3::new(0.3, -0.2, 4.0), Vec3::new(0.3, -0.2, 0.0), Vec3::Y, 50.0)
-        .unwrap();
+    let camera = Camera::look_at(
+        Vec3::new(0.3, -0.2, 4.0),
+        Vec3::new(0.3, -0.2, 0.0),
+        Vec3::Y,
+        50.0,
+    )
+    .unwrap();
     let film_rays = camera.film_rays(w, h);
     // A wall in z = 0 facing +z (towards the camera), larger than the view (which is about
     // 5 × 3.7 there).
@@ -65,7 +70,12 @@ fn light_tracing_a_wall_gives_its_radiance_in_every_pixel() {
     let mean = image.iter().fold(Vec3::ZERO, |s, p| s + *p) / image.len() as f32;
     for k in 0..3 {
         let rel = (mean[k] - radiance[k]).abs() / radiance[k];
-        assert!(rel < 0.01, "channel {k}: image mean {} vs radiance {}", mean[k], radiance[k]);
+        assert!(
+            rel < 0.01,
+            "channel {k}: image mean {} vs radiance {}",
+            mean[k],
+            radiance[k]
+        );
     }
     for (i, p) in image.iter().enumerate() {
         let rel = (p.x - radiance.x).abs() / radiance.x;
