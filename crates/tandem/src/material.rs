@@ -46,14 +46,6 @@ pub fn bsdf_of(surface: &SurfaceModel) -> Bsdf {
     }
 }
 
-/// Whether a surface model has a diffuse colour that a texture can give.
-pub fn takes_texture(surface: &SurfaceModel) -> bool {
-    matches!(
-        surface,
-        SurfaceModel::Lambertian { .. } | SurfaceModel::Glossy { .. }
-    )
-}
-
 impl MaterialTable {
     /// The table of `scene`'s materials.
     pub fn new(scene: &Scene) -> MaterialTable {
@@ -66,7 +58,7 @@ impl MaterialTable {
                 .map(|m| {
                     m.albedo_texture
                         .clone()
-                        .filter(|_| !scene.mesh.uvs.is_empty() && takes_texture(&m.surface))
+                        .filter(|_| !scene.mesh.uvs.is_empty() && m.surface.uses_diffuse_colour())
                 })
                 .collect(),
         }
