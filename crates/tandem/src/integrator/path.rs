@@ -730,7 +730,6 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
             pdf_light.0[l] = s.pdf_solid_angle * l_pick.0[l];
         }
     }
-    let env = infinite_ok;
     let (si, gi) = cosines(wi);
     let same_side = (so * si).gt(zero);
     let f = finite_or_zero(Vx::<N>::select(
@@ -750,9 +749,9 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
     let contribution = (g.throughput * f * le).scale(weight / pdf_light);
     let light_ok = infinite_ok | (area_ok & dist2.gt(zero) & !cos_l.le(zero));
     let nee = on & light_ok & !f.is_zero() & pdf_light.gt(zero) & !contribution.is_zero();
-    let shadow_o = offset_ray_origin_lanes(p, p_error, ng, Vx::select(env, wi, q - p));
+    let shadow_o = offset_ray_origin_lanes(p, p_error, ng, Vx::select(infinite_ok, wi, q - p));
     let shadow_to = offset_ray_origin_lanes(q, q_error, ln, shadow_o - q);
-    let shadow_d = Vx::select(env, wi, shadow_to - shadow_o);
+    let shadow_d = Vx::select(infinite_ok, wi, shadow_to - shadow_o);
 
     // The next direction: cosine-weighted on the side of `wo`, in the shading frame
     // (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
@@ -808,7 +807,7 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
     g.pending = Vx::select(nee, contribution, g.pending);
     for l in nee.bits() {
         g.shadow[l] = out.shadow.len() as u32;
-        let tmax = if env.get(l) {
+        let tmax = if infinite_ok.get(l) {
             f32::INFINITY
         } else {
             1.0 - 1e-4
@@ -891,7 +890,6 @@ fn generic_lane<const N: usize>(
         if g.depth[l] >= rr {
             let q = throughput.max_element().min(0.95);
             if !(key.uniform(dims.roulette()) < q) {
-                g.throughput.set(l, throughput);
                 return false;
             }
             throughput /= q;
