@@ -9,6 +9,8 @@
 
 mod common;
 
+use common::z_critical;
+
 use std::path::Path;
 
 use glam::Vec3;
@@ -27,42 +29,6 @@ fn vec3(v: &serde_json::Value) -> Vec3 {
         .map(|x| x.as_f64().unwrap() as f32)
         .collect();
     Vec3::new(a[0], a[1], a[2])
-}
-
-/// Two-sided normal quantile for a per-test significance `alpha`, by bisection on erfc.
-fn z_critical(alpha: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0f64, 40.0f64);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if erfc(mid / std::f64::consts::SQRT_2) > alpha {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    lo
-}
-
-/// Complementary error function (Numerical Recipes' erfcc, relative error < 1.2e-7).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 {
-        r
-    } else {
-        2.0 - r
-    }
 }
 
 #[test]

@@ -582,8 +582,8 @@ fn scene_file_errors_name_the_file_and_the_key() {
         ),
         (
             "integrator",
-            "[render]\nintegrator = \"bdpt\"\n",
-            &["render.integrator", "bdpt", "not supported yet"],
+            "[render]\nintegrator = \"mlt\"\n",
+            &["render.integrator", "mlt", "\"pt\", \"lt\""],
         ),
         ("seed", "[render]\nseed = -1\n", &["render.seed"]),
         (

@@ -102,7 +102,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
     );
     let s = &scene.settings;
     println!(
-        "  settings           {}×{}, {} spp, max depth {}, roulette {}, seed {}, integrator {:?}",
+        "  settings           {}×{}, {} spp, max depth {}, roulette {}, seed {}, integrator {}",
         s.width,
         s.height,
         s.spp,

@@ -206,6 +206,20 @@ pub struct Overrides {
     /// Russian roulette start depth, or 0 to disable it (overrides the scene file).
     #[arg(long)]
     pub rr_depth: Option<u32>,
+    /// The light-transport technique: pt (path tracing) or lt (light tracing); overrides the
+    /// scene file's render.integrator.
+    #[arg(long, value_parser = parse_integrator)]
+    pub integrator: Option<tandem::scene::IntegratorKind>,
+}
+
+/// Parses a technique's name for `--integrator`.
+pub fn parse_integrator(name: &str) -> Result<tandem::scene::IntegratorKind, String> {
+    tandem::scene::IntegratorKind::from_name(name).ok_or_else(|| {
+        format!(
+            "no technique named \"{name}\" (there are {})",
+            tandem::scene::IntegratorKind::names()
+        )
+    })
 }
 
 /// Loads a scene with command-line overrides applied before the automatic camera is placed,
@@ -238,6 +252,9 @@ pub fn load_scene(path: &Path, o: &Overrides) -> Result<tandem::scene::Scene> {
         if let Some(v) = o.rr_depth {
             s.rr_depth = (v > 0).then_some(v);
         }
+        if let Some(k) = o.integrator {
+            s.integrator = k;
+        }
     })?;
     Ok(scene)
 }
@@ -261,16 +278,23 @@ fn print_summary(
     let trace = pct(t.submit_time);
     let wait = pct(t.wait_time);
     println!(
-        "rendered {} ({} triangles) with {} on {} threads",
+        "rendered {} ({} triangles) by {} with {} on {} threads",
         scene.source.display(),
         scene.mesh.len(),
+        scene.settings.integrator,
         stats.tracer,
         stats.threads
     );
-    println!(
-        "  shading: {}",
-        shading_note(stats.lanes, stats.wide_shading, Some(&stats.totals))
-    );
+    match stats.integrator {
+        tandem::scene::IntegratorKind::Path => println!(
+            "  shading: {}",
+            shading_note(stats.lanes, stats.wide_shading, Some(&stats.totals))
+        ),
+        tandem::scene::IntegratorKind::LightTracing => println!(
+            "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
+            t.splats, t.splats_outside, t.nonfinite_splats
+        ),
+    }
     if stats.stopped_early {
         println!(
             "  stopped early: the image holds the {} samples finished",

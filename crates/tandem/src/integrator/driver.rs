@@ -10,11 +10,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use super::context::RenderContext;
+use super::light_tracing::LightWave;
 use super::path::{self, MaterialLanes, PathWave, Shading};
 use crate::film::{Film, FilmWriter};
 use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
-use crate::scene::RenderSettings;
+use crate::scene::{IntegratorKind, RenderSettings};
 use crate::tracer::{RayBatch, TraceQueue, Tracer};
 
 /// The largest wave: 2²⁰ paths, whose batches stay far below what the wide wave's gathers
@@ -173,6 +174,8 @@ pub struct RenderStats {
     pub wide_shading: bool,
     /// Lanes per group of the wave (8 or 16).
     pub lanes: usize,
+    /// The technique that ran.
+    pub integrator: IntegratorKind,
 }
 
 impl RenderStats {
@@ -393,6 +396,7 @@ pub fn render(
         stopped_early,
         wide_shading: options.wide_shading,
         lanes: path::lanes(options.isa),
+        integrator: settings.integrator,
     }
 }
 
@@ -409,6 +413,14 @@ struct WaveKind<'a> {
 /// Workers keep their own copies of the film's sums (plain adds instead of atomic ones, merged
 /// when they end) while all copies together take at most this many bytes.
 const OWN_FILM_BUDGET: u64 = 256 << 20;
+
+/// A worker's wave, of the technique the render runs.
+enum Wave {
+    /// Eye paths ([`path`]).
+    Path(PathWave),
+    /// Light paths ([`super::light_tracing`]).
+    Light(LightWave),
+}
 
 fn worker(
     ctx: &RenderContext,
@@ -432,8 +444,11 @@ fn worker(
         FilmWriter::Shared(ctx.film)
     };
     let mut q = tracer.queue();
-    let mut wave: Vec<PathWave> = (0..waves)
-        .map(|_| PathWave::new(kind.size, kind.isa))
+    let mut wave: Vec<Wave> = (0..waves)
+        .map(|_| match ctx.settings.integrator {
+            IntegratorKind::Path => Wave::Path(PathWave::new(kind.size, kind.isa)),
+            IntegratorKind::LightTracing => Wave::Light(LightWave::new(kind.size)),
+        })
         .collect();
     let submit = |q: &mut dyn TraceQueue, tag: usize, batch: RayBatch, stats: &mut WorkerStats| {
         if batch.is_empty() {
@@ -448,7 +463,10 @@ fn worker(
     };
     for (tag, w) in wave.iter_mut().enumerate() {
         let t = Instant::now();
-        let b = w.start(ctx, &mut source);
+        let b = match w {
+            Wave::Path(w) => w.start(ctx, &mut source),
+            Wave::Light(w) => w.start(ctx, &mut source, &mut film, &mut stats),
+        };
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, b, &mut stats);
     }
@@ -459,7 +477,12 @@ fn worker(
         };
         stats.wait_time += t.elapsed();
         let t = Instant::now();
-        let next = wave[tag].advance(ctx, kind.shading, batch, &mut source, &mut film, &mut stats);
+        let next = match &mut wave[tag] {
+            Wave::Path(w) => {
+                w.advance(ctx, kind.shading, batch, &mut source, &mut film, &mut stats)
+            }
+            Wave::Light(w) => w.advance(ctx, batch, &mut source, &mut film, &mut stats),
+        };
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, next, &mut stats);
     }

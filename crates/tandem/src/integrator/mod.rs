@@ -5,6 +5,7 @@
 //! - [`context`]: what every technique reads while it shades (scene, settings, film, camera).
 //! - [`path`]: unidirectional path tracing as one wave that advances its paths in stages, with
 //!   lane-wide kernels per BSDF kind.
+//! - [`light_tracing`]: light paths from the emitters, every vertex joined to the camera.
 //!
 //! Every random number is keyed by (seed, pixel, sample, dimension) and the film accumulates
 //! exactly, so the image does not depend on the thread count, the wave size, or which tracer
@@ -12,6 +13,7 @@
 
 pub mod context;
 pub mod driver;
+pub mod light_tracing;
 pub mod path;
 
 pub use context::RenderContext;

@@ -110,6 +110,8 @@ impl AreaLight {
         let dir = Frame::from_normal(self.n).to_world(local);
         Some(EmittedRay {
             ray: spawn_ray(q, q_error, self.n, dir),
+            p: q,
+            p_error: q_error,
             n: self.n,
             radiance: self.radiance,
             pdf_position: 1.0 / self.area,

@@ -72,8 +72,11 @@ impl UniformEnvironment {
         let d = concentric_disk(u_pos);
         let r = self.bounds.radius;
         let on_disk = self.bounds.centre + r * frame.to_world(Vec3::new(d.x, d.y, 0.0));
+        let origin = on_disk + r * w;
         Some(EmittedRay {
-            ray: Ray::new(on_disk + r * w, -w, 0.0, f32::INFINITY),
+            ray: Ray::new(origin, -w, 0.0, f32::INFINITY),
+            p: origin,
+            p_error: Vec3::ZERO,
             n: -w,
             radiance: self.radiance,
             pdf_position: 1.0 / (PI * r * r),

@@ -135,6 +135,11 @@ impl LightSample {
 pub struct EmittedRay {
     /// The ray (its origin offset off an emitting surface).
     pub ray: Ray,
+    /// The sampled point before the offset: on the emitter, or on the disk of a light at
+    /// infinity (light paths connect it to the camera).
+    pub p: Vec3,
+    /// Rounding-error bound of `p`, per axis.
+    pub p_error: Vec3,
     /// Unit normal at the origin: the emitter's, or the ray's direction for a light at
     /// infinity (whose origin lies on a disk perpendicular to it).
     pub n: Vec3,

@@ -523,14 +523,12 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
             .map_err(|_| format!("render.seed = {seed} is invalid: must be non-negative"))?;
     }
     if let Some(name) = &r.integrator {
-        s.integrator = match name.as_str() {
-            "path" => IntegratorKind::Path,
-            other => {
-                return Err(format!(
-                    "render.integrator = \"{other}\" is not supported yet (supported: \"path\")"
-                ))
-            }
-        };
+        s.integrator = IntegratorKind::from_name(name).ok_or_else(|| {
+            format!(
+                "render.integrator = \"{name}\" is not a technique Tandem has (it has {}; \"path\" is the older name of \"pt\")",
+                IntegratorKind::names()
+            )
+        })?;
     }
     Ok(s)
 }

@@ -190,9 +190,48 @@ pub enum Environment {
 /// Which light-transport technique renders the scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum IntegratorKind {
-    /// Unidirectional path tracing with next-event estimation and MIS.
+    /// Unidirectional path tracing with next-event estimation and MIS (`pt`, or `path`).
     #[default]
     Path,
+    /// Light tracing: paths from the lights, every vertex joined to the camera (`lt`).
+    LightTracing,
+}
+
+impl IntegratorKind {
+    /// Every technique, in the order the documentation lists them.
+    pub const ALL: [IntegratorKind; 2] = [IntegratorKind::Path, IntegratorKind::LightTracing];
+
+    /// The short name the scene file and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorKind::Path => "pt",
+            IntegratorKind::LightTracing => "lt",
+        }
+    }
+
+    /// The technique named `name` (`pt` or its older name `path`, `lt`), or `None`.
+    pub fn from_name(name: &str) -> Option<IntegratorKind> {
+        match name {
+            "pt" | "path" => Some(IntegratorKind::Path),
+            "lt" => Some(IntegratorKind::LightTracing),
+            _ => None,
+        }
+    }
+
+    /// The names [`IntegratorKind::from_name`] accepts, for error messages.
+    pub fn names() -> String {
+        let v: Vec<String> = IntegratorKind::ALL
+            .iter()
+            .map(|k| format!("\"{}\"", k.name()))
+            .collect();
+        v.join(", ")
+    }
+}
+
+impl std::fmt::Display for IntegratorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// Settings of a render that the scene file may give and the command line may override.

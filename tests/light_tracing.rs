@@ -1,0 +1,308 @@
+//! Light tracing (`lt`) converges to the path tracer's image: per-block Welch tests over
+//! independent seeds, Šidák-corrected, on the shipped Cornell box, McGuire's CornellBox-Original,
+//! a scene whose interpolated normals make Veach's adjoint correction matter, and at depth
+//! limits 1 and 2; analytic furnaces; and the environment seen directly.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use tandem::integrator::RenderOptions;
+use tandem::scene::{Camera, Environment, IntegratorKind, Material, Mesh, RenderSettings, Scene};
+
+/// Family-wise significance of each agreement test.
+const ALPHA: f64 = 1e-3;
+
+fn options() -> RenderOptions {
+    RenderOptions {
+        threads: 2,
+        wave_size: 1024,
+        ..RenderOptions::default()
+    }
+}
+
+fn with(scene: &Scene, integrator: IntegratorKind) -> Scene {
+    let mut s = scene.clone();
+    s.settings.integrator = integrator;
+    s
+}
+
+/// Renders `scene` by `pt` (at eight times the samples: its samples are cheaper, and its image
+/// of a small light seen directly is the noisier) and `lt` over `seeds` and checks that blocks
+/// of `block` pixels and the whole image agree; also checks that the whole-image test rejects
+/// the path tracer's image scaled by `1 + detectable`, so that the test has the power it claims.
+fn assert_lt_agrees_with_pt(scene: &Scene, seeds: u64, block: u32, detectable: f64, label: &str) {
+    let (w, h) = (scene.settings.width, scene.settings.height);
+    let mut pt_scene = with(scene, IntegratorKind::Path);
+    pt_scene.settings.spp *= 8;
+    let pt = render_replicas(&pt_scene, 100..100 + seeds, &options());
+    let lt = render_replicas(
+        &with(scene, IntegratorKind::LightTracing),
+        200..200 + seeds,
+        &options(),
+    );
+    let blocks = compare_block_means(
+        &block_means(&lt, w, h, block),
+        &block_means(&pt, w, h, block),
+        1.0,
+        ALPHA,
+    );
+    eprintln!(
+        "{label}: blocks of {block} px: worst {} (|t| / bound {:.2})",
+        blocks.worst, blocks.worst_ratio
+    );
+    assert!(
+        blocks.agrees,
+        "{label}: lt disagrees with pt: {}",
+        blocks.worst
+    );
+    let (lt_all, pt_all) = (
+        block_means(&lt, w, h, w.min(h)),
+        block_means(&pt, w, h, w.min(h)),
+    );
+    let whole = compare_block_means(&lt_all, &pt_all, 1.0, ALPHA);
+    eprintln!(
+        "{label}: whole image: {} (|t| / bound {:.2})",
+        whole.worst, whole.worst_ratio
+    );
+    assert!(
+        whole.agrees,
+        "{label}: lt disagrees with pt: {}",
+        whole.worst
+    );
+    let biased = compare_block_means(&lt_all, &pt_all, 1.0 + detectable, ALPHA);
+    assert!(
+        !biased.agrees,
+        "{label}: the test cannot tell a {:.1} % bias: {}",
+        100.0 * detectable,
+        biased.worst
+    );
+}
+
+fn shipped_cornell_box(size: u32, spp: u32, max_depth: u32) -> Scene {
+    let path = tandem::testdata::repo_root().join("scenes/cornell-box.toml");
+    let mut scene = tandem::scene::load(&path).expect("the shipped Cornell box loads");
+    scene.settings.width = size;
+    scene.settings.height = size;
+    scene.settings.spp = spp;
+    scene.settings.max_depth = max_depth;
+    scene.settings.rr_depth = None;
+    scene
+}
+
+#[test]
+fn lt_agrees_with_pt_on_the_shipped_cornell_box() {
+    let scene = shipped_cornell_box(48, 16, 8);
+    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "scenes/cornell-box.toml");
+}
+
+#[test]
+fn lt_agrees_with_pt_on_cornell_box_original() {
+    let Some(mut scene) = cornell_box_original() else {
+        return;
+    };
+    scene.settings.width = 48;
+    scene.settings.height = 48;
+    scene.settings.spp = 16;
+    scene.settings.max_depth = 8;
+    scene.settings.rr_depth = Some(4);
+    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "CornellBox-Original");
+}
+
+#[test]
+fn lt_agrees_with_pt_at_depth_one_and_two() {
+    for depth in [1, 2] {
+        let scene = shipped_cornell_box(32, 16, depth);
+        assert_lt_agrees_with_pt(&scene, 12, 8, 0.04, &format!("max_depth {depth}"));
+    }
+}
+
+/// A grey floor whose shading normals lean 35° away from its geometric normal, lit from the
+/// side by a one-sided square light and seen from above: where the two normals differ this
+/// much, light tracing without Veach's adjoint correction is off by tens of percent.
+fn tilted_normals_floor() -> Scene {
+    let (f, y) = (2.0, 0.0);
+    let floor = [
+        [
+            Vec3::new(-f, y, -f),
+            Vec3::new(-f, y, f),
+            Vec3::new(f, y, f),
+        ],
+        [
+            Vec3::new(-f, y, -f),
+            Vec3::new(f, y, f),
+            Vec3::new(f, y, -f),
+        ],
+    ];
+    // The light: a square at x = -1.5 facing +x and down.
+    let c = Vec3::new(-1.5, 1.0, 0.0);
+    let (u, v) = (Vec3::new(0.3, 0.3, 0.0), Vec3::new(0.0, 0.0, 0.4));
+    let light = [
+        [c - u - v, c + u - v, c + u + v],
+        [c - u - v, c + u + v, c - u + v],
+    ];
+    let tilt = 35f32.to_radians();
+    let ns = Vec3::new(tilt.sin(), tilt.cos(), 0.0);
+    let mut positions = Vec::new();
+    let mut normals = Vec::new();
+    let mut material = Vec::new();
+    for t in floor {
+        positions.push(t);
+        normals.push([ns; 3]);
+        material.push(0);
+    }
+    for t in light {
+        let ng = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
+        positions.push(t);
+        normals.push([ng; 3]);
+        material.push(1);
+    }
+    let camera = Camera::look_at(
+        Vec3::new(0.8, 2.5, 1.5),
+        Vec3::new(0.3, 0.0, 0.0),
+        Vec3::Y,
+        50.0,
+    )
+    .unwrap();
+    Scene {
+        source: "<tilted normals floor>".into(),
+        mesh: Mesh {
+            positions,
+            normals,
+            uvs: Vec::new(),
+            material,
+        },
+        materials: vec![
+            Material::lambertian("floor", Vec3::splat(0.8)),
+            Material::lambertian("light", Vec3::ZERO).with_emission(Vec3::splat(5.0)),
+        ],
+        camera,
+        environment: None,
+        settings: RenderSettings {
+            width: 32,
+            height: 32,
+            spp: 64,
+            max_depth: 3,
+            rr_depth: None,
+            seed: 0,
+            ..RenderSettings::default()
+        },
+        warnings: Vec::new(),
+    }
+}
+
+#[test]
+fn lt_agrees_with_pt_with_interpolated_normals() {
+    let scene = tilted_normals_floor();
+    assert!(
+        tandem::interaction::ShadingScene::new(&scene)
+            .plan
+            .shading_normals
+    );
+    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "tilted shading normals");
+}
+
+/// Mean over the image of each replica, for analytic answers.
+fn image_means(images: &[Vec<Vec3>]) -> Vec<f32> {
+    images
+        .iter()
+        .map(|img| img.iter().map(|p| p.x).sum::<f32>() / img.len() as f32)
+        .collect()
+}
+
+#[test]
+fn lt_furnace_matches_the_analytic_answer() {
+    // Inside a closed sphere of albedo 0.5 emitting 0.5: with at most 4 segments
+    // L = Σ_{k<4} ρ^k Le; with Russian roulette and no practical depth limit, L = 1.
+    for (max_depth, rr, expected) in [
+        (4, None, 0.5 * (1.0 + 0.5 + 0.25 + 0.125)),
+        (64, Some(3), 1.0),
+    ] {
+        let settings = RenderSettings {
+            width: 16,
+            height: 16,
+            spp: 16,
+            max_depth,
+            rr_depth: rr,
+            integrator: IntegratorKind::LightTracing,
+            seed: 0,
+        };
+        let camera = Camera::look_at(
+            Vec3::new(0.1, -0.05, 0.02),
+            Vec3::new(0.3, 0.2, 1.0),
+            Vec3::Y,
+            90.0,
+        )
+        .unwrap();
+        let scene = single_material_scene(
+            icosphere(Vec3::ZERO, 1.0, 3, true),
+            diffuse("furnace", 0.5, 0.5),
+            camera,
+            None,
+            settings,
+        );
+        let means = image_means(&render_replicas(&scene, 0..10, &options()));
+        let (mean, se) = mean_and_standard_error(&means);
+        eprintln!("furnace, max_depth {max_depth}: {mean:.5} ± {se:.5} (expected {expected})");
+        assert!(
+            (mean - expected).abs() < 5.0 * se + 1e-5,
+            "max_depth {max_depth}: {mean} ± {se}, expected {expected}"
+        );
+        assert!(
+            se < 0.01 * expected,
+            "standard error {se} too large for a meaningful test"
+        );
+    }
+}
+
+#[test]
+fn lt_sees_the_environment_and_a_diffuse_sphere_under_it_has_its_albedo() {
+    // A convex diffuse object under a uniform environment of radiance 1 reflects exactly ρ;
+    // the background is the environment, seen by the camera rays.
+    let rho = 0.6;
+    let camera = Camera::look_at(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, Vec3::Y, 30.0).unwrap();
+    let settings = RenderSettings {
+        width: 32,
+        height: 32,
+        spp: 128,
+        max_depth: 64,
+        rr_depth: Some(4),
+        integrator: IntegratorKind::LightTracing,
+        seed: 0,
+    };
+    let scene = single_material_scene(
+        icosphere(Vec3::ZERO, 1.0, 4, false),
+        diffuse("sphere", rho, 0.0),
+        camera,
+        Some(Environment::Uniform {
+            radiance: Vec3::ONE,
+        }),
+        settings,
+    );
+    let images = render_replicas(&scene, 0..10, &options());
+    // The centre 8×8 pixels see only the sphere, the corners only the background.
+    let mut inside = Vec::new();
+    for img in &images {
+        let mut s = 0.0;
+        for y in 12..20 {
+            for x in 12..20 {
+                s += img[y * 32 + x].x;
+            }
+        }
+        inside.push(s / 64.0);
+        for (x, y) in [(0, 0), (31, 0), (0, 31), (31, 31)] {
+            let p = img[y * 32 + x];
+            assert!((p - Vec3::ONE).abs().max_element() < 1e-6, "background {p}");
+        }
+    }
+    let (mean, se) = mean_and_standard_error(&inside);
+    eprintln!("sphere under the environment: {mean:.5} ± {se:.5} (albedo {rho})");
+    assert!(
+        (mean - rho as f64).abs() < 5.0 * se,
+        "{mean} ± {se} vs {rho}"
+    );
+    assert!(
+        se < 0.01,
+        "standard error {se} too large for a meaningful test"
+    );
+}
