@@ -9,6 +9,7 @@ use common::*;
 use glam::Vec3;
 use tandem::accel::{Bvh, BvhKind};
 use tandem::integrator::RenderOptions;
+use tandem::scene::{IntegratorKind, Scene};
 use tandem::tracer::{CpuTracer, Tracer};
 use tandem_gpu::{GpuError, GpuOptions, GpuTracer};
 
@@ -47,19 +48,32 @@ fn hybrid_cornell_box_equals_cpu_render() {
         wave_size: 2048,
         ..RenderOptions::default()
     };
-    let run = |t: &dyn Tracer| render_with(&scene, t, &options);
-    let (a, sa) = run(&cpu);
-    let (b, sb) = run(&gpu);
+    for integrator in IntegratorKind::ALL {
+        scene.settings.integrator = integrator;
+        compare(&scene, &cpu, &gpu, &options);
+    }
+}
+
+/// Renders `scene` through both tracers and compares the images.
+fn compare(scene: &Scene, cpu: &CpuTracer, gpu: &GpuTracer, options: &RenderOptions) {
+    let label = scene.settings.integrator;
+    let run = |t: &dyn Tracer| render_with(scene, t, options);
+    let (a, sa) = run(cpu);
+    let (b, sb) = run(gpu);
     assert!(
         !gpu.fell_back(),
         "the GPU tracer fell back to the CPU: {:?}",
         gpu.failure()
     );
     assert_eq!(sa.totals.samples, sb.totals.samples);
+    assert_eq!(
+        sa.totals.splats + sa.totals.splats_outside > 0,
+        label == IntegratorKind::LightTracing
+    );
     let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
     let mean = |img: &[Vec3]| img.iter().fold(Vec3::ZERO, |s, p| s + *p) / img.len() as f32;
     eprintln!(
-        "{} of {} pixels differ between CPU-only and hybrid ({} vs {} closest-hit rays); image means {} vs {}",
+        "{label}: {} of {} pixels differ between CPU-only and hybrid ({} vs {} closest-hit rays); image means {} vs {}",
         differing,
         a.len(),
         sa.totals.closest_rays,
@@ -69,7 +83,10 @@ fn hybrid_cornell_box_equals_cpu_render() {
     );
     // Same samples, same traversal answers: a pixel can differ only where a ray's answer
     // differed (ties at shared edges), and those are rare.
-    assert!(differing * 200 <= a.len(), "{differing} pixels differ");
+    assert!(
+        differing * 200 <= a.len(),
+        "{label}: {differing} pixels differ"
+    );
     let rel = ((mean(&a) - mean(&b)) / mean(&a)).abs().max_element();
-    assert!(rel < 2e-3, "image means differ by {rel}");
+    assert!(rel < 2e-3, "{label}: image means differ by {rel}");
 }
