@@ -51,7 +51,7 @@ fn light_tracing_a_wall_gives_its_radiance_in_every_pixel() {
             .unwrap();
         // The light-path vertex on the emitter, connected to the camera.
         let q = e.ray.o();
-        let Some(cs) = film_rays.sample_incident(q) else {
+        let Some(cs) = film_rays.sample_incident(q, key.uniform2(LightDims::EMITTER_LENS)) else {
             continue;
         };
         let le = light.radiance_towards(cs.wi);

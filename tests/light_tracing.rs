@@ -110,6 +110,20 @@ fn lt_agrees_with_pt_on_cornell_box_original() {
 }
 
 #[test]
+fn lt_agrees_with_pt_through_a_thin_lens() {
+    // Depth of field: a lens of 25 mm radius focused 900 mm away, near the box's middle; the
+    // light and the back wall are out of focus.
+    let mut scene = shipped_cornell_box(40, 16, 8);
+    scene.camera = scene.camera.with_thin_lens(25.0, 900.0).unwrap();
+    assert!(
+        tandem::interaction::ShadingScene::new(&scene)
+            .plan
+            .thin_lens
+    );
+    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "thin lens");
+}
+
+#[test]
 fn lt_agrees_with_pt_at_depth_one_and_two() {
     for depth in [1, 2] {
         let scene = shipped_cornell_box(32, 16, depth);

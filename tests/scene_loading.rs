@@ -152,6 +152,30 @@ fn bare_obj_without_emitters_gets_the_default_light() {
     );
 }
 
+/// Every scene shipped in `scenes/` loads without a warning.
+#[test]
+fn every_shipped_scene_loads_cleanly() {
+    let dir = tandem::testdata::repo_root().join("scenes");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let scene = scene::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(
+                scene.warnings.is_empty(),
+                "{}: {:?}",
+                path.display(),
+                scene.warnings
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "only {n} scenes in {}", dir.display());
+    // The depth-of-field scene is the Cornell box through a lens.
+    let dof = scene::load(&dir.join("cornell-box-dof.toml")).unwrap();
+    assert!(dof.camera.has_lens());
+}
+
 /// The shipped Cornell box: our own OBJ/MTL from the published measurements.
 #[test]
 fn shipped_cornell_box_loads() {
@@ -513,32 +537,27 @@ fn scene_file_errors_name_the_file_and_the_key() {
         (
             "thin-lens",
             &format!("{CAMERA}model = \"thin_lens\"\n"),
-            &["s.toml:6: camera.model", "thin_lens", "not supported yet"],
+            &[
+                "s.toml:6: camera.model",
+                "thin_lens",
+                "needs lens_radius and focus_distance",
+            ],
         ),
-        // The thin lens's keys are reserved: an error while it does not exist, with or without
-        // its model.
+        // The thin lens's keys belong to its model.
         (
             "lens-radius",
             &format!("{CAMERA}lens_radius = 0.1\n"),
-            &[
-                "s.toml:6: camera.lens_radius",
-                "thin_lens",
-                "not supported yet",
-            ],
+            &["s.toml:6: camera.lens_radius", "thin_lens", "pinhole"],
         ),
         (
             "focus-distance",
             &format!("{CAMERA}fov_y = 30\nfocus_distance = 5\n"),
-            &[
-                "s.toml:7: camera.focus_distance",
-                "thin_lens",
-                "not supported yet",
-            ],
+            &["s.toml:7: camera.focus_distance", "thin_lens", "pinhole"],
         ),
         (
-            "thin-lens-with-keys",
-            &format!("{CAMERA}model = \"thin_lens\"\nlens_radius = 0.1\nfocus_distance = 5\n"),
-            &["s.toml:6: camera.model", "not supported yet"],
+            "thin-lens-negative-radius",
+            &format!("{CAMERA}model = \"thin_lens\"\nlens_radius = -0.1\nfocus_distance = 5\n"),
+            &["s.toml:7: camera.lens_radius = -0.1", "positive"],
         ),
         (
             "zero-width",

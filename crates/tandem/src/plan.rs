@@ -104,7 +104,7 @@ impl RenderPlan {
             textures: !scene.mesh.uvs.is_empty()
                 && used_materials()
                     .any(|m| m.albedo_texture.is_some() && m.surface.uses_diffuse_colour()),
-            thin_lens: false,
+            thin_lens: scene.camera.has_lens(),
         }
     }
 

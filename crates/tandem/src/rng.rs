@@ -68,6 +68,19 @@ impl SampleKey {
 /// Mixed into the seed of the light stream ([`SampleKey::light`]).
 const LIGHT_STREAM: u64 = 0x6C69_6768_7470_6174;
 
+impl SampleKey {
+    /// The key of the lens sample of the camera ray of sample `sample` of pixel `pixel` under
+    /// `seed` ([`EyeDims::LENS`]): a stream of its own, so that a camera with a lens uses the
+    /// same dimensions for everything else as the pinhole, whose images stay bit-identical.
+    #[inline]
+    pub fn lens(seed: u64, pixel: u32, sample: u32) -> Self {
+        SampleKey::new(seed ^ LENS_STREAM, pixel, sample)
+    }
+}
+
+/// Mixed into the seed of the lens stream ([`SampleKey::lens`]).
+const LENS_STREAM: u64 = 0x6C65_6E73_7374_726D;
+
 /// The layout of an eye subpath's random dimensions: the camera's first
 /// ([`EyeDims::PIXEL_JITTER`]), then one block of [`VertexDims::COUNT`] per vertex.
 pub struct EyeDims;
@@ -77,6 +90,9 @@ impl EyeDims {
     pub const PIXEL_JITTER: u32 = 0;
     /// Dimensions the camera uses before the first vertex.
     pub const CAMERA: u32 = 2;
+    /// The point on the lens of a thin-lens camera: two dimensions of the lens stream
+    /// ([`SampleKey::lens`]), not of the eye subpath's.
+    pub const LENS: u32 = 0;
 
     /// The block of the vertex that ends segment `depth` (the camera ray is segment 1).
     #[inline(always)]
@@ -96,8 +112,10 @@ impl LightDims {
     pub const EMITTER_POINT: u32 = 1;
     /// The emitted direction: two dimensions.
     pub const EMITTER_DIRECTION: u32 = 3;
+    /// The lens point the point on the emitter is joined to: two dimensions.
+    pub const EMITTER_LENS: u32 = 5;
     /// Dimensions the emitter uses before the first vertex.
-    pub const EMITTER: u32 = 5;
+    pub const EMITTER: u32 = 7;
 
     /// The block of the vertex that ends segment `depth` (the emitted ray is segment 1).
     #[inline(always)]
@@ -135,6 +153,13 @@ impl VertexDims {
     /// The point on the chosen light: two dimensions.
     #[inline(always)]
     pub const fn light_point(self) -> u32 {
+        self.0.wrapping_add(Self::LIGHT_POINT)
+    }
+    /// The lens point a light-subpath vertex is joined to: two dimensions, the same as
+    /// [`VertexDims::light_point`], which light subpaths do not use (they never sample a
+    /// light).
+    #[inline(always)]
+    pub const fn lens_point(self) -> u32 {
         self.0.wrapping_add(Self::LIGHT_POINT)
     }
     /// The BSDF lobe choice.

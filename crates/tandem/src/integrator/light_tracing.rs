@@ -305,7 +305,10 @@ fn start_path(paths: &mut [LightPath], slot: usize, ctx: &RenderContext, out: &m
             let eye = SampleKey::new(settings.seed, pixel, sample);
             let (x, y) = (pixel % settings.width, pixel / settings.width);
             let j = eye.uniform2(EyeDims::PIXEL_JITTER);
-            let ray = ctx.camera.generate(x as f32 + j.x, y as f32 + j.y);
+            let u_lens = SampleKey::lens(settings.seed, pixel, sample).uniform2(EyeDims::LENS);
+            let ray = ctx
+                .camera
+                .generate_through_lens(x as f32 + j.x, y as f32 + j.y, u_lens);
             out.trace(ray, slot, CAMERA_RAY);
             p.in_flight += 1;
         }
@@ -337,7 +340,10 @@ fn emit(p: &mut LightPath, slot: usize, lights: &LightSet, ctx: &RenderContext, 
     // The emitter seen directly: one segment. (A light at infinity emits from a disk that is
     // no surface; the camera sees it through the camera ray instead.)
     if !light.is_infinite() {
-        if let Some(cs) = ctx.camera.sample_incident(e.p) {
+        if let Some(cs) = ctx
+            .camera
+            .sample_incident(e.p, p.key.uniform2(LightDims::EMITTER_LENS))
+        {
             let cos_l = e.n.dot(cs.wi);
             let den = pick * e.pdf_position * cs.pdf_solid_angle;
             if cos_l > 0.0 && den > 0.0 && max_depth >= 1 {
@@ -414,9 +420,13 @@ fn shade_vertex(
     let sp = scene.surface(hit);
     let wo = -dir;
     let beta = p.power * p.throughput;
+    let dims = LightDims::vertex(p.depth);
     // The connection adds one segment.
     if p.depth < settings.max_depth && !sp.scatter.bsdf.is_delta() {
-        if let Some(cs) = ctx.camera.sample_incident(sp.p) {
+        if let Some(cs) = ctx
+            .camera
+            .sample_incident(sp.p, p.key.uniform2(dims.lens_point()))
+        {
             let f = sp.scatter.eval_cos(wo, cs.wi, TransportMode::Importance);
             if f != Vec3::ZERO && cs.pdf_solid_angle > 0.0 {
                 let value = beta * f * (cs.importance / cs.pdf_solid_angle);
@@ -436,7 +446,6 @@ fn shade_vertex(
     if p.depth + 1 >= settings.max_depth {
         return false;
     }
-    let dims = LightDims::vertex(p.depth);
     let Some((wi, weight, _)) = sp.scatter.sample(
         wo,
         p.key.uniform(dims.bsdf_lobe()),

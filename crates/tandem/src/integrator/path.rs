@@ -971,6 +971,17 @@ fn start_lanes<const N: usize>(
     g.pending = Vx::select(fresh, Vx::ZERO, g.pending);
     g.prev_pdf = Fx::select(fresh, Fx::splat(0.0), g.prev_pdf);
     g.prev_delta = g.prev_delta & !fresh;
+    if ctx.camera.has_lens() {
+        // Depth of field: each ray from its own lens point, lane by lane.
+        for l in fresh.bits() {
+            g.depth[l] = 1;
+            g.ray[l] = out.closest.len() as u32;
+            let u_lens = SampleKey::lens(seed, g.pixel[l], g.sample[l]).uniform2(EyeDims::LENS);
+            out.closest
+                .push(ctx.camera.generate_through_lens(x.0[l], y.0[l], u_lens));
+        }
+        return;
+    }
     for l in fresh.bits() {
         g.depth[l] = 1;
         g.ray[l] = out.closest.len() as u32;

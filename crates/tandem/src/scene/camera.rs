@@ -6,6 +6,7 @@
 use glam::{Vec2, Vec3};
 
 use crate::lanes::{Fx, Vx};
+use crate::sampling::concentric_disk;
 
 use crate::geometry::Ray;
 
@@ -17,6 +18,29 @@ pub enum Projection {
         /// Vertical field of view, degrees.
         fov_y_degrees: f32,
     },
+    /// A thin lens (depth of field): rays leave a disk of radius `lens_radius` around the
+    /// camera position, perpendicular to the view direction, and those through one film point
+    /// meet in the plane `focus_distance` in front of the lens, where the image is sharp.
+    ThinLens {
+        /// Vertical field of view, degrees.
+        fov_y_degrees: f32,
+        /// Radius of the lens, scene units (positive).
+        lens_radius: f32,
+        /// Distance from the lens to the plane in focus along the view direction, scene units
+        /// (positive).
+        focus_distance: f32,
+    },
+}
+
+impl Projection {
+    /// Vertical field of view, degrees.
+    pub fn fov_y_degrees(&self) -> f32 {
+        match *self {
+            Projection::Pinhole { fov_y_degrees } | Projection::ThinLens { fov_y_degrees, .. } => {
+                fov_y_degrees
+            }
+        }
+    }
 }
 
 /// A camera placed in the scene, with an orthonormal frame.
@@ -53,6 +77,28 @@ impl Camera {
             right,
             projection: Projection::Pinhole { fov_y_degrees },
         })
+    }
+
+    /// This camera with a thin lens of radius `lens_radius` focused at `focus_distance` (both
+    /// positive and finite; `None` otherwise). The field of view is kept.
+    pub fn with_thin_lens(self, lens_radius: f32, focus_distance: f32) -> Option<Camera> {
+        let ok = |v: f32| v > 0.0 && v.is_finite();
+        if !ok(lens_radius) || !ok(focus_distance) {
+            return None;
+        }
+        Some(Camera {
+            projection: Projection::ThinLens {
+                fov_y_degrees: self.projection.fov_y_degrees(),
+                lens_radius,
+                focus_distance,
+            },
+            ..self
+        })
+    }
+
+    /// Whether the camera has a lens of non-zero size (depth of field).
+    pub fn has_lens(&self) -> bool {
+        matches!(self.projection, Projection::ThinLens { .. })
     }
 
     /// The vertical field of view of the automatic camera, degrees.
@@ -96,13 +142,22 @@ impl Camera {
     /// This camera prepared for many rays into an image `width × height` (the field-of-view
     /// tangent and the aspect ratio computed once).
     pub fn film_rays(&self, width: u32, height: u32) -> FilmRays {
-        let Projection::Pinhole { fov_y_degrees } = self.projection;
+        let (lens_radius, focus_distance) = match self.projection {
+            Projection::Pinhole { .. } => (0.0, 1.0),
+            Projection::ThinLens {
+                lens_radius,
+                focus_distance,
+                ..
+            } => (lens_radius, focus_distance),
+        };
         FilmRays {
             camera: *self,
-            tan_half: (0.5 * fov_y_degrees.to_radians()).tan(),
+            tan_half: (0.5 * self.projection.fov_y_degrees().to_radians()).tan(),
             aspect: width as f32 / height as f32,
             width: width as f32,
             height: height as f32,
+            lens_radius,
+            focus_distance,
         }
     }
 }
@@ -116,10 +171,40 @@ pub struct FilmRays {
     aspect: f32,
     width: f32,
     height: f32,
+    /// Lens radius (0 for the pinhole).
+    lens_radius: f32,
+    /// Distance of the plane in focus (1 for the pinhole, where it does not matter).
+    focus_distance: f32,
 }
 
 impl FilmRays {
-    /// The primary ray through film position `(x, y)` in pixels (origin at the top-left corner).
+    /// Whether rays leave a lens of non-zero size ([`FilmRays::generate_through_lens`]).
+    #[inline]
+    pub fn has_lens(&self) -> bool {
+        self.lens_radius > 0.0
+    }
+
+    /// The primary ray through film position `(x, y)` in pixels (origin at the top-left corner)
+    /// and the lens point chosen by `u_lens` (uniform by area on the lens; ignored by the
+    /// pinhole, for which this is [`FilmRays::generate`], bit for bit).
+    #[inline]
+    pub fn generate_through_lens(&self, x: f32, y: f32, u_lens: Vec2) -> Ray {
+        if !self.has_lens() {
+            return self.generate(x, y);
+        }
+        let c = &self.camera;
+        let sx = (2.0 * x / self.width - 1.0) * self.tan_half * self.aspect;
+        let sy = (1.0 - 2.0 * y / self.height) * self.tan_half;
+        // The point of the plane in focus that the film point images (the forward component of
+        // the pinhole direction is 1).
+        let focus = c.position + self.focus_distance * (c.forward + sx * c.right + sy * c.up);
+        let d = self.lens_radius * concentric_disk(u_lens);
+        let lens = c.position + d.x * c.right + d.y * c.up;
+        Ray::new(lens, (focus - lens).normalize(), 0.0, f32::INFINITY)
+    }
+
+    /// The primary ray through film position `(x, y)` in pixels (origin at the top-left corner)
+    /// and the centre of the lens: the pinhole's ray.
     #[inline]
     pub fn generate(&self, x: f32, y: f32) -> Ray {
         let c = &self.camera;
@@ -155,7 +240,7 @@ impl FilmRays {
 pub struct CameraSample {
     /// Unit direction from the scene point towards the lens point.
     pub wi: Vec3,
-    /// The lens point (the pinhole).
+    /// The lens point (the pinhole, or a point on the thin lens).
     pub lens: Vec3,
     /// Distance from the scene point to `lens`.
     pub distance: f32,
@@ -183,8 +268,35 @@ impl FilmRays {
         (2.0 * self.tan_half * self.aspect) * (2.0 * self.tan_half)
     }
 
-    /// Where a ray leaving the pinhole along unit direction `dir` meets the film, in pixels;
-    /// `None` behind the camera or outside the film.
+    /// Area of the lens: `π r²`, or 1 for the pinhole (pbrt's convention for a delta position).
+    #[inline]
+    fn lens_area(&self) -> f32 {
+        if self.has_lens() {
+            std::f32::consts::PI * self.lens_radius * self.lens_radius
+        } else {
+            1.0
+        }
+    }
+
+    /// Where a ray leaving lens point `lens` along direction `dir` meets the film, in pixels:
+    /// the film point whose rays meet this one in the plane in focus; `None` behind the camera
+    /// or outside the film. For the pinhole, [`FilmRays::raster`].
+    #[inline]
+    pub fn raster_from(&self, lens: Vec3, dir: Vec3) -> Option<Vec2> {
+        if !self.has_lens() {
+            return self.raster(dir);
+        }
+        let c = &self.camera;
+        let cos = dir.dot(c.forward);
+        if !(cos > 0.0) {
+            return None;
+        }
+        let focus = lens + dir * (self.focus_distance / cos);
+        self.raster(focus - c.position)
+    }
+
+    /// Where a ray leaving the pinhole (or the lens centre) along direction `dir` meets the
+    /// film, in pixels; `None` behind the camera or outside the film. `dir` need not be unit.
     #[inline]
     pub fn raster(&self, dir: Vec3) -> Option<Vec2> {
         let c = &self.camera;
@@ -200,36 +312,47 @@ impl FilmRays {
         (x >= 0.0 && x < self.width && y >= 0.0 && y < self.height).then_some(Vec2::new(x, y))
     }
 
-    /// Importance `W_e` of a ray leaving the pinhole along unit direction `dir` (zero off the
-    /// film).
+    /// Importance `W_e` of a ray leaving lens point `lens` along unit direction `dir` (zero off
+    /// the film): `1 / (A · A_lens · cos⁴θ)`, with `A_lens = 1` for the pinhole.
     #[inline]
-    pub fn importance(&self, dir: Vec3) -> f32 {
-        if self.raster(dir).is_none() {
+    pub fn importance(&self, lens: Vec3, dir: Vec3) -> f32 {
+        if self.raster_from(lens, dir).is_none() {
             return 0.0;
         }
         let cos = dir.dot(self.camera.forward);
         let cos2 = cos * cos;
-        1.0 / (self.plane_area() * cos2 * cos2)
+        1.0 / (self.plane_area() * self.lens_area() * cos2 * cos2)
     }
 
-    /// The densities with which the camera emits a ray along unit direction `dir`: per unit
-    /// area of the lens (1 for the pinhole's single point, pbrt's convention for a delta
-    /// position) and per unit solid angle (`1 / (A cos³θ)` on the film, zero elsewhere).
+    /// The densities with which the camera emits a ray from lens point `lens` along unit
+    /// direction `dir`: per unit area of the lens (`1 / A_lens`; 1 for the pinhole's single
+    /// point, pbrt's convention for a delta position) and per unit solid angle (`1 / (A cos³θ)`
+    /// on the film, zero elsewhere).
     #[inline]
-    pub fn pdf_importance(&self, dir: Vec3) -> (f32, f32) {
-        if self.raster(dir).is_none() {
+    pub fn pdf_importance(&self, lens: Vec3, dir: Vec3) -> (f32, f32) {
+        if self.raster_from(lens, dir).is_none() {
             return (0.0, 0.0);
         }
         let cos = dir.dot(self.camera.forward);
-        (1.0, 1.0 / (self.plane_area() * cos * cos * cos))
+        (
+            1.0 / self.lens_area(),
+            1.0 / (self.plane_area() * cos * cos * cos),
+        )
     }
 
-    /// The lens point seen from scene point `p`, with the importance of the ray from it to `p`
-    /// and where that ray lands on the film; `None` when `p` is behind the camera, off the
-    /// film, or at the pinhole. (The pinhole has one lens point, so nothing is drawn.)
+    /// A lens point seen from scene point `p`, chosen uniformly by area with `u_lens` (the
+    /// pinhole has one point and ignores it), with the importance of the ray from it to `p` and
+    /// where that ray lands on the film; `None` when `p` is behind the lens, off the film, or on
+    /// the lens.
     #[inline]
-    pub fn sample_incident(&self, p: Vec3) -> Option<CameraSample> {
-        let lens = self.camera.position;
+    pub fn sample_incident(&self, p: Vec3, u_lens: Vec2) -> Option<CameraSample> {
+        let c = &self.camera;
+        let lens = if self.has_lens() {
+            let d = self.lens_radius * concentric_disk(u_lens);
+            c.position + d.x * c.right + d.y * c.up
+        } else {
+            c.position
+        };
         let d = lens - p;
         let dist2 = d.length_squared();
         if !(dist2 > 0.0) || !dist2.is_finite() {
@@ -237,16 +360,17 @@ impl FilmRays {
         }
         let distance = dist2.sqrt();
         let wi = d / distance;
-        let raster = self.raster(-wi)?;
-        let cos = (-wi).dot(self.camera.forward);
+        let raster = self.raster_from(lens, -wi)?;
+        let cos = (-wi).dot(c.forward);
         Some(CameraSample {
             wi,
             lens,
             distance,
-            importance: self.importance(-wi),
-            // The single lens point has density 1 per unit area (`pdf_importance`), which per
-            // unit solid angle at `p` is dist² / |cos| (the lens faces along `forward`).
-            pdf_solid_angle: dist2 / cos.abs(),
+            importance: self.importance(lens, -wi),
+            // The lens point has density 1 / A_lens per unit area (`pdf_importance`), which
+            // per unit solid angle at `p` is dist² / (|cos| A_lens) (the lens faces along
+            // `forward`).
+            pdf_solid_angle: dist2 / (cos.abs() * self.lens_area()),
             raster,
         })
     }
@@ -277,15 +401,89 @@ mod tests {
                 (p.x - x).abs() < 2e-3 && (p.y - y).abs() < 2e-3,
                 "{x} {y} -> {p}"
             );
-            let s = film.sample_incident(r.o() + 123.0 * r.d()).unwrap();
+            let s = film
+                .sample_incident(r.o() + 123.0 * r.d(), Vec2::new(0.3, 0.7))
+                .unwrap();
             assert!((s.raster - p).length() < 2e-3);
             assert!((s.wi + r.d()).length() < 1e-5);
             assert!((s.distance - 123.0).abs() < 1e-2);
-            assert_eq!(s.importance, film.importance(-s.wi));
+            assert_eq!(s.importance, film.importance(s.lens, -s.wi));
+            assert_eq!(
+                film.generate_through_lens(x, y, Vec2::new(0.9, 0.1)),
+                r,
+                "the pinhole ignores the lens sample"
+            );
         }
+        let o = cornell_camera().position;
         assert!(film.raster(-cornell_camera().forward).is_none(), "behind");
         assert!(film.raster(cornell_camera().right).is_none(), "beside");
-        assert_eq!(film.importance(cornell_camera().right), 0.0);
+        assert_eq!(film.importance(o, cornell_camera().right), 0.0);
+    }
+
+    fn thin_lens_camera() -> Camera {
+        cornell_camera().with_thin_lens(25.0, 700.0).unwrap()
+    }
+
+    #[test]
+    fn thin_lens_rays_meet_in_the_plane_in_focus() {
+        let cam = thin_lens_camera();
+        let pin = cornell_camera().film_rays(300, 200);
+        let film = cam.film_rays(300, 200);
+        assert!(film.has_lens() && !pin.has_lens());
+        for i in 0..500 {
+            let (x, y) = ((i * 37 % 300) as f32 + 0.37, (i * 11 % 200) as f32 + 0.81);
+            let u = Vec2::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract());
+            let r = film.generate_through_lens(x, y, u);
+            // The lens point lies on the lens disk, in the plane through the position.
+            let off = r.o() - cam.position;
+            assert!(off.dot(cam.forward).abs() < 1e-3 && off.length() <= 25.0 + 1e-3);
+            // Every lens point's ray through (x, y) meets the pinhole's in the plane in focus.
+            let p = pin.generate(x, y);
+            let t_pin = 700.0 / p.d().dot(cam.forward);
+            let t = 700.0 / r.d().dot(cam.forward);
+            assert!((r.at(t) - p.at(t_pin)).length() < 0.05, "{x} {y}");
+            // The film position comes back from the ray, and from a point on it.
+            let q = film.raster_from(r.o(), r.d()).unwrap();
+            assert!((q - Vec2::new(x, y)).length() < 2e-3, "{x} {y} -> {q}");
+            let s = film.sample_incident(r.at(321.0), u).unwrap();
+            assert!((s.lens - r.o()).length() < 1e-3);
+            assert!((s.raster - q).length() < 2e-3, "{q} vs {}", s.raster);
+            assert_eq!(s.importance, film.importance(s.lens, -s.wi));
+        }
+    }
+
+    #[test]
+    fn thin_lens_importance_integrates_to_one_over_lens_and_film() {
+        // Lens points uniform on the disk (density 1 / A_lens) and directions uniform in a cone
+        // containing the film: E[W_e cos θ / (p_A p_σ)] = ∫∫ W_e cos θ dω dA = 1.
+        let cam = thin_lens_camera();
+        let film = cam.film_rays(320, 180);
+        let cos_max = 0.8f64;
+        let frame = crate::sampling::Frame::from_normal(cam.forward);
+        let lens_area = std::f64::consts::PI * 25.0 * 25.0;
+        let n = 400_000;
+        let (mut we, mut pdf_pos) = (0.0f64, 0.0f64);
+        for i in 0..n {
+            let u1 = (i as f64 + 0.5) / n as f64;
+            let u2 = (i as f64 * 0.618_033_988_75).fract();
+            let d = concentric_disk(Vec2::new(
+                (i as f64 * 0.754_877_666).fract() as f32,
+                (i as f64 * 0.569_840_290).fract() as f32,
+            )) * 25.0;
+            let lens = cam.position + d.x * cam.right + d.y * cam.up;
+            let z = 1.0 - u1 * (1.0 - cos_max);
+            let r = (1.0 - z * z).sqrt();
+            let phi = 2.0 * std::f64::consts::PI * u2;
+            let local = Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
+            let dir = frame.to_world(local).normalize();
+            let inv_pdf = 2.0 * std::f64::consts::PI * (1.0 - cos_max) * lens_area;
+            we += film.importance(lens, dir) as f64 * dir.dot(cam.forward) as f64 * inv_pdf;
+            pdf_pos += film.pdf_importance(lens, dir).0 as f64;
+        }
+        let we = we / n as f64;
+        assert!((we - 1.0).abs() < 1e-2, "∫∫ W_e cos dω dA = {we}");
+        // The positional density is 1 / A_lens where the ray reaches the film.
+        assert!(pdf_pos > 0.0);
     }
 
     #[test]
@@ -308,8 +506,9 @@ mod tests {
             let local = Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
             let dir = frame.to_world(local).normalize();
             let inv_pdf = 2.0 * std::f64::consts::PI * (1.0 - cos_max);
-            we += film.importance(dir) as f64 * dir.dot(cam.forward) as f64 * inv_pdf;
-            pdf += film.pdf_importance(dir).1 as f64 * inv_pdf;
+            let o = cam.position;
+            we += film.importance(o, dir) as f64 * dir.dot(cam.forward) as f64 * inv_pdf;
+            pdf += film.pdf_importance(o, dir).1 as f64 * inv_pdf;
         }
         let (we, pdf) = (we / n as f64, pdf / n as f64);
         assert!((we - 1.0).abs() < 5e-3, "∫ W_e cos dω = {we}");

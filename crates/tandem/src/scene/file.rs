@@ -90,9 +90,9 @@ struct CameraEntry {
     look_at: [f32; 3],
     up: Option<[f32; 3]>,
     fov_y: Option<f32>,
-    /// Reserved for `model = "thin_lens"`.
+    /// Lens radius of `model = "thin_lens"`, scene units.
     lens_radius: Option<f32>,
-    /// Reserved for `model = "thin_lens"`.
+    /// Distance in focus of `model = "thin_lens"`, scene units.
     focus_distance: Option<f32>,
 }
 
@@ -534,29 +534,41 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
 }
 
 fn camera(c: &CameraEntry) -> Result<Camera, String> {
-    match c.model.as_deref().unwrap_or("pinhole") {
-        "pinhole" => {}
+    let thin_lens = match c.model.as_deref().unwrap_or("pinhole") {
+        "pinhole" => {
+            for (key, v) in [
+                ("camera.lens_radius", c.lens_radius),
+                ("camera.focus_distance", c.focus_distance),
+            ] {
+                if v.is_some() {
+                    return Err(format!(
+                        "{key} only applies to model = \"thin_lens\" (this camera is a pinhole)"
+                    ));
+                }
+            }
+            None
+        }
         "thin_lens" => {
-            return Err(
-                "camera.model = \"thin_lens\" is not supported yet (supported: \"pinhole\")".into(),
-            )
+            let (Some(r), Some(f)) = (c.lens_radius, c.focus_distance) else {
+                return Err(
+                    "camera.model = \"thin_lens\" needs lens_radius and focus_distance".into(),
+                );
+            };
+            for (key, v) in [("camera.lens_radius", r), ("camera.focus_distance", f)] {
+                if !(v > 0.0 && v.is_finite()) {
+                    return Err(format!(
+                        "{key} = {v} is invalid: must be a positive distance in scene units"
+                    ));
+                }
+            }
+            Some((r, f))
         }
         other => {
             return Err(format!(
-                "camera.model = \"{other}\" is unknown (supported: \"pinhole\")"
+                "camera.model = \"{other}\" is unknown (supported: \"pinhole\", \"thin_lens\")"
             ))
         }
-    }
-    for (key, v) in [
-        ("camera.lens_radius", c.lens_radius),
-        ("camera.focus_distance", c.focus_distance),
-    ] {
-        if v.is_some() {
-            return Err(format!(
-                "{key} only applies to model = \"thin_lens\", which is not supported yet"
-            ));
-        }
-    }
+    };
     let position = Vec3::from_array(c.position);
     let target = Vec3::from_array(c.look_at);
     let up = Vec3::from_array(c.up.unwrap_or([0.0, 1.0, 0.0]));
@@ -591,8 +603,14 @@ fn camera(c: &CameraEntry) -> Result<Camera, String> {
             "camera.fov_y = {fov} is invalid: must be in (0, 180) degrees"
         ));
     }
-    Camera::look_at(position, target, up_dir, fov)
-        .ok_or_else(|| "camera: cannot build an orthonormal frame".to_string())
+    let camera = Camera::look_at(position, target, up_dir, fov)
+        .ok_or_else(|| "camera: cannot build an orthonormal frame".to_string())?;
+    match thin_lens {
+        None => Ok(camera),
+        Some((r, f)) => camera
+            .with_thin_lens(r, f)
+            .ok_or_else(|| "camera: invalid thin lens".to_string()),
+    }
 }
 
 #[cfg(test)]
@@ -624,7 +642,21 @@ mod tests {
         );
         let mut c = cam([0.0, 0.0, 1.0], [0.0; 3], [0.0, 1.0, 0.0]);
         c.model = Some("thin_lens".into());
-        assert!(camera(&c).unwrap_err().contains("not supported yet"));
+        assert!(camera(&c).unwrap_err().contains("needs lens_radius"));
+        c.lens_radius = Some(-1.0);
+        c.focus_distance = Some(2.0);
+        assert!(camera(&c).unwrap_err().contains("camera.lens_radius = -1"));
+        c.lens_radius = Some(0.1);
+        let lens = camera(&c).unwrap();
+        assert!(lens.has_lens());
+        assert_eq!(
+            lens.projection,
+            crate::scene::Projection::ThinLens {
+                fov_y_degrees: 40.0,
+                lens_radius: 0.1,
+                focus_distance: 2.0
+            }
+        );
     }
 
     #[test]
