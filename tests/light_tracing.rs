@@ -320,3 +320,93 @@ fn lt_sees_the_environment_and_a_diffuse_sphere_under_it_has_its_albedo() {
         "standard error {se} too large for a meaningful test"
     );
 }
+
+/// Hard cases in one scene: the camera inside a glass sphere, a light inside another, and a
+/// light seen exactly edge-on (its plane contains the camera), in a closed grey room.
+fn hard_cases_scene(max_depth: u32, integrator: IntegratorKind) -> Scene {
+    let cam_pos = Vec3::new(1.0, 0.2, 1.5);
+    let a = Vec3::new(-1.0, 0.0, 0.0);
+    let mut positions = Vec::new();
+    let mut material = Vec::new();
+    let mut add = |tris: Vec<[Vec3; 3]>, m: u32| {
+        for t in tris {
+            positions.push(t);
+            material.push(m);
+        }
+    };
+    add(icosphere(Vec3::ZERO, 3.0, 2, true), 0);
+    add(icosphere(a, 0.6, 2, false), 1);
+    add(icosphere(cam_pos, 0.4, 2, false), 1);
+    // A light inside sphere A, facing up.
+    add(
+        vec![[
+            a + Vec3::new(-0.2, 0.0, -0.2),
+            a + Vec3::new(0.0, 0.0, 0.2),
+            a + Vec3::new(0.2, 0.0, -0.2),
+        ]],
+        2,
+    );
+    // A light edge-on to the camera: its plane y = 0.2 contains the camera position.
+    add(
+        vec![[
+            Vec3::new(0.5, 0.2, -1.0),
+            Vec3::new(1.0, 0.2, -2.0),
+            Vec3::new(1.5, 0.2, -1.0),
+        ]],
+        2,
+    );
+    let camera = Camera::look_at(cam_pos, a, Vec3::Y, 60.0).unwrap();
+    Scene {
+        source: "<hard cases>".into(),
+        mesh: Mesh {
+            normals: Vec::new(),
+            uvs: Vec::new(),
+            material,
+            positions,
+        },
+        materials: vec![
+            Material::lambertian("room", Vec3::splat(0.5)),
+            {
+                let mut glass = Material::lambertian("glass", Vec3::ZERO);
+                glass.set_surface(tandem::scene::SurfaceModel::Glass { ior: 1.5 });
+                glass
+            },
+            Material::lambertian("light", Vec3::ZERO).with_emission(Vec3::splat(50.0)),
+        ],
+        camera,
+        environment: None,
+        settings: RenderSettings {
+            width: 24,
+            height: 24,
+            spp: 8,
+            max_depth,
+            rr_depth: Some(3),
+            integrator,
+            seed: 0,
+        },
+        warnings: Vec::new(),
+    }
+}
+
+#[test]
+fn hard_cases_give_no_nan_or_infinity() {
+    // `render_replicas` fails on any non-finite sample or splat.
+    for integrator in IntegratorKind::ALL {
+        for max_depth in [1, 2, 3, 12] {
+            let scene = hard_cases_scene(max_depth, integrator);
+            let images = render_replicas(&scene, 0..2, &options());
+            for img in &images {
+                assert!(img.iter().all(|p| p.is_finite() && p.min_element() >= 0.0));
+            }
+            let mean = images[0].iter().map(|p| p.x as f64).sum::<f64>() / images[0].len() as f64;
+            eprintln!("{integrator}, max_depth {max_depth}: image mean {mean:.5}");
+            if integrator == IntegratorKind::Path && max_depth >= 3 {
+                // Light reaches the camera through its own glass sphere.
+                assert!(
+                    mean > 0.0,
+                    "{integrator}, max_depth {max_depth}: black image"
+                );
+            }
+        }
+    }
+}
