@@ -32,9 +32,21 @@ fn with(scene: &Scene, integrator: IntegratorKind) -> Scene {
 /// of `block` pixels and the whole image agree; also checks that the whole-image test rejects
 /// the path tracer's image scaled by `1 + detectable`, so that the test has the power it claims.
 fn assert_lt_agrees_with_pt(scene: &Scene, seeds: u64, block: u32, detectable: f64, label: &str) {
+    assert_lt_agrees_with_pt_at(scene, 8, seeds, block, detectable, label)
+}
+
+/// [`assert_lt_agrees_with_pt`] with `pt_factor` times the samples for `pt`.
+fn assert_lt_agrees_with_pt_at(
+    scene: &Scene,
+    pt_factor: u32,
+    seeds: u64,
+    block: u32,
+    detectable: f64,
+    label: &str,
+) {
     let (w, h) = (scene.settings.width, scene.settings.height);
     let mut pt_scene = with(scene, IntegratorKind::Path);
-    pt_scene.settings.spp *= 8;
+    pt_scene.settings.spp *= pt_factor;
     let pt = render_replicas(&pt_scene, 100..100 + seeds, &options());
     let lt = render_replicas(
         &with(scene, IntegratorKind::LightTracing),
@@ -408,5 +420,148 @@ fn hard_cases_give_no_nan_or_infinity() {
                 );
             }
         }
+    }
+}
+
+/// A latitude–longitude map: a dim blue-grey sky with a small bright warm patch (a "sun" of
+/// 2 × 1 texels) above the horizon, a dark ground.
+fn sky_map() -> std::sync::Arc<tandem::texture::Texture> {
+    let (w, h) = (64usize, 32usize);
+    let texels = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            if (40..42).contains(&x) && y == 9 {
+                Vec3::new(400.0, 300.0, 200.0)
+            } else if y < h / 2 {
+                Vec3::new(0.3, 0.4, 0.6) * (1.0 - y as f32 / h as f32)
+            } else {
+                Vec3::splat(0.05)
+            }
+        })
+        .collect();
+    std::sync::Arc::new(tandem::texture::Texture::from_linear(w, h, texels).unwrap())
+}
+
+/// A diffuse sphere on a diffuse floor under `environment`.
+fn outdoor_scene(environment: Environment) -> Scene {
+    let mut positions = icosphere(Vec3::new(0.0, 1.0, 0.0), 1.0, 3, false);
+    let n = positions.len();
+    let f = 6.0;
+    positions.push([
+        Vec3::new(-f, 0.0, -f),
+        Vec3::new(-f, 0.0, f),
+        Vec3::new(f, 0.0, f),
+    ]);
+    positions.push([
+        Vec3::new(-f, 0.0, -f),
+        Vec3::new(f, 0.0, f),
+        Vec3::new(f, 0.0, -f),
+    ]);
+    let mut material = vec![0; n];
+    material.extend([1, 1]);
+    Scene {
+        source: "<outdoor>".into(),
+        mesh: Mesh {
+            positions,
+            normals: Vec::new(),
+            uvs: Vec::new(),
+            material,
+        },
+        materials: vec![
+            Material::lambertian("sphere", Vec3::new(0.7, 0.5, 0.3)),
+            Material::lambertian("floor", Vec3::splat(0.5)),
+        ],
+        camera: Camera::look_at(
+            Vec3::new(0.0, 2.5, 6.0),
+            Vec3::new(0.0, 0.8, 0.0),
+            Vec3::Y,
+            40.0,
+        )
+        .unwrap(),
+        environment: Some(environment),
+        settings: RenderSettings {
+            width: 32,
+            height: 32,
+            spp: 16,
+            max_depth: 6,
+            rr_depth: None,
+            seed: 0,
+            ..RenderSettings::default()
+        },
+        warnings: Vec::new(),
+    }
+}
+
+#[test]
+fn lt_agrees_with_pt_under_an_environment_map() {
+    let mut scene = outdoor_scene(Environment::Map {
+        path: "<sky>".into(),
+        image: sky_map(),
+        scale: 1.0,
+        up: Vec3::Y,
+        rotation_degrees: 30.0,
+    });
+    // Light paths from a sky mostly miss the view: lt needs the samples here.
+    scene.settings.spp = 96;
+    assert_lt_agrees_with_pt_at(&scene, 1, 12, 8, 0.03, "environment map");
+}
+
+#[test]
+fn a_constant_environment_map_renders_as_the_uniform_dome() {
+    // The same radiance from every direction, as a 16 × 8 map: a diffuse sphere reflects its
+    // albedo, the background is the radiance, in pt and lt alike.
+    let image = std::sync::Arc::new(
+        tandem::texture::Texture::from_linear(16, 8, vec![Vec3::ONE; 128]).unwrap(),
+    );
+    let rho = 0.6;
+    for integrator in IntegratorKind::ALL {
+        let camera = Camera::look_at(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, Vec3::Y, 30.0).unwrap();
+        let settings = RenderSettings {
+            width: 32,
+            height: 32,
+            spp: 64,
+            max_depth: 64,
+            rr_depth: Some(4),
+            integrator,
+            seed: 0,
+        };
+        let scene = single_material_scene(
+            icosphere(Vec3::ZERO, 1.0, 4, false),
+            diffuse("sphere", rho, 0.0),
+            camera,
+            Some(Environment::Map {
+                path: "<constant>".into(),
+                image: image.clone(),
+                scale: 1.0,
+                up: Vec3::new(0.2, 1.0, 0.1).normalize(),
+                rotation_degrees: 10.0,
+            }),
+            settings,
+        );
+        let images = render_replicas(&scene, 0..10, &options());
+        let mut inside = Vec::new();
+        for img in &images {
+            inside.push(
+                (12..20)
+                    .flat_map(|y| (12..20).map(move |x| (x, y)))
+                    .map(|(x, y)| img[y * 32 + x].x)
+                    .sum::<f32>()
+                    / 64.0,
+            );
+            for (x, y) in [(0, 0), (31, 0), (0, 31), (31, 31)] {
+                let p = img[y * 32 + x];
+                assert!(
+                    (p - Vec3::ONE).abs().max_element() < 1e-6,
+                    "{integrator}: background {p}"
+                );
+            }
+        }
+        let (mean, se) = mean_and_standard_error(&inside);
+        eprintln!("{integrator}: sphere under a constant map {mean:.5} ± {se:.5}");
+        assert!(
+            (mean - rho as f64).abs() < 5.0 * se + 1e-5,
+            "{integrator}: {mean} ± {se}"
+        );
+        assert!(se < 0.01, "{integrator}: standard error {se} too large");
     }
 }

@@ -982,3 +982,111 @@ fn surfaces_without_a_diffuse_colour_carry_no_texture() {
         );
     }
 }
+
+/// `[environment] type = "map"`: an EXR (written here) or PNG resolved against the scene file,
+/// with its intensity, up axis and rotation; every mistake is named.
+#[test]
+fn environment_maps_load_from_the_scene_file() {
+    let dir = write_files("envmap", &[("t.obj", TRIANGLE)]);
+    let (w, h) = (8u32, 4u32);
+    let texels: Vec<Vec3> = (0..w * h).map(|i| Vec3::new(i as f32, 1.0, 0.5)).collect();
+    tandem::film::write_exr(&dir.0.join("sky.exr"), w, h, &texels).unwrap();
+    let model = "[[model]]\npath = \"t.obj\"\n";
+    std::fs::write(
+        dir.0.join("ok.toml"),
+        format!(
+            "{model}[environment]\ntype = \"map\"\npath = \"sky.exr\"\nintensity = 2\nup = [0, 0, 3]\nrotation = 90\n"
+        ),
+    )
+    .unwrap();
+    let scene = scene::load(&dir.0.join("ok.toml")).unwrap();
+    assert!(
+        scene.warnings.iter().all(|w| w.contains("no material")),
+        "{:?}",
+        scene.warnings
+    );
+    match &scene.environment {
+        Some(scene::Environment::Map {
+            image,
+            scale,
+            up,
+            rotation_degrees,
+            path,
+        }) => {
+            assert_eq!((image.width(), image.height()), (8, 4));
+            assert_eq!(
+                image.texel(5, 2),
+                texels[2 * 8 + 5],
+                "EXR values stay linear"
+            );
+            assert_eq!(*scale, 2.0);
+            assert_eq!(*up, Vec3::Z);
+            assert_eq!(*rotation_degrees, 90.0);
+            assert!(path.ends_with("sky.exr"));
+        }
+        other => panic!("expected a map, got {other:?}"),
+    }
+    let shading = tandem::interaction::ShadingScene::new(&scene);
+    assert_eq!(
+        shading.plan.environment,
+        Some(tandem::plan::EnvironmentKind::Map)
+    );
+    assert_eq!(shading.lights.infinite_lights().count(), 1);
+
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "no-path",
+            "[environment]\ntype = \"map\"\n",
+            &["environment.path is required", "EXR"],
+        ),
+        (
+            "missing",
+            "[environment]\ntype = \"map\"\npath = \"nowhere.exr\"\n",
+            &[
+                "environment.path = \"nowhere.exr\"",
+                "nowhere.exr",
+                "cannot read",
+            ],
+        ),
+        (
+            "not-an-image",
+            "[environment]\ntype = \"map\"\npath = \"t.obj\"\n",
+            &["environment.path = \"t.obj\"", "unsupported image"],
+        ),
+        (
+            "radiance-on-map",
+            "[environment]\ntype = \"map\"\npath = \"sky.exr\"\nradiance = 1\n",
+            &["environment.radiance", "does not apply", "map"],
+        ),
+        (
+            "path-on-uniform",
+            "[environment]\nradiance = 1\npath = \"sky.exr\"\n",
+            &["environment.path", "does not apply", "uniform"],
+        ),
+        (
+            "uniform-without-radiance",
+            "[environment]\ntype = \"uniform\"\n",
+            &["environment.radiance is required"],
+        ),
+        (
+            "negative-intensity",
+            "[environment]\ntype = \"map\"\npath = \"sky.exr\"\nintensity = -1\n",
+            &["environment.intensity = -1"],
+        ),
+        (
+            "zero-up",
+            "[environment]\ntype = \"map\"\npath = \"sky.exr\"\nup = [0, 0, 0]\n",
+            &["environment.up"],
+        ),
+        (
+            "unknown-type",
+            "[environment]\ntype = \"sky\"\n",
+            &["environment.type = \"sky\"", "\"uniform\", \"map\""],
+        ),
+    ];
+    for (tag, body, needles) in cases {
+        let name = format!("{tag}.toml");
+        std::fs::write(dir.0.join(&name), format!("{model}{body}")).unwrap();
+        expect_error(&dir.0, &name, needles);
+    }
+}

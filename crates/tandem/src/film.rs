@@ -507,6 +507,15 @@ pub fn peak_radiance(scene: &Scene) -> f32 {
         .map(|(m, _)| m.emission.max_element());
     let environment = scene.environment.iter().map(|e| match e {
         Environment::Uniform { radiance } => radiance.max_element(),
+        Environment::Map { image, scale, .. } => {
+            let mut m = 0.0f32;
+            for y in 0..image.height() {
+                for x in 0..image.width() {
+                    m = m.max(image.texel(x, y).max_element());
+                }
+            }
+            m * scale
+        }
     });
     emitted
         .chain(environment)

@@ -14,6 +14,8 @@ use crate::scene::{Environment, Scene, SurfaceModel};
 pub enum EnvironmentKind {
     /// A uniform dome.
     Uniform,
+    /// A latitude–longitude map, importance sampled.
+    Map,
 }
 
 /// The effects a scene needs.
@@ -75,6 +77,7 @@ impl RenderPlan {
             area_lights,
             environment: scene.environment.as_ref().map(|e| match e {
                 Environment::Uniform { .. } => EnvironmentKind::Uniform,
+                Environment::Map { .. } => EnvironmentKind::Map,
             }),
             diffuse: used_materials().any(|m| {
                 matches!(
@@ -124,6 +127,10 @@ impl fmt::Display for RenderPlan {
         )?;
         match self.environment {
             Some(EnvironmentKind::Uniform) => writeln!(f, "  environment        uniform dome")?,
+            Some(EnvironmentKind::Map) => writeln!(
+                f,
+                "  environment        latitude-longitude map, sampled by luminance x sin(theta)"
+            )?,
             None => writeln!(
                 f,
                 "  environment        none (escaped rays end without lookup)"

@@ -173,6 +173,146 @@ impl AliasTable {
     }
 }
 
+/// A piecewise-constant density on `[0, 1)` with `n` equal cells of the given non-negative
+/// weights (pbrt's `PiecewiseConstant1D`), sampled by inverting its CDF.
+#[derive(Clone, Debug)]
+pub struct PiecewiseConstant1D {
+    /// Cell weights.
+    func: Vec<f32>,
+    /// CDF at the cell boundaries (`n + 1` values, 0 to 1).
+    cdf: Vec<f32>,
+    /// `∫ func` over `[0, 1)`: the mean weight.
+    integral: f32,
+}
+
+impl PiecewiseConstant1D {
+    /// The density of `weights` (non-negative, finite, at least one); all-zero weights give the
+    /// uniform density, so every cell can still be sampled. `None` for an empty, negative or
+    /// non-finite weight.
+    pub fn new(weights: &[f32]) -> Option<PiecewiseConstant1D> {
+        if weights.is_empty() || weights.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
+            return None;
+        }
+        let n = weights.len();
+        let total: f64 = weights.iter().map(|&w| w as f64).sum();
+        let (func, total) = if total > 0.0 {
+            (weights.to_vec(), total)
+        } else {
+            (vec![1.0; n], n as f64)
+        };
+        let mut cdf = Vec::with_capacity(n + 1);
+        let mut acc = 0.0f64;
+        cdf.push(0.0);
+        for &w in &func {
+            acc += w as f64;
+            cdf.push((acc / total) as f32);
+        }
+        cdf[n] = 1.0;
+        Some(PiecewiseConstant1D {
+            func,
+            cdf,
+            integral: (total / n as f64) as f32,
+        })
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.func.len()
+    }
+
+    /// Whether there are no cells (never, once built).
+    pub fn is_empty(&self) -> bool {
+        self.func.is_empty()
+    }
+
+    /// `∫ f` over `[0, 1)` of the weights as a step function.
+    pub fn integral(&self) -> f32 {
+        self.integral
+    }
+
+    /// A point `x ∈ [0, 1)` from `u ∈ [0, 1)`, its density and its cell.
+    #[inline]
+    pub fn sample(&self, u: f32) -> (f32, f32, usize) {
+        let n = self.func.len();
+        // The last boundary with cdf ≤ u, skipping empty cells.
+        let i = self
+            .cdf
+            .partition_point(|&c| c <= u)
+            .saturating_sub(1)
+            .min(n - 1);
+        let width = self.cdf[i + 1] - self.cdf[i];
+        let du = if width > 0.0 {
+            (u - self.cdf[i]) / width
+        } else {
+            0.0
+        };
+        let x = ((i as f32 + du.clamp(0.0, 1.0)) / n as f32).min(1.0 - f32::EPSILON / 2.0);
+        (x, self.func[i] / self.integral, i)
+    }
+
+    /// The density at `x ∈ [0, 1)`.
+    #[inline]
+    pub fn pdf(&self, x: f32) -> f32 {
+        let n = self.func.len();
+        let i = ((x * n as f32) as usize).min(n - 1);
+        self.func[i] / self.integral
+    }
+}
+
+/// A piecewise-constant density on `[0, 1)²` over a grid of cells (pbrt's
+/// `PiecewiseConstant2D`): rows chosen by their marginal, then a column in the row.
+#[derive(Clone, Debug)]
+pub struct PiecewiseConstant2D {
+    /// One distribution per row, over its columns.
+    rows: Vec<PiecewiseConstant1D>,
+    /// Over rows, by each row's integral.
+    marginal: PiecewiseConstant1D,
+}
+
+impl PiecewiseConstant2D {
+    /// The density of `weights` (`width × height`, row-major, non-negative, finite); `None`
+    /// when the sizes disagree or a weight is invalid.
+    pub fn new(weights: &[f32], width: usize, height: usize) -> Option<PiecewiseConstant2D> {
+        if width == 0 || height == 0 || weights.len() != width * height {
+            return None;
+        }
+        let rows: Option<Vec<_>> = weights
+            .chunks_exact(width)
+            .map(PiecewiseConstant1D::new)
+            .collect();
+        let rows = rows?;
+        let integrals: Vec<f32> = rows
+            .iter()
+            .zip(weights.chunks_exact(width))
+            .map(|(r, w)| {
+                if w.iter().any(|&x| x > 0.0) {
+                    r.integral()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let marginal = PiecewiseConstant1D::new(&integrals)?;
+        Some(PiecewiseConstant2D { rows, marginal })
+    }
+
+    /// A point `(x, y) ∈ [0, 1)²` from `u`, with its density.
+    #[inline]
+    pub fn sample(&self, u: Vec2) -> (Vec2, f32) {
+        let (y, pdf_y, row) = self.marginal.sample(u.y);
+        let (x, pdf_x, _) = self.rows[row].sample(u.x);
+        (Vec2::new(x, y), pdf_x * pdf_y)
+    }
+
+    /// The density at `(x, y) ∈ [0, 1)²`.
+    #[inline]
+    pub fn pdf(&self, p: Vec2) -> f32 {
+        let h = self.rows.len();
+        let row = ((p.y * h as f32) as usize).min(h - 1);
+        self.marginal.pdf(p.y) * self.rows[row].pdf(p.x)
+    }
+}
+
 /// An orthonormal basis with `n` as its z axis (Duff et al. 2017, branchless).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frame {
@@ -211,6 +351,48 @@ impl Frame {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn piecewise_constant_densities_match_their_samples() {
+        use super::{PiecewiseConstant1D, PiecewiseConstant2D};
+        let d = PiecewiseConstant1D::new(&[0.0, 1.0, 3.0, 0.0, 4.0]).unwrap();
+        let n = 100_000;
+        let mut counts = [0u32; 5];
+        for i in 0..n {
+            let u = (i as f32 + 0.5) / n as f32;
+            let (x, pdf, cell) = d.sample(u);
+            assert!((0.0..1.0).contains(&x));
+            assert_eq!(cell, (x * 5.0) as usize);
+            assert_eq!(pdf, d.pdf(x));
+            counts[cell] += 1;
+        }
+        let expect = [0.0, 0.125, 0.375, 0.0, 0.5];
+        for c in 0..5 {
+            assert!(
+                (counts[c] as f64 / n as f64 - expect[c]).abs() < 1e-3,
+                "{counts:?}"
+            );
+        }
+        // The density integrates to one.
+        let integral: f32 = (0..5).map(|c| d.pdf((c as f32 + 0.5) / 5.0) / 5.0).sum();
+        assert!((integral - 1.0).abs() < 1e-6);
+        assert!(PiecewiseConstant1D::new(&[]).is_none());
+        assert!(PiecewiseConstant1D::new(&[1.0, f32::NAN]).is_none());
+        // All zero: uniform.
+        assert_eq!(PiecewiseConstant1D::new(&[0.0, 0.0]).unwrap().pdf(0.7), 1.0);
+
+        let w = [1.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.5, 0.5, 4.0];
+        let d2 = PiecewiseConstant2D::new(&w, 3, 3).unwrap();
+        let total: f32 = w.iter().sum();
+        for i in 0..2000 {
+            let u = super::Vec2::new((i as f32 * 0.618_034).fract(), (i as f32 + 0.5) / 2000.0);
+            let (p, pdf) = d2.sample(u);
+            let cell = (p.y * 3.0) as usize * 3 + (p.x * 3.0) as usize;
+            assert!(w[cell] > 0.0, "sampled an empty cell {cell}");
+            assert!((pdf - w[cell] * 9.0 / total).abs() < 1e-4, "{pdf}");
+            assert!((d2.pdf(p) - pdf).abs() < 1e-5);
+        }
+    }
+
     use super::*;
 
     #[test]

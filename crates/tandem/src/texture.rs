@@ -51,6 +51,14 @@ pub enum TextureError {
         /// The decoder's message.
         message: String,
     },
+    /// The OpenEXR decoder rejected the file.
+    #[error("{path}: invalid OpenEXR: {message}")]
+    Exr {
+        /// The file.
+        path: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
     /// The JPEG decoder rejected the file.
     #[error("{path}: invalid JPEG: {message}")]
     Jpeg {
@@ -155,7 +163,8 @@ impl Texture {
         self.texels[y * self.width + x]
     }
 
-    /// Loads a PNG or JPEG file (chosen by its first bytes, not its extension).
+    /// Loads a PNG, JPEG or OpenEXR file (chosen by its first bytes, not its extension). EXR
+    /// values are linear whatever `space` says; PNG and JPEG follow `space`.
     pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, TextureError> {
         let io = |source| TextureError::Io {
             path: path.to_path_buf(),
@@ -186,18 +195,21 @@ impl Texture {
         }
     }
 
-    /// Decodes PNG or JPEG bytes; `path` only names the source in errors.
+    /// Decodes PNG, JPEG or OpenEXR bytes; `path` only names the source in errors.
     pub fn decode(bytes: &[u8], path: &Path, space: ColorSpace) -> Result<Texture, TextureError> {
         const PNG_MAGIC: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
+        const EXR_MAGIC: [u8; 4] = [0x76, 0x2F, 0x31, 0x01];
         if bytes.starts_with(&PNG_MAGIC) {
             decode_png(bytes, path, space)
         } else if bytes.starts_with(&[0xFF, 0xD8]) {
             decode_jpeg(bytes, path, space)
+        } else if bytes.starts_with(&EXR_MAGIC) {
+            decode_exr(bytes, path)
         } else {
             Err(TextureError::Unsupported {
                 path: path.to_path_buf(),
                 what: format!(
-                    "first bytes {:02X?}, expected a PNG or JPEG signature",
+                    "first bytes {:02X?}, expected a PNG, JPEG or OpenEXR signature",
                     &bytes[..bytes.len().min(8)]
                 ),
             })
@@ -329,6 +341,42 @@ fn decode_jpeg(bytes: &[u8], path: &Path, space: ColorSpace) -> Result<Texture, 
             what: format!("JPEG pixel format {f:?}, expected grey or RGB"),
         }),
     }
+}
+
+/// Decodes the first RGB(A) layer of an OpenEXR file at its largest resolution (alpha ignored);
+/// values stay linear.
+fn decode_exr(bytes: &[u8], path: &Path) -> Result<Texture, TextureError> {
+    use exr::prelude::*;
+    let err = |message: String| TextureError::Exr {
+        path: path.to_path_buf(),
+        message,
+    };
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |size: Vec2<usize>, _: &RgbaChannels| {
+                (size.width(), vec![Vec3::ZERO; size.width() * size.height()])
+            },
+            |(w, texels): &mut (usize, Vec<Vec3>),
+             pos: Vec2<usize>,
+             (r, g, b, _a): (f32, f32, f32, f32)| {
+                texels[pos.y() * *w + pos.x()] = Vec3::new(r, g, b);
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(std::io::Cursor::new(bytes))
+        .map_err(|e| err(e.to_string()))?;
+    let size = image.layer_data.size;
+    let (_, texels) = image.layer_data.channel_data.pixels;
+    Texture::from_linear(size.width(), size.height(), texels).map_err(|_| {
+        err(format!(
+            "bad dimensions {} x {}",
+            size.width(),
+            size.height()
+        ))
+    })
 }
 
 #[cfg(test)]

@@ -21,6 +21,7 @@
 
 mod area;
 mod environment;
+mod envmap;
 
 use glam::{Vec2, Vec3};
 
@@ -31,6 +32,7 @@ use crate::scene::{Environment, Scene};
 
 pub use area::AreaLight;
 pub use environment::UniformEnvironment;
+pub use envmap::EnvironmentMap;
 
 /// Luminance of linear sRGB/Rec.709 RGB.
 #[inline]
@@ -152,19 +154,21 @@ pub struct EmittedRay {
 }
 
 /// One light of a scene.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub enum Light {
     /// An emissive triangle.
     Area(AreaLight),
     /// Uniform light from infinity.
     Uniform(UniformEnvironment),
+    /// Light from infinity given by a latitude–longitude image.
+    Map(EnvironmentMap),
 }
 
 impl Light {
     /// Whether the light lies at infinity (rays that escape the scene see it).
     #[inline]
     pub fn is_infinite(&self) -> bool {
-        matches!(self, Light::Uniform(_))
+        matches!(self, Light::Uniform(_) | Light::Map(_))
     }
 
     /// Receives the scene's bounds (lights at infinity need them).
@@ -172,6 +176,7 @@ impl Light {
         match self {
             Light::Area(_) => {}
             Light::Uniform(e) => e.preprocess(bounds),
+            Light::Map(e) => e.preprocess(bounds),
         }
     }
 
@@ -182,6 +187,7 @@ impl Light {
         match self {
             Light::Area(l) => l.sample_li(ctx, u),
             Light::Uniform(e) => Some(e.sample_li(ctx, u)),
+            Light::Map(e) => e.sample_li(ctx, u),
         }
     }
 
@@ -191,6 +197,7 @@ impl Light {
         match self {
             Light::Area(l) => l.sample_le(u_pos, u_dir),
             Light::Uniform(e) => e.sample_le(u_pos, u_dir),
+            Light::Map(e) => e.sample_le(u_pos, u_dir),
         }
     }
 
@@ -201,6 +208,7 @@ impl Light {
         match self {
             Light::Area(l) => l.pdf_le(dir),
             Light::Uniform(e) => e.pdf_le(dir),
+            Light::Map(e) => e.pdf_le(dir),
         }
     }
 
@@ -210,6 +218,7 @@ impl Light {
         match self {
             Light::Area(l) => l.power(),
             Light::Uniform(e) => e.power(),
+            Light::Map(e) => e.power(),
         }
     }
 }
@@ -247,11 +256,25 @@ impl LightSet {
             }
         }
         if let Some(e) = &scene.environment {
-            lights.push(match e {
+            match e {
                 Environment::Uniform { radiance } => {
-                    Light::Uniform(UniformEnvironment::new(*radiance))
+                    lights.push(Light::Uniform(UniformEnvironment::new(*radiance)))
                 }
-            });
+                Environment::Map {
+                    image,
+                    scale,
+                    up,
+                    rotation_degrees,
+                    ..
+                } => {
+                    // A map without light (all black) is no light; the loader warns.
+                    if let Some(m) =
+                        EnvironmentMap::new(image.clone(), *scale, *up, *rotation_degrees)
+                    {
+                        lights.push(Light::Map(m));
+                    }
+                }
+            }
         }
         let bounds = SceneBounds::of_triangles(&mesh.positions);
         for l in &mut lights {
@@ -365,6 +388,9 @@ impl LightSet {
             .iter()
             .filter_map(move |&k| match &self.lights[k as usize] {
                 Light::Uniform(e) => {
+                    Some((e.radiance_along(dir), self.pmf(k as usize) * e.pdf_li(dir)))
+                }
+                Light::Map(e) => {
                     Some((e.radiance_along(dir), self.pmf(k as usize) * e.pdf_li(dir)))
                 }
                 Light::Area(_) => None,

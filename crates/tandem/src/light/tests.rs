@@ -203,3 +203,141 @@ fn the_set_chooses_by_power_and_its_densities_include_the_choice() {
 }
 
 const UNIFORM_SPHERE_PDF_TEST: f32 = 1.0 / (4.0 * PI);
+
+/// A small map with a bright patch, a dim gradient, black texels and a coloured row.
+fn test_map(up: Vec3, rotation: f32) -> EnvironmentMap {
+    let (w, h) = (16usize, 8usize);
+    let texels = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            if (5..7).contains(&x) && y == 2 {
+                Vec3::new(40.0, 30.0, 20.0)
+            } else if y == 7 {
+                Vec3::new(0.0, 0.0, 0.5)
+            } else if x == 0 {
+                Vec3::ZERO
+            } else {
+                Vec3::splat(0.1 + 0.05 * x as f32)
+            }
+        })
+        .collect();
+    let image = std::sync::Arc::new(crate::texture::Texture::from_linear(w, h, texels).unwrap());
+    let mut m = EnvironmentMap::new(image, 2.0, up, rotation).unwrap();
+    m.preprocess(SceneBounds {
+        centre: Vec3::new(1.0, 2.0, 3.0),
+        radius: 2.5,
+    });
+    m
+}
+
+#[test]
+fn environment_map_density_integrates_to_one_and_matches_its_samples() {
+    for (up, rot) in [
+        (Vec3::Y, 0.0),
+        (Vec3::new(0.3, 1.0, -0.2).normalize(), 70.0),
+    ] {
+        let m = test_map(up, rot);
+        // ∫ pdf dω over the sphere, by uniform directions.
+        let n = 200_000;
+        let integral: f64 = lattice(n)
+            .map(|u| m.pdf_li(uniform_sphere(u)) as f64 * 4.0 * std::f64::consts::PI)
+            .sum::<f64>()
+            / n as f64;
+        assert!((integral - 1.0).abs() < 1e-2, "∫ pdf dω = {integral}");
+        // Samples carry the density and radiance of their direction.
+        let ctx = context(Vec3::ZERO);
+        for u in lattice(5000) {
+            // (The lattice's first point lies on a pole, which has density zero.)
+            let Some(s) = m.sample_li(&ctx, u) else {
+                assert_eq!(u.y, 0.0);
+                continue;
+            };
+            assert!((s.wi.length() - 1.0).abs() < 1e-5);
+            let pdf = m.pdf_li(s.wi);
+            assert!(
+                (pdf / s.pdf_solid_angle - 1.0).abs() < 2e-3,
+                "{pdf} vs {}",
+                s.pdf_solid_angle
+            );
+            assert_eq!(s.radiance, m.radiance_along(s.wi));
+            assert!(s.radiance.max_element() > 0.0, "sampled a black texel");
+            assert_eq!(s.pdf_solid_angle, pdf);
+            let e = m.sample_le(u, u).unwrap();
+            let (pa, pd) = m.pdf_le(e.ray.d());
+            assert!(
+                (pa - e.pdf_position).abs() < 1e-6 && (pd / e.pdf_direction - 1.0).abs() < 2e-3
+            );
+        }
+        // E[L / pdf] over light samples = ∫ L dω, which the power is π r² times.
+        let mut est = 0.0f64;
+        let k = 100_000;
+        for u in lattice(k) {
+            if let Some(s) = m.sample_li(&ctx, u) {
+                est += (luminance(s.radiance) / s.pdf_solid_angle) as f64;
+            }
+        }
+        let r = 2.5f64;
+        let phi = std::f64::consts::PI * r * r * est / k as f64;
+        assert!(
+            (phi / m.power() as f64 - 1.0).abs() < 1e-2,
+            "{phi} vs {}",
+            m.power()
+        );
+    }
+}
+
+#[test]
+fn environment_map_layout_top_is_up_centre_is_minus_z_and_the_seam_wraps() {
+    let m = test_map(Vec3::Y, 0.0);
+    // Up: the top row (y = 0), a grey texel: 2 × (0.1 + 0.05 x).
+    let top = m.radiance_along(Vec3::new(0.0, 1.0, -1e-4).normalize());
+    assert!(top.x > 0.0 && top.x == top.z);
+    // Down: the blue bottom row.
+    assert_eq!(m.radiance_along(-Vec3::Y), Vec3::new(0.0, 0.0, 1.0));
+    // The horizontal centre (u = 0.5, column 8) looks along −z; +x is u = 0.75 (column 12).
+    let row = |x: usize| 2.0 * (0.1 + 0.05 * x as f32);
+    let horizon = |d: Vec3| m.radiance_along(d.normalize() + Vec3::new(0.0, -0.2, 0.0));
+    assert!((horizon(Vec3::NEG_Z).x - row(8)).abs() < 1e-6);
+    assert!((horizon(Vec3::X).x - row(12)).abs() < 1e-6);
+    // The seam (+z, u = 0 or 1): column 0 (black) on one side, 15 on the other.
+    let left = m.radiance_along(Vec3::new(-1e-3, -0.2, 1.0).normalize());
+    let right = m.radiance_along(Vec3::new(1e-3, -0.2, 1.0).normalize());
+    assert!(left.is_finite() && right.is_finite());
+    assert_eq!(left.max(right).x, row(15));
+    assert_eq!(left.min(right), Vec3::ZERO);
+    // A rotation by 90° about up moves −z to where −x was.
+    let turned = test_map(Vec3::Y, 90.0);
+    assert_eq!(
+        turned.radiance_along(Vec3::new(-1.0, -0.2, 0.0).normalize()),
+        horizon(Vec3::NEG_Z)
+    );
+    // The poles have density zero and finite radiance.
+    assert_eq!(m.pdf_li(Vec3::Y), 0.0);
+    assert!(m.radiance_along(Vec3::Y).is_finite());
+}
+
+#[test]
+fn a_constant_environment_map_has_the_power_of_the_uniform_dome() {
+    let image = std::sync::Arc::new(
+        crate::texture::Texture::from_linear(8, 4, vec![Vec3::splat(0.7); 32]).unwrap(),
+    );
+    let mut m = EnvironmentMap::new(image, 1.0, Vec3::Y, 0.0).unwrap();
+    let mut u = UniformEnvironment::new(Vec3::splat(0.7));
+    let b = SceneBounds {
+        centre: Vec3::ZERO,
+        radius: 3.0,
+    };
+    m.preprocess(b);
+    u.preprocess(b);
+    assert!(
+        (m.power() / u.power() - 1.0).abs() < 1e-5,
+        "{} vs {}",
+        m.power(),
+        u.power()
+    );
+    // Its density is uniform over the sphere at the rows' centres, up to the row's mean sin θ
+    // against the centre's (2.6 % for four rows).
+    let c = (67.5f32).to_radians();
+    let p = m.pdf_li(Vec3::new(c.sin() * 0.6, c.cos(), -c.sin() * 0.8));
+    assert!((p * 4.0 * PI - 1.0).abs() < 0.03, "{p}");
+}

@@ -125,7 +125,16 @@ struct RenderEntry {
 struct EnvironmentEntry {
     #[serde(rename = "type")]
     kind: Option<String>,
-    radiance: Rgb,
+    /// `uniform`: the radiance.
+    radiance: Option<Rgb>,
+    /// `map`: the image file, relative to the scene file.
+    path: Option<String>,
+    /// `map`: radiance multiplier.
+    intensity: Option<f32>,
+    /// `map`: the direction the map's top row looks along.
+    up: Option<[f32; 3]>,
+    /// `map`: turn about `up`, degrees.
+    rotation: Option<f32>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -387,22 +396,7 @@ pub fn load_scene_file(
 
     let environment = match &file.environment {
         None => None,
-        Some(env) => {
-            let kind = env.kind.as_deref().unwrap_or("uniform");
-            if kind != "uniform" {
-                return Err(invalid(format!(
-                    "environment.type = \"{kind}\" is not supported (supported: \"uniform\")"
-                )));
-            }
-            let radiance = env.radiance.to_vec3();
-            if !(radiance.is_finite() && radiance.cmpge(Vec3::ZERO).all()) {
-                return Err(invalid(format!(
-                    "environment.radiance = {:?} must be finite and non-negative",
-                    radiance.to_array()
-                )));
-            }
-            Some(Environment::Uniform { radiance })
-        }
+        Some(env) => Some(environment(env, dir, &mut warnings).map_err(&invalid)?),
     };
     // An explicit black environment means "no environment", and no default light either.
     let explicit_dark =
@@ -531,6 +525,102 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
         })?;
     }
     Ok(s)
+}
+
+/// The `[environment]` table, with the map's file resolved against `dir`.
+fn environment(
+    env: &EnvironmentEntry,
+    dir: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<Environment, String> {
+    let kind = env.kind.as_deref().unwrap_or("uniform");
+    let only = |key: &str, given: bool| {
+        if given {
+            Err(format!(
+                "environment.{key} does not apply to type = \"{kind}\""
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    match kind {
+        "uniform" => {
+            only("path", env.path.is_some())?;
+            only("intensity", env.intensity.is_some())?;
+            only("up", env.up.is_some())?;
+            only("rotation", env.rotation.is_some())?;
+            let Some(radiance) = env.radiance else {
+                return Err("environment.radiance is required for type = \"uniform\"".into());
+            };
+            let radiance = radiance.to_vec3();
+            if !(radiance.is_finite() && radiance.cmpge(Vec3::ZERO).all()) {
+                return Err(format!(
+                    "environment.radiance = {:?} must be finite and non-negative",
+                    radiance.to_array()
+                ));
+            }
+            Ok(Environment::Uniform { radiance })
+        }
+        "map" => {
+            only("radiance", env.radiance.is_some())?;
+            let Some(rel) = &env.path else {
+                return Err(
+                    "environment.path is required for type = \"map\" (an EXR, PNG or JPEG file)"
+                        .into(),
+                );
+            };
+            let path = dir.join(rel);
+            let image = crate::texture::Texture::load(&path, crate::texture::ColorSpace::Srgb)
+                .map_err(|e| format!("environment.path = \"{rel}\": {e}"))?;
+            let scale = env.intensity.unwrap_or(1.0);
+            if !(scale >= 0.0 && scale.is_finite()) {
+                return Err(format!(
+                    "environment.intensity = {scale} must be finite and non-negative"
+                ));
+            }
+            let up = Vec3::from_array(env.up.unwrap_or([0.0, 1.0, 0.0]));
+            if !(up.is_finite() && up.length_squared() > 0.0) {
+                return Err(format!(
+                    "environment.up = {:?} must be a finite non-zero vector",
+                    up.to_array()
+                ));
+            }
+            let rotation_degrees = env.rotation.unwrap_or(0.0);
+            if !rotation_degrees.is_finite() {
+                return Err(format!(
+                    "environment.rotation = {rotation_degrees} must be finite (degrees)"
+                ));
+            }
+            for y in 0..image.height() {
+                for x in 0..image.width() {
+                    let t = image.texel(x, y);
+                    if !(t.is_finite() && t.cmpge(Vec3::ZERO).all()) {
+                        return Err(format!(
+                            "environment.path = \"{rel}\": texel ({x}, {y}) = {:?} is negative or not finite",
+                            t.to_array()
+                        ));
+                    }
+                }
+            }
+            let dark = (0..image.height())
+                .all(|y| (0..image.width()).all(|x| image.texel(x, y) == Vec3::ZERO));
+            if dark || scale == 0.0 {
+                warnings.push(format!(
+                    "environment.path = \"{rel}\": the map is black (or intensity = 0): no light from it"
+                ));
+            }
+            Ok(Environment::Map {
+                path,
+                image: std::sync::Arc::new(image),
+                scale,
+                up: up.normalize(),
+                rotation_degrees,
+            })
+        }
+        other => Err(format!(
+            "environment.type = \"{other}\" is not supported (supported: \"uniform\", \"map\")"
+        )),
+    }
 }
 
 fn camera(c: &CameraEntry) -> Result<Camera, String> {

@@ -185,6 +185,20 @@ pub enum Environment {
         /// Radiance.
         radiance: Vec3,
     },
+    /// A latitude–longitude image of radiance ([`crate::light::EnvironmentMap`] has the
+    /// layout).
+    Map {
+        /// The file it was loaded from.
+        path: PathBuf,
+        /// Linear RGB radiance per texel, before `scale`.
+        image: std::sync::Arc<crate::texture::Texture>,
+        /// Radiance multiplier (`intensity` in the scene file).
+        scale: f32,
+        /// The direction the map's top row looks along (unit).
+        up: Vec3,
+        /// Turn of the map about `up`, degrees.
+        rotation_degrees: f32,
+    },
 }
 
 /// Which light-transport technique renders the scene.
