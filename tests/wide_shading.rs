@@ -303,6 +303,17 @@ fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
     dome.environment = Some(Environment::Uniform {
         radiance: Vec3::new(0.5, 0.6, 0.9),
     });
+    let mut map = base.clone();
+    let texels = (0..32 * 16)
+        .map(|i| Vec3::new((i % 32) as f32 / 8.0, 0.5, (i / 32) as f32 / 4.0))
+        .collect();
+    map.environment = Some(Environment::Map {
+        path: "<gradient>".into(),
+        image: std::sync::Arc::new(tandem::texture::Texture::from_linear(32, 16, texels).unwrap()),
+        scale: 1.5,
+        up: Vec3::Y,
+        rotation_degrees: 20.0,
+    });
     let mut normals = base.clone();
     normals.mesh.normals = tilted_normals(&normals.mesh.positions);
     let mut everything = glass.clone();
@@ -312,6 +323,7 @@ fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
         ("mirror", mirror, true),
         ("glass", glass, true),
         ("environment", dome, false),
+        ("environment map", map, false),
         ("normals", normals, false),
         ("glass, environment and normals", everything, true),
     ] {
