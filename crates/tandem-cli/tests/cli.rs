@@ -1,0 +1,331 @@
+//! The `tandem` command as a user meets it: each test runs the built binary on the shipped
+//! Cornell box (tiny images, `--mode cpu` unless the GPU probe is the point) and checks what
+//! it prints, what it writes and how it exits.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn tandem() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_tandem"))
+}
+
+fn cornell() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cornell-box.toml")
+}
+
+/// A fresh, empty folder for one test's files.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tandem-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Runs `tandem render` on the Cornell box at 8×8, one sample, CPU mode, with `extra` after.
+fn render_tiny(extra: &[&str]) -> Output {
+    let scene = cornell();
+    let mut args = vec![
+        "render",
+        scene.to_str().unwrap(),
+        "--spp",
+        "1",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--mode",
+        "cpu",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    tandem().args(&args).output().unwrap()
+}
+
+fn assert_no_panic(o: &Output) {
+    let err = text(&o.stderr);
+    assert!(!err.contains("panicked"), "panicked:\n{err}");
+    assert!(o.status.code().is_some(), "killed by a signal:\n{err}");
+}
+
+#[test]
+fn too_many_threads_is_refused_with_the_maximum() {
+    let o = render_tiny(&["--threads", "100000"]);
+    assert_no_panic(&o);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    let err = text(&o.stderr);
+    assert!(err.contains("--threads") && err.contains("1024"), "{err}");
+}
+
+#[test]
+fn zero_threads_means_all_cores() {
+    let dir = scratch("threads0");
+    let out = dir.join("a.exr");
+    let o = render_tiny(&["--threads", "0", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let want = if n == 1 {
+        "on 1 thread\n".to_string()
+    } else {
+        format!("on {n} threads\n")
+    };
+    assert!(text(&o.stdout).contains(&want), "{}", text(&o.stdout));
+}
+
+#[test]
+fn one_thread_is_singular() {
+    let dir = scratch("threads1");
+    let out = dir.join("a.exr");
+    let o = render_tiny(&["--threads", "1", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let s = text(&o.stdout);
+    assert!(s.contains("on 1 thread\n") && !s.contains("1 threads"), "{s}");
+}
+
+#[test]
+fn png_output_is_written_once_as_png() {
+    let dir = scratch("png");
+    let out = dir.join("x.png");
+    let o = render_tiny(&["--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let s = text(&o.stdout);
+    assert_eq!(s.matches("x.png").count(), 1, "{s}");
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[..4], b"\x89PNG");
+    assert!(!dir.join("x.exr").exists());
+}
+
+#[test]
+fn exr_output_gets_a_png_preview() {
+    let dir = scratch("exr");
+    let out = dir.join("x.exr");
+    let o = render_tiny(&["--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let exr = std::fs::read(&out).unwrap();
+    assert_eq!(&exr[..4], &[0x76, 0x2f, 0x31, 0x01], "EXR magic");
+    let png = std::fs::read(dir.join("x.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+}
+
+#[test]
+fn unknown_output_extension_is_refused_before_rendering() {
+    let dir = scratch("jpg");
+    let out = dir.join("x.jpg");
+    let o = render_tiny(&["--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = text(&o.stderr);
+    assert!(err.contains("x.jpg") && err.contains(".exr"), "{err}");
+    assert!(!text(&o.stdout).contains("rendered"));
+    assert!(std::fs::read_dir(&dir).unwrap().next().is_none());
+}
+
+#[test]
+fn unwritable_output_is_refused_before_rendering() {
+    // A folder where the image should go: no permission trick, so it holds for root too.
+    let dir = scratch("unwritable");
+    let out = dir.join("x.exr");
+    std::fs::create_dir(&out).unwrap();
+    let t = Instant::now();
+    let scene = cornell();
+    let o = tandem()
+        .args(["render", scene.to_str().unwrap(), "--time", "20", "--mode", "cpu"])
+        .args(["--quiet", "--width", "16", "--height", "16", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_no_panic(&o);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(t.elapsed() < Duration::from_secs(10), "rendered first");
+    let err = text(&o.stderr);
+    assert!(err.contains("x.exr"), "{err}");
+    assert!(!text(&o.stdout).contains("rendered"));
+}
+
+#[test]
+fn a_failed_write_after_the_render_saves_the_image_elsewhere() {
+    let dir = scratch("late-failure");
+    let tmp = dir.join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let target = dir.join("target");
+    std::fs::create_dir(&target).unwrap();
+    let scene = cornell();
+    let child = tandem()
+        .args(["render", scene.to_str().unwrap(), "--time", "3", "--mode", "cpu"])
+        .args(["--quiet", "--width", "16", "--height", "16", "--out"])
+        .arg(target.join("x.exr"))
+        .env("TMPDIR", &tmp)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // While it renders, the output folder becomes a file.
+    std::thread::sleep(Duration::from_millis(1200));
+    std::fs::remove_dir_all(&target).unwrap();
+    std::fs::write(&target, b"in the way").unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert_no_panic(&o);
+    assert_eq!(o.status.code(), Some(1));
+    let err = text(&o.stderr);
+    let saved: Vec<PathBuf> = std::fs::read_dir(&tmp)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert!(
+        saved.iter().any(|p| p.extension().is_some_and(|e| e == "exr")),
+        "{saved:?}\n{err}"
+    );
+    for p in &saved {
+        assert!(err.contains(&p.display().to_string()), "{p:?} not named:\n{err}");
+    }
+}
+
+#[test]
+fn missing_scene_prints_the_os_error_once() {
+    let o = tandem()
+        .args(["render", "/nonexistent/scene.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = text(&o.stderr);
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
+    assert!(err.contains("/nonexistent/scene.toml"), "{err}");
+}
+
+#[test]
+fn directory_as_scene_prints_the_os_error_once() {
+    let dir = scratch("dir-scene");
+    let scene = dir.join("scene.toml");
+    std::fs::create_dir(&scene).unwrap();
+    let o = tandem()
+        .args(["render", "--mode", "cpu"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = text(&o.stderr);
+    assert_eq!(err.matches("directory").count(), 1, "{err}");
+}
+
+#[test]
+fn gpu_probe_prints_no_error_line() {
+    // Without XDG_RUNTIME_DIR Mesa's device-select layer, probing for Wayland, used to print
+    // `error: XDG_RUNTIME_DIR is invalid or not set in the environment.`
+    let dir = scratch("probe");
+    let scene = cornell();
+    let o = tandem()
+        .args(["render", scene.to_str().unwrap(), "--spp", "1", "--width", "8"])
+        .args(["--height", "8", "--mode", "auto", "--quiet", "--out"])
+        .arg(dir.join("a.exr"))
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let all = text(&o.stderr) + &text(&o.stdout);
+    assert!(!all.lines().any(|l| l.starts_with("error")), "{all}");
+}
+
+#[test]
+fn time_limited_render_says_the_time_stopped_it() {
+    let dir = scratch("time");
+    let scene = cornell();
+    let o = tandem()
+        .args(["render", scene.to_str().unwrap(), "--time", "0.3", "--mode", "cpu"])
+        .args(["--width", "32", "--height", "32", "--quiet", "--out"])
+        .arg(dir.join("a.exr"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let s = text(&o.stdout);
+    assert!(!s.contains("stopped early"), "{s}");
+    assert!(s.contains("time limit of 0.3 s"), "{s}");
+}
+
+#[test]
+fn complete_render_says_every_sample_is_done() {
+    let dir = scratch("complete");
+    let out = dir.join("a.exr");
+    let o = render_tiny(&["--out", out.to_str().unwrap()]);
+    assert!(o.status.success());
+    let s = text(&o.stdout);
+    assert!(s.contains("all 64 samples (1 per pixel)"), "{s}");
+}
+
+#[test]
+fn ctrl_c_writes_the_image_then_exits_130() {
+    let dir = scratch("sigint");
+    let out = dir.join("a.exr");
+    let scene = cornell();
+    let child = tandem()
+        .args(["render", scene.to_str().unwrap(), "--time", "60", "--mode", "cpu"])
+        .args(["--width", "32", "--height", "32", "--quiet", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: `kill` only sends a signal to the child just spawned.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let t = Instant::now();
+    let o = child.wait_with_output().unwrap();
+    assert!(t.elapsed() < Duration::from_secs(20));
+    assert_eq!(o.status.code(), Some(130), "{}", text(&o.stderr));
+    assert!(out.exists() && dir.join("a.png").exists());
+    let s = text(&o.stdout);
+    assert!(s.contains("interrupted"), "{s}");
+}
+
+#[test]
+fn spp_range_is_stated_once_and_the_same() {
+    for bad in ["0", "100000000000", "16777217"] {
+        let scene = cornell();
+        let o = tandem()
+            .args(["render", scene.to_str().unwrap(), "--spp", bad])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        let err = text(&o.stderr);
+        assert!(err.contains("1..=16777216"), "--spp {bad}: {err}");
+    }
+}
+
+#[test]
+fn help_lists_every_subcommand_truthfully() {
+    let o = tandem().arg("--help").output().unwrap();
+    assert!(o.status.success());
+    let s = text(&o.stdout);
+    let about = s.lines().next().unwrap();
+    let commands: Vec<&str> = s
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert_eq!(commands, ["render", "info", "bench", "trace", "rays"]);
+    for c in commands {
+        assert!(about.contains(c), "{c} missing from {about:?}");
+    }
+}
+
+#[test]
+fn info_prints_for_people() {
+    let scene = cornell();
+    let o = tandem()
+        .args(["info", scene.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let s = text(&o.stdout);
+    for debug in ["-0,", "-0]", "-0)", "Pinhole", "{", "integrator Path"] {
+        assert!(!s.contains(debug), "{debug:?} in:\n{s}");
+    }
+    assert!(s.contains("pinhole"), "{s}");
+    assert!(s.contains("up (0, 1, 0)"), "{s}");
+}
