@@ -20,8 +20,8 @@ pub struct BenchArgs {
     /// Modes to compare, comma-separated (cpu, hybrid); the first is the baseline.
     #[arg(long, value_delimiter = ',', default_value = "cpu")]
     pub modes: Vec<String>,
-    /// Worker threads.
-    #[arg(long)]
+    /// Worker threads, 0 to 1024; 0 (the default) uses every core.
+    #[arg(long, value_parser = crate::render::threads_parser())]
     pub threads: Option<usize>,
     /// Overrides of the scene's render settings (every mode gets the same).
     #[command(flatten)]
@@ -72,10 +72,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let shading = ShadingScene::new(&scene);
     let bvh = std::sync::Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
     let options = RenderOptions {
-        threads: args
-            .threads
-            .unwrap_or(RenderOptions::default().threads)
-            .max(1),
+        threads: crate::render::threads_or_all(args.threads),
         time_limit: args.settings.time.map(Duration::from_secs_f64),
         wave_size: args.wave_size.max(1),
         wide_shading: !args.scalar_shading,

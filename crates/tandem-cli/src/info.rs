@@ -7,7 +7,49 @@ use clap::Args;
 use glam::Vec3;
 use tandem::interaction::ShadingScene;
 use tandem::light::luminance;
-use tandem::scene::SurfaceModel;
+use tandem::scene::{IntegratorKind, Projection, SurfaceModel};
+
+/// A number for people: no `-0`, at most four significant digits after the point.
+fn num(x: f32) -> String {
+    let x = if x == 0.0 { 0.0 } else { x };
+    if x.fract() == 0.0 && x.abs() < 1e9 {
+        return format!("{x}");
+    }
+    let magnitude = x.abs().log10().floor() as i32;
+    let decimals = (3 - magnitude).clamp(0, 6) as usize;
+    let s = format!("{x:.decimals$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
+}
+
+/// A vector for people: `(278, 273, -800)`.
+fn vec3(v: Vec3) -> String {
+    format!("({}, {}, {})", num(v.x), num(v.y), num(v.z))
+}
+
+/// A camera projection in words.
+fn projection(p: &Projection) -> String {
+    match p {
+        Projection::Pinhole { fov_y_degrees } => {
+            format!("pinhole, {}° vertical field of view", num(*fov_y_degrees))
+        }
+    }
+}
+
+/// A light-transport technique in words.
+fn integrator(k: IntegratorKind) -> &'static str {
+    match k {
+        IntegratorKind::Path => "path tracing (next-event estimation, MIS)",
+    }
+}
 
 /// Arguments of `tandem info`.
 #[derive(Args, Debug)]
@@ -27,7 +69,12 @@ pub fn run(args: InfoArgs) -> Result<()> {
     );
     println!("scene {}", scene.source.display());
     println!("  triangles          {}", mesh.len());
-    println!("  bounds             {lo} .. {hi} (size {})", hi - lo);
+    println!(
+        "  bounds             {} to {} (size {})",
+        vec3(lo),
+        vec3(hi),
+        vec3(hi - lo)
+    );
     println!(
         "  shading normals    {}",
         if mesh.normals.is_empty() { "no" } else { "yes" }
@@ -43,24 +90,39 @@ pub fn run(args: InfoArgs) -> Result<()> {
     }
     for (m, n) in scene.materials.iter().zip(&used) {
         let model = match m.surface {
-            SurfaceModel::Lambertian { albedo } => format!("lambertian albedo {albedo}"),
-            SurfaceModel::Mirror { reflectance } => format!("mirror reflectance {reflectance}"),
-            SurfaceModel::Glass { ior } => format!("glass ior {ior}"),
+            SurfaceModel::Lambertian { albedo } => format!("lambertian albedo {}", vec3(albedo)),
+            SurfaceModel::Mirror { reflectance } => {
+                format!("mirror reflectance {}", vec3(reflectance))
+            }
+            SurfaceModel::Glass { ior } => format!("glass ior {}", num(ior)),
             SurfaceModel::Glossy {
                 diffuse,
                 specular,
                 exponent,
             } => {
-                format!("glossy (Blinn) diffuse {diffuse} specular {specular} exponent {exponent}")
+                format!(
+                    "glossy (Blinn) diffuse {} specular {} exponent {}",
+                    vec3(diffuse),
+                    vec3(specular),
+                    num(exponent)
+                )
             }
             SurfaceModel::RoughConductor {
                 reflectance,
                 roughness,
             } => {
-                format!("rough conductor (GGX) reflectance {reflectance} alpha {roughness}")
+                format!(
+                    "rough conductor (GGX) reflectance {} alpha {}",
+                    vec3(reflectance),
+                    num(roughness)
+                )
             }
             SurfaceModel::RoughGlass { ior, roughness } => {
-                format!("rough glass (GGX) ior {ior} alpha {roughness}")
+                format!(
+                    "rough glass (GGX) ior {} alpha {}",
+                    num(ior),
+                    num(roughness)
+                )
             }
         };
         let texture = match &m.albedo_texture {
@@ -74,7 +136,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
             None => String::new(),
         };
         let e = if m.is_emissive() {
-            format!(", emits {}", m.emission)
+            format!(", emits {}", vec3(m.emission))
         } else {
             String::new()
         };
@@ -87,22 +149,25 @@ pub fn run(args: InfoArgs) -> Result<()> {
         .map(|l| luminance(l.radiance) * l.area * std::f32::consts::PI)
         .sum();
     println!(
-        "  lights             {} emissive triangles, total power {:.4} (luminance · area · π){}",
+        "  lights             {} emissive triangles, total power {} (luminance · area · π){}",
         lights.area_lights().len(),
-        power,
+        num(power),
         match lights.environment() {
-            Some(e) => format!(", uniform environment {}", e.radiance),
+            Some(e) => format!(", uniform environment {}", vec3(e.radiance)),
             None => String::new(),
         }
     );
     let c = &scene.camera;
     println!(
-        "  camera             at {} looking {} up {} ({:?})",
-        c.position, c.forward, c.up, c.projection
+        "  camera             at {} looking {} up {} ({})",
+        vec3(c.position),
+        vec3(c.forward),
+        vec3(c.up),
+        projection(&c.projection)
     );
     let s = &scene.settings;
     println!(
-        "  settings           {}×{}, {} spp, max depth {}, roulette {}, seed {}, integrator {:?}",
+        "  settings           {}×{}, {} spp, max depth {}, roulette {}, seed {}, {}",
         s.width,
         s.height,
         s.spp,
@@ -110,7 +175,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
         s.rr_depth
             .map_or("off".to_string(), |d| format!("from depth {d}")),
         s.seed,
-        s.integrator
+        integrator(s.integrator)
     );
     for w in &scene.warnings {
         println!("  warning: {w}");
@@ -138,4 +203,20 @@ pub fn run(args: InfoArgs) -> Result<()> {
         )
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_for_people() {
+        assert_eq!(num(-0.0), "0");
+        assert_eq!(num(556.0), "556");
+        assert_eq!(num(548.8), "548.8");
+        assert_eq!(num(39.307_7), "39.31");
+        assert_eq!(num(0.737_7), "0.7377");
+        assert_eq!(num(-1e-9), "0");
+        assert_eq!(vec3(Vec3::new(0.0, 1.0, -0.0)), "(0, 1, 0)");
+    }
 }

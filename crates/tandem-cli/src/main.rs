@@ -1,11 +1,18 @@
-//! `tandem`: render scenes, inspect them, and trace ray files.
+//! `tandem`: render scenes, inspect them, compare modes, and trace ray files.
+//!
+//! Exit status: 0 on success, 1 on an error (printed once, on one `error:` line), 2 for a
+//! command line that does not parse (clap's usage error), 130 when Ctrl-C stopped a render (the
+//! image of the samples finished is written first).
 
 mod bench;
 mod cpu_time;
 mod info;
 mod mode;
+mod output;
 mod render;
 mod trace;
+
+use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
@@ -19,7 +26,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Render a scene file (.toml) or a bare model (.obj) to EXR and a PNG preview.
+    /// Render a scene file (.toml) or a bare model (.obj) to EXR (with a PNG preview) or PNG.
     Render(render::RenderArgs),
     /// Print what a scene loads as, and its render plan.
     Info(info::InfoArgs),
@@ -31,17 +38,63 @@ enum Command {
     Rays(trace::RaysArgs),
 }
 
-fn main() {
+/// The exit status of a render that Ctrl-C stopped (128 + SIGINT, the shell's convention).
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(a) => render::run(a),
-        Command::Info(a) => info::run(a),
-        Command::Bench(a) => bench::run(a),
-        Command::Trace(a) => trace::run_trace(&a),
-        Command::Rays(a) => trace::run_rays(&a),
+        Command::Render(a) => render::run(a).map(|r| match r {
+            render::Finished::Complete => ExitCode::SUCCESS,
+            render::Finished::Interrupted => ExitCode::from(EXIT_INTERRUPTED),
+        }),
+        Command::Info(a) => info::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Bench(a) => bench::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Trace(a) => trace::run_trace(&a).map(|()| ExitCode::SUCCESS),
+        Command::Rays(a) => trace::run_rays(&a).map(|()| ExitCode::SUCCESS),
     };
-    if let Err(e) = result {
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {}", error_text(&e));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// An error and its causes on one line, `outer: cause: cause`, leaving out a cause whose text
+/// the message already holds (the library's errors name their OS error in their own message and
+/// also give it as their source).
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.contains(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_already_in_the_message_is_not_repeated() {
+        let io = std::io::Error::from(std::io::ErrorKind::NotFound);
+        let lib = tandem::scene::SceneError::Io {
+            path: "/x.toml".into(),
+            what: "scene file".into(),
+            source: io,
+        };
+        let e = anyhow::Error::new(lib).context("loading");
+        let t = error_text(&e);
+        assert_eq!(t.matches("not found").count(), 1, "{t}");
+        assert!(t.starts_with("loading: /x.toml"), "{t}");
     }
 }

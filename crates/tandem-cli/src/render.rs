@@ -6,24 +6,30 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use clap::builder::RangedI64ValueParser;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tandem::accel::{Bvh, BvhKind};
 use tandem::film::{peak_radiance, Film};
-use tandem::integrator::{render, RenderControl, RenderOptions, RenderStats, WorkerStats};
+use tandem::integrator::{
+    render, RenderControl, RenderOptions, RenderStats, WorkerStats, MAX_THREADS,
+};
 use tandem::interaction::ShadingScene;
+use tandem::scene::RenderSettings;
 
 use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
+use crate::output::Output;
 
 /// Arguments of `tandem render`.
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     /// Scene file (.toml) or model (.obj).
     pub scene: PathBuf,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads, 0 to 1024; 0 (the default) uses every core.
+    #[arg(long, value_parser = threads_parser())]
     pub threads: Option<usize>,
-    /// Output EXR path; a PNG preview is written beside it (default: out/SCENE.exr).
+    /// Output image: FILE.exr writes the radiance and a PNG preview beside it, FILE.png only
+    /// the 8-bit preview (default: out/SCENE.exr). Checked before the render starts.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Overrides of the scene's render settings.
@@ -51,6 +57,28 @@ pub struct RenderArgs {
     /// Where rays are traced: cpu, hybrid (GPU), or auto (hybrid if a hardware GPU exists).
     #[arg(long, value_enum, default_value_t = Mode::Auto)]
     pub mode: Mode,
+}
+
+/// `--threads`: 0 ("every core") to [`MAX_THREADS`].
+pub fn threads_parser() -> RangedI64ValueParser<usize> {
+    RangedI64ValueParser::new().range(0..=MAX_THREADS as i64)
+}
+
+/// Worker threads for `--threads` (absent or 0: every core).
+pub fn threads_or_all(threads: Option<usize>) -> usize {
+    match threads {
+        None | Some(0) => RenderOptions::default().threads,
+        Some(n) => n,
+    }
+}
+
+/// How a render ended, for the exit status.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Finished {
+    /// Every sample, or the time limit: exit 0.
+    Complete,
+    /// Ctrl-C: the image of the samples finished was written; exit 130.
+    Interrupted,
 }
 
 fn default_out(scene: &Path) -> PathBuf {
@@ -82,19 +110,16 @@ pub fn shading_note(lanes: usize, lane_kernels: bool, totals: Option<&WorkerStat
 }
 
 /// Runs `tandem render`.
-pub fn run(args: RenderArgs) -> Result<()> {
+pub fn run(args: RenderArgs) -> Result<Finished> {
+    let out = Output::new(args.out.clone().unwrap_or_else(|| default_out(&args.scene)))?;
+    out.check_writable()?;
+
     let t_load = Instant::now();
     let scene = load_scene(&args.scene, &args.settings)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
     let load_time = t_load.elapsed();
-
-    let out = args.out.clone().unwrap_or_else(|| default_out(&args.scene));
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create output folder {}", dir.display()))?;
-    }
 
     let t_bvh = Instant::now();
     let bvh = Bvh::build(&scene.mesh.positions, BvhKind::default());
@@ -104,12 +129,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let shading = ShadingScene::new(&scene);
     let settings = scene.settings.clone();
     let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
+    let time_limit = args.settings.time.map(Duration::from_secs_f64);
     let options = RenderOptions {
-        threads: args
-            .threads
-            .unwrap_or(RenderOptions::default().threads)
-            .max(1),
-        time_limit: args.settings.time.map(Duration::from_secs_f64),
+        threads: threads_or_all(args.threads),
+        time_limit,
         wave_size: args.wave_size.max(1),
         wide_shading: !args.scalar_shading,
         waves_per_worker: args.waves.max(1),
@@ -124,7 +147,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             presses += 1;
             if presses > 1 {
                 eprintln!("\ninterrupted twice: exiting without writing the image");
-                std::process::exit(130);
+                std::process::exit(i32::from(crate::EXIT_INTERRUPTED));
             }
             eprintln!("\ninterrupted: finishing the samples in flight, then writing the image (Ctrl-C again to abort)");
             c.cancel.store(true, Ordering::Relaxed);
@@ -132,26 +155,39 @@ pub fn run(args: RenderArgs) -> Result<()> {
         .context("cannot install the Ctrl-C handler")?;
     }
 
+    let spp_given = args.settings.spp.is_some() || time_limit.is_none();
     let total = settings.width as u64 * settings.height as u64 * settings.spp as u64;
     let bar = if args.quiet {
         ProgressBar::hidden()
-    } else if args.settings.time.is_some() && args.settings.spp.is_none() {
-        ProgressBar::new_spinner().with_message("rendering until the time is up")
-    } else {
+    } else if spp_given {
         ProgressBar::new(total)
+    } else {
+        // Until the time is up: the bar follows the time.
+        ProgressBar::new(time_limit.map_or(0, |t| t.as_millis() as u64))
     };
     bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {percent:>3}% {per_sec} samples {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
     );
     let done = std::sync::atomic::AtomicBool::new(false);
+    let started = Instant::now();
     let stats = std::thread::scope(|sc| {
         let watcher = sc.spawn(|| {
             while !done.load(Ordering::Relaxed) {
-                bar.set_position(control.samples_done.load(Ordering::Relaxed));
+                let samples = control.samples_done.load(Ordering::Relaxed);
+                let elapsed = started.elapsed();
+                bar.set_position(if spp_given {
+                    samples
+                } else {
+                    elapsed.as_millis() as u64
+                });
+                bar.set_message(progress_note(
+                    samples,
+                    spp_given.then_some(total),
+                    elapsed,
+                    time_limit,
+                ));
                 std::thread::sleep(Duration::from_millis(100));
             }
         });
@@ -168,24 +204,155 @@ pub fn run(args: RenderArgs) -> Result<()> {
         stats
     });
     bar.finish_and_clear();
+    let finished = if control.cancel.load(Ordering::Relaxed) && stats.stopped_early {
+        Finished::Interrupted
+    } else {
+        Finished::Complete
+    };
 
     let t_out = Instant::now();
-    film.write_exr(&out)?;
-    let png = out.with_extension("png");
-    film.write_png(&png, args.exposure)?;
+    let written = out.write(&film, args.exposure);
     let out_time = t_out.elapsed();
 
+    let stop = StopReason {
+        finished,
+        time_limit,
+        spp_asked: args
+            .settings
+            .spp
+            .or((time_limit.is_none()).then_some(settings.spp)),
+    };
     print_summary(
-        &scene, &stats, &tracer, load_time, bvh_time, out_time, &out, &png,
+        &scene, &stats, &tracer, load_time, bvh_time, out_time, &stop,
     );
-    Ok(())
+    match written {
+        Ok(files) => println!("  wrote {}", crate::output::list(&files)),
+        Err(failure) => return Err(failure.into_error()),
+    }
+    Ok(finished)
+}
+
+/// What the summary says stopped the render.
+struct StopReason {
+    finished: Finished,
+    time_limit: Option<Duration>,
+    /// Samples per pixel asked for (by `--spp` or the scene file), if any.
+    spp_asked: Option<u32>,
+}
+
+/// The sentence that says why the render ended and what the image holds.
+fn stop_sentence(stop: &StopReason, stats: &RenderStats, pixels: u64) -> String {
+    let n = stats.totals.samples;
+    let per_pixel = n as f64 / pixels.max(1) as f64;
+    let about = |x: f64| {
+        if x >= 10.0 {
+            format!("about {x:.0}")
+        } else {
+            format!("about {}", significant(x, 2))
+        }
+    };
+    if stop.finished == Finished::Interrupted {
+        return format!(
+            "interrupted (Ctrl-C): the image holds the {n} samples finished ({} per pixel)",
+            about(per_pixel)
+        );
+    }
+    if !stats.stopped_early {
+        let spp = n / pixels.max(1);
+        return format!("finished: all {n} samples ({spp} per pixel)");
+    }
+    let limit = stop.time_limit.map_or(0.0, |t| t.as_secs_f64());
+    match stop.spp_asked {
+        Some(spp) => format!(
+            "finished: the time limit of {limit} s came before the {spp} samples per pixel              asked; the image holds {n} samples ({} per pixel)",
+            about(per_pixel)
+        ),
+        None => format!(
+            "finished: the time limit of {limit} s was reached after {n} samples ({} per pixel)",
+            about(per_pixel)
+        ),
+    }
+}
+
+/// `x` with `digits` significant digits (at least), without exponent.
+fn significant(x: f64, digits: i32) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let magnitude = x.abs().log10().floor() as i32;
+    let decimals = (digits - 1 - magnitude).max(0) as usize;
+    format!("{x:.decimals$}")
+}
+
+/// A rate with an SI prefix and three significant digits: `1.58 M samples/s`.
+pub fn rate_text(per_second: f64, unit: &str) -> String {
+    let (v, prefix) = match per_second {
+        r if r >= 1e9 => (r / 1e9, "G"),
+        r if r >= 1e6 => (r / 1e6, "M"),
+        r if r >= 1e3 => (r / 1e3, "k"),
+        r => (r, ""),
+    };
+    let decimals = if v < 10.0 {
+        2
+    } else if v < 100.0 {
+        1
+    } else {
+        0
+    };
+    let prefix = if prefix.is_empty() {
+        String::new()
+    } else {
+        format!("{prefix} ")
+    };
+    format!("{v:.decimals$} {prefix}{unit}/s")
+}
+
+/// A duration to the second for people: `42 s`, `3 min 20 s`, `2 h 5 min`.
+pub fn duration_text(d: Duration) -> String {
+    let s = d.as_secs_f64().round() as u64;
+    if s < 60 {
+        format!("{s} s")
+    } else if s < 3600 {
+        format!("{} min {} s", s / 60, s % 60)
+    } else {
+        format!("{} h {} min", s / 3600, (s % 3600) / 60)
+    }
+}
+
+/// The progress bar's message: the sample rate so far and the time left (to the last sample,
+/// or to the time limit, whichever is sooner).
+pub fn progress_note(
+    samples: u64,
+    total: Option<u64>,
+    elapsed: Duration,
+    time_limit: Option<Duration>,
+) -> String {
+    let secs = elapsed.as_secs_f64();
+    let rate = samples as f64 / secs.max(1e-9);
+    let by_samples = total
+        .filter(|_| samples > 0 && secs > 0.0)
+        .map(|t| Duration::from_secs_f64(t.saturating_sub(samples) as f64 / rate));
+    let by_time = time_limit.map(|t| t.saturating_sub(elapsed));
+    let left = match (by_samples, by_time) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    let rate = if samples == 0 {
+        "starting".to_string()
+    } else {
+        rate_text(rate, "samples")
+    };
+    match left {
+        Some(l) => format!("{rate}, {} left", duration_text(l)),
+        None => rate,
+    }
 }
 
 /// Command-line overrides of the scene's render settings (shared by `render` and `bench`).
 #[derive(Args, Clone, Debug, Default)]
 pub struct Overrides {
-    /// Samples per pixel (overrides the scene file).
-    #[arg(long)]
+    /// Samples per pixel, 1 to 16777216 (overrides the scene file).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_SPP as i64))]
     pub spp: Option<u32>,
     /// Stop after this many seconds (with --spp: whichever comes first; without: render until
     /// the time is up).
@@ -194,17 +361,17 @@ pub struct Overrides {
     /// Seed of the random numbers (overrides the scene file).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Image width in pixels (overrides the scene file).
-    #[arg(long)]
+    /// Image width in pixels, 1 to 16384 (overrides the scene file).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_DIMENSION as i64))]
     pub width: Option<u32>,
-    /// Image height in pixels (overrides the scene file).
-    #[arg(long)]
+    /// Image height in pixels, 1 to 16384 (overrides the scene file).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_DIMENSION as i64))]
     pub height: Option<u32>,
-    /// Maximum path length in segments (overrides the scene file).
-    #[arg(long)]
+    /// Maximum path length in segments, 1 to 1024 (overrides the scene file).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_DEPTH as i64))]
     pub max_depth: Option<u32>,
-    /// Russian roulette start depth, or 0 to disable it (overrides the scene file).
-    #[arg(long)]
+    /// Russian roulette start depth, 1 to 1024, or 0 to disable it (overrides the scene file).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_DEPTH as i64))]
     pub rr_depth: Option<u32>,
 }
 
@@ -221,7 +388,7 @@ pub fn load_scene(path: &Path, o: &Overrides) -> Result<tandem::scene::Scene> {
             s.spp = v;
         } else if o.time.is_some() {
             // Time-limited: as many samples as the time allows.
-            s.spp = tandem::scene::RenderSettings::MAX_SPP;
+            s.spp = RenderSettings::MAX_SPP;
         }
         if let Some(v) = o.seed {
             s.seed = v;
@@ -250,8 +417,7 @@ fn print_summary(
     load: Duration,
     bvh: Duration,
     output: Duration,
-    exr: &Path,
-    png: &Path,
+    stop: &StopReason,
 ) {
     let t = &stats.totals;
     let wall = stats.wall.as_secs_f64();
@@ -261,22 +427,23 @@ fn print_summary(
     let trace = pct(t.submit_time);
     let wait = pct(t.wait_time);
     println!(
-        "rendered {} ({} triangles) with {} on {} threads",
+        "rendered {} ({} triangles) with {} on {} {}",
         scene.source.display(),
         scene.mesh.len(),
         stats.tracer,
-        stats.threads
+        stats.threads,
+        if stats.threads == 1 {
+            "thread"
+        } else {
+            "threads"
+        }
     );
     println!(
         "  shading: {}",
         shading_note(stats.lanes, stats.wide_shading, Some(&stats.totals))
     );
-    if stats.stopped_early {
-        println!(
-            "  stopped early: the image holds the {} samples finished",
-            t.samples
-        );
-    }
+    let pixels = scene.settings.width as u64 * scene.settings.height as u64;
+    println!("  {}", stop_sentence(stop, stats, pixels));
     println!(
         "  {:.3} s render, {} samples, {:.3} M samples/s",
         wall,
@@ -329,5 +496,47 @@ fn print_summary(
             s
         );
     }
-    println!("  wrote {} and {}", exr.display(), png.display());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_have_units_and_three_digits() {
+        assert_eq!(rate_text(1_582_805.6808, "samples"), "1.58 M samples/s");
+        assert_eq!(rate_text(15_828_056.0, "samples"), "15.8 M samples/s");
+        assert_eq!(rate_text(158_280_560.0, "samples"), "158 M samples/s");
+        assert_eq!(rate_text(2_500.0, "samples"), "2.50 k samples/s");
+        assert_eq!(rate_text(12.0, "samples"), "12.0 samples/s");
+    }
+
+    #[test]
+    fn durations_read_as_words() {
+        assert_eq!(duration_text(Duration::from_secs_f64(41.6)), "42 s");
+        assert_eq!(duration_text(Duration::from_secs(200)), "3 min 20 s");
+        assert_eq!(duration_text(Duration::from_secs(7500)), "2 h 5 min");
+    }
+
+    #[test]
+    fn progress_shows_rate_and_time_left() {
+        let s = Duration::from_secs;
+        // 1 M samples in 2 s of 3 M: 500 k/s, 4 s left.
+        let n = progress_note(1_000_000, Some(3_000_000), s(2), None);
+        assert_eq!(n, "500 k samples/s, 4 s left");
+        // A time limit that comes sooner wins.
+        let n = progress_note(1_000_000, Some(3_000_000), s(2), Some(s(3)));
+        assert_eq!(n, "500 k samples/s, 1 s left");
+        // Time only.
+        let n = progress_note(1_000_000, None, s(2), Some(s(62)));
+        assert_eq!(n, "500 k samples/s, 1 min 0 s left");
+        assert_eq!(progress_note(0, Some(10), s(0), None), "starting");
+    }
+
+    #[test]
+    fn significant_digits() {
+        assert_eq!(significant(0.4321, 2), "0.43");
+        assert_eq!(significant(3.14159, 2), "3.1");
+        assert_eq!(significant(123.4, 2), "123");
+    }
 }

@@ -32,8 +32,10 @@ pub struct TraceArgs {
     /// `--occlusion`, index 0 for a blocked ray and -1 for a free one, t = 0.
     #[arg(long)]
     pub hits: Option<PathBuf>,
-    /// Worker threads (a rayon pool of this size).
-    #[arg(long, default_value_t = 2)]
+    /// Worker threads (a rayon pool of this size), 1 to 1024.
+    #[arg(long, default_value_t = 2,
+          value_parser = clap::builder::RangedI64ValueParser::<usize>::new()
+              .range(1..=tandem::integrator::MAX_THREADS as i64))]
     pub threads: usize,
     /// CPU BVH layout: wide8 (default), cwbvh or bvh2.
     #[arg(long, default_value = "wide8")]

@@ -83,7 +83,10 @@ fn one_thread_is_singular() {
     let o = render_tiny(&["--threads", "1", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let s = text(&o.stdout);
-    assert!(s.contains("on 1 thread\n") && !s.contains("1 threads"), "{s}");
+    assert!(
+        s.contains("on 1 thread\n") && !s.contains("1 threads"),
+        "{s}"
+    );
 }
 
 #[test]
@@ -132,7 +135,14 @@ fn unwritable_output_is_refused_before_rendering() {
     let t = Instant::now();
     let scene = cornell();
     let o = tandem()
-        .args(["render", scene.to_str().unwrap(), "--time", "20", "--mode", "cpu"])
+        .args([
+            "render",
+            scene.to_str().unwrap(),
+            "--time",
+            "20",
+            "--mode",
+            "cpu",
+        ])
         .args(["--quiet", "--width", "16", "--height", "16", "--out"])
         .arg(&out)
         .output()
@@ -154,7 +164,14 @@ fn a_failed_write_after_the_render_saves_the_image_elsewhere() {
     std::fs::create_dir(&target).unwrap();
     let scene = cornell();
     let child = tandem()
-        .args(["render", scene.to_str().unwrap(), "--time", "3", "--mode", "cpu"])
+        .args([
+            "render",
+            scene.to_str().unwrap(),
+            "--time",
+            "3",
+            "--mode",
+            "cpu",
+        ])
         .args(["--quiet", "--width", "16", "--height", "16", "--out"])
         .arg(target.join("x.exr"))
         .env("TMPDIR", &tmp)
@@ -175,11 +192,16 @@ fn a_failed_write_after_the_render_saves_the_image_elsewhere() {
         .map(|e| e.unwrap().path())
         .collect();
     assert!(
-        saved.iter().any(|p| p.extension().is_some_and(|e| e == "exr")),
+        saved
+            .iter()
+            .any(|p| p.extension().is_some_and(|e| e == "exr")),
         "{saved:?}\n{err}"
     );
     for p in &saved {
-        assert!(err.contains(&p.display().to_string()), "{p:?} not named:\n{err}");
+        assert!(
+            err.contains(&p.display().to_string()),
+            "{p:?} not named:\n{err}"
+        );
     }
 }
 
@@ -217,7 +239,14 @@ fn gpu_probe_prints_no_error_line() {
     let dir = scratch("probe");
     let scene = cornell();
     let o = tandem()
-        .args(["render", scene.to_str().unwrap(), "--spp", "1", "--width", "8"])
+        .args([
+            "render",
+            scene.to_str().unwrap(),
+            "--spp",
+            "1",
+            "--width",
+            "8",
+        ])
         .args(["--height", "8", "--mode", "auto", "--quiet", "--out"])
         .arg(dir.join("a.exr"))
         .env_remove("XDG_RUNTIME_DIR")
@@ -234,7 +263,14 @@ fn time_limited_render_says_the_time_stopped_it() {
     let dir = scratch("time");
     let scene = cornell();
     let o = tandem()
-        .args(["render", scene.to_str().unwrap(), "--time", "0.3", "--mode", "cpu"])
+        .args([
+            "render",
+            scene.to_str().unwrap(),
+            "--time",
+            "0.3",
+            "--mode",
+            "cpu",
+        ])
         .args(["--width", "32", "--height", "32", "--quiet", "--out"])
         .arg(dir.join("a.exr"))
         .output()
@@ -261,7 +297,14 @@ fn ctrl_c_writes_the_image_then_exits_130() {
     let out = dir.join("a.exr");
     let scene = cornell();
     let child = tandem()
-        .args(["render", scene.to_str().unwrap(), "--time", "60", "--mode", "cpu"])
+        .args([
+            "render",
+            scene.to_str().unwrap(),
+            "--time",
+            "60",
+            "--mode",
+            "cpu",
+        ])
         .args(["--width", "32", "--height", "32", "--quiet", "--out"])
         .arg(&out)
         .stdout(Stdio::piped())

@@ -57,8 +57,32 @@ pub struct Reply {
 }
 
 /// The wgpu instance Tandem uses: every compiled-in backend, flags from the environment.
+///
+/// Probes quietly: see [`quiet_device_select`].
 pub(crate) fn instance() -> wgpu::Instance {
+    quiet_device_select();
     wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+/// Keeps Mesa's device-select Vulkan layer from printing `error: XDG_RUNTIME_DIR is invalid or
+/// not set in the environment.` on every instance (twice per `--mode auto` run, thirty times
+/// in a test run). wgpu enables `VK_KHR_wayland_surface` wherever the driver offers it, and the
+/// layer then asks libwayland for a compositor to learn the default GPU; without a runtime
+/// folder there is no compositor to reach, so the attempt can only fail, loudly. Where
+/// `XDG_RUNTIME_DIR` is unset or not an absolute path, this sets `NODEVICE_SELECT=1` (the
+/// layer's own switch) once, before the first instance: the layer only reorders adapters, and
+/// Tandem chooses its adapter by its own rule. A `NODEVICE_SELECT` already set is left alone.
+fn quiet_device_select() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let runtime_dir = std::env::var_os("XDG_RUNTIME_DIR");
+        let usable = runtime_dir.is_some_and(|d| std::path::Path::new(&d).is_absolute());
+        if !usable && std::env::var_os("NODEVICE_SELECT").is_none() {
+            // Set before any Vulkan instance exists (every instance is made here, after this
+            // `Once`), so no Vulkan loader code reads the environment meanwhile.
+            std::env::set_var("NODEVICE_SELECT", "1");
+        }
+    });
 }
 
 /// One slot of the ring: its own ray, result and read-back buffers.

@@ -22,10 +22,15 @@ use crate::tracer::{RayBatch, TraceQueue, Tracer};
 /// which a larger wave gains nothing.
 pub const MAX_WAVE_SIZE: usize = 1 << 20;
 
+/// The most worker threads a render runs ([`RenderOptions::threads`] is clamped to it): far
+/// more than any machine has cores, and few enough that the operating system grants them.
+pub const MAX_THREADS: usize = 1024;
+
 /// How a render is run (as opposed to what it computes, which is [`RenderSettings`]).
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
-    /// Worker threads.
+    /// Worker threads, from 1 to [`MAX_THREADS`] (values outside are clamped). If the operating
+    /// system refuses a thread, the render runs with those it got ([`RenderStats::threads`]).
     pub threads: usize,
     /// Stop after this long (samples in flight still finish), or run to the full sample count.
     pub time_limit: Option<Duration>,
@@ -161,7 +166,7 @@ impl WorkerStats {
 pub struct RenderStats {
     /// Wall-clock time of the render.
     pub wall: Duration,
-    /// Worker threads used.
+    /// Worker threads used (fewer than asked where the system refused some).
     pub threads: usize,
     /// The tracer's name.
     pub tracer: String,
@@ -358,7 +363,7 @@ pub fn render(
         deadline: options.time_limit.map(|t| start + t),
     };
     let ctx = RenderContext::new(scene, settings, film);
-    let threads = options.threads.max(1);
+    let threads = options.threads.clamp(1, MAX_THREADS);
     let waves = options.waves_per_worker.max(1);
     let wave_size = options.wave_size.clamp(1, MAX_WAVE_SIZE);
     let materials = MaterialLanes::new(scene);
@@ -372,16 +377,30 @@ pub fn render(
         own_film: FilmWriter::own_bytes(film) * threads as u64 <= OWN_FILM_BUDGET,
     };
     let mut totals = WorkerStats::default();
-    std::thread::scope(|s| {
+    let threads = std::thread::scope(|s| {
+        let run = || worker(&ctx, tracer, &queue, control, waves, kind);
+        // A thread the system refuses (too many threads, too little memory) is not a failure:
+        // the render runs on those it got, or on this thread when it got none.
         let handles: Vec<_> = (0..threads)
-            .map(|_| s.spawn(|| worker(&ctx, tracer, &queue, control, waves, kind)))
+            .map_while(|i| {
+                std::thread::Builder::new()
+                    .name(format!("tandem-worker-{i}"))
+                    .spawn_scoped(s, run)
+                    .ok()
+            })
             .collect();
+        if handles.is_empty() {
+            totals.merge(&run());
+            return 1;
+        }
+        let spawned = handles.len();
         for h in handles {
             match h.join() {
                 Ok(st) => totals.merge(&st),
                 Err(e) => std::panic::resume_unwind(e),
             }
         }
+        spawned
     });
     let stopped_early =
         totals.samples < settings.width as u64 * settings.height as u64 * settings.spp as u64;

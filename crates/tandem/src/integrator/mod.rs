@@ -16,5 +16,6 @@ pub mod path;
 
 pub use context::RenderContext;
 pub use driver::{
-    render, replay_sample, RenderControl, RenderOptions, RenderStats, WorkerStats, MAX_WAVE_SIZE,
+    render, replay_sample, RenderControl, RenderOptions, RenderStats, WorkerStats, MAX_THREADS,
+    MAX_WAVE_SIZE,
 };
