@@ -248,6 +248,11 @@ impl<const N: usize> Mx<N> {
     #[inline(always)]
     pub fn bits(self) -> Bits {
         let mut b = 0u32;
+        // Only the AVX loop below advances `at` (a build without AVX has none).
+        #[cfg_attr(
+            not(all(target_arch = "x86_64", target_feature = "avx")),
+            allow(unused_mut)
+        )]
         let mut at = 0;
         // Eight lanes per `vmovmskps` (the sign bits) where the build has AVX: the compiler
         // writes the loop below as variable shifts and a horizontal OR, which `perf` found

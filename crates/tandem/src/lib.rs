@@ -5,9 +5,37 @@
 //!
 //! Data flows one way: [`scene`] → [`plan`] → [`accel`] → [`integrator`] ↔ [`tracer`] →
 //! [`film`]. See `docs/design.md` for the shape of the system.
+//!
+//! # Rendering in one call
+//!
+//! [`Renderer`] loads a scene, checks its settings, builds the CPU BVH and runs the driver:
+//!
+//! ```no_run
+//! let image = tandem::Renderer::from_path("scenes/cornell-box.toml")?.spp(16).render()?;
+//! image.write_exr("cornell.exr")?;
+//! # Ok::<(), tandem::RenderError>(())
+//! ```
+//!
+//! The parts it puts together stay public for programs that need them: [`scene::load`],
+//! [`interaction::ShadingScene`], [`accel::Bvh`], [`tracer::CpuTracer`] (or any
+//! [`tracer::Tracer`]), [`film::Film`] and [`integrator::render`]. The crate's `examples/`
+//! show each way in: a file, a scene built in code, a custom tracer, and the GPU.
+//!
+//! # Speed
+//!
+//! The AVX-512 copies of the hot loops are chosen when they run ([`isa`]); the AVX2 and FMA
+//! code comes from the build. The workspace builds for `x86-64-v3` (`.cargo/config.toml`),
+//! which a dependent crate does not inherit: give yours the same flag (its own
+//! `.cargo/config.toml` with `rustflags = ["-C", "target-cpu=x86-64-v3"]` under
+//! `[target.x86_64-unknown-linux-gnu]`) to render as fast as the `tandem` command
+//! (`examples/embed_bench.rs` measures the difference).
+
+#![warn(missing_docs)]
 
 pub mod accel;
 pub mod bsdf;
+/// Test support: the chi-square harness of the BSDF and light sampling tests (not API).
+#[doc(hidden)]
 pub mod chi2;
 pub mod film;
 pub mod geometry;
@@ -19,9 +47,14 @@ pub mod light;
 pub mod material;
 pub mod plan;
 pub mod rayfile;
+pub mod renderer;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
+/// Test support: where the shared test data lives (not API).
+#[doc(hidden)]
 pub mod testdata;
 pub mod texture;
 pub mod tracer;
+
+pub use renderer::{Image, RenderError, Renderer};

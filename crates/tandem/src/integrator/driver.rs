@@ -51,6 +51,11 @@ pub struct RenderOptions {
     /// the processor has AVX-512, [`Isa::Baseline`] eight with the AVX2 build. Defaults to
     /// [`isa::active`]; the image is the same either way.
     pub isa: Isa,
+    /// Index of the first sample per pixel: the render computes samples `first_sample ..
+    /// first_sample + spp` of every pixel. A render continued into the same film with
+    /// `first_sample` = the samples already taken adds new samples, and the film then holds
+    /// exactly what one longer render would (the random numbers are keyed by sample index).
+    pub first_sample: u32,
 }
 
 impl Default for RenderOptions {
@@ -64,6 +69,7 @@ impl Default for RenderOptions {
             samples_per_pass: 4,
             wide_shading: true,
             isa: isa::active(),
+            first_sample: 0,
         }
     }
 }
@@ -227,7 +233,10 @@ pub(super) struct WorkQueue {
     /// Item count, or `u64::MAX` for a time-limited render without a sample count.
     items: u64,
     tile: u32,
-    spp: u32,
+    /// The first sample index of every pixel.
+    first: u32,
+    /// One past the last sample index of every pixel.
+    end: u32,
     per_pass: u32,
     width: u32,
     height: u32,
@@ -248,8 +257,8 @@ impl WorkQueue {
         let pass = i / self.tiles;
         let t = (i % self.tiles) as u32;
         let (tx, ty) = (t % self.tiles_x, t / self.tiles_x);
-        let s0 = (pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
-        let s1 = s0.saturating_add(self.per_pass).min(self.spp);
+        let s0 = (self.first as u64 + pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
+        let s1 = s0.saturating_add(self.per_pass).min(self.end);
         let x0 = tx * self.tile;
         let y0 = ty * self.tile;
         Some(Item {
@@ -356,7 +365,8 @@ pub fn render(
         tiles,
         items: tiles * passes,
         tile,
-        spp: settings.spp,
+        first: options.first_sample,
+        end: options.first_sample.saturating_add(settings.spp),
         per_pass,
         width: settings.width,
         height: settings.height,
@@ -503,7 +513,8 @@ pub fn replay_sample(
         tiles: 1,
         items: 0,
         tile: 1,
-        spp: 0,
+        first: 0,
+        end: 0,
         per_pass: 1,
         width: settings.width,
         height: settings.height,
