@@ -66,6 +66,10 @@ fn erfc(x: f64) -> f64 {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn cornell_box_agrees_with_mitsuba() {
     let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
         return;

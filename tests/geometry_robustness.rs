@@ -521,6 +521,10 @@ fn bvh_matches_brute_force_on_random_soup() {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn bvh_matches_brute_force_on_bunny() {
     let Some(path) = tandem::testdata::shared_data("meshes/stanford-bunny.obj") else {
         return;
@@ -541,6 +545,10 @@ fn bvh_matches_brute_force_on_bunny() {
 /// occlusion of random rays, of rays spawned off every surface and of shadow rays between
 /// surface points agree with brute force and with the tree walk (packets off).
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn tiny_scene_packets_match_brute_force_and_tree_on_cornell_box() {
     let Some(path) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
         return;

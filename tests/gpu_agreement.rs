@@ -153,11 +153,19 @@ fn mesh_agrees(rel: &str, seed: u64) {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn bunny_agrees() {
     mesh_agrees("meshes/stanford-bunny.obj", 10);
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn dragon_agrees() {
     mesh_agrees("meshes/stanford-dragon-200k.obj", 20);
 }
@@ -166,6 +174,10 @@ fn dragon_agrees() {
 /// forced down with `max_binding_bytes`): the answers still agree with the CPU, and a limit too
 /// small even for the most bindings is refused with the limit and the size named.
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn split_bindings_agree() {
     let Some(path) = tandem::testdata::shared_data("meshes/stanford-bunny.obj") else {
         return;

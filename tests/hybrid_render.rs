@@ -13,6 +13,10 @@ use tandem::tracer::{CpuTracer, Tracer};
 use tandem_gpu::{GpuError, GpuOptions, GpuTracer};
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn hybrid_cornell_box_equals_cpu_render() {
     let Some(mut scene) = cornell_box_original() else {
         return;

@@ -12,6 +12,10 @@ use tandem::interaction::ShadingScene;
 use tandem::scene::{Camera, Material, RenderSettings, SurfaceModel};
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn sphere_cornell_box_has_a_mirror_and_a_glass_sphere_and_renders_finite() {
     let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
         return;

@@ -65,6 +65,10 @@ fn expect_error(dir: &Path, name: &str, needles: &[&str]) -> SceneError {
 const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn shared_cornell_box_loads_unchanged() {
     let Some(path) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
         return;
@@ -221,6 +225,10 @@ fn shipped_cornell_box_loads() {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn shared_sphere_box_maps_mirror_and_glass() {
     let Some(path) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
         return;
@@ -260,6 +268,10 @@ fn shared_sphere_box_maps_mirror_and_glass() {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn bunny_loads_without_normals() {
     let Some(path) = tandem::testdata::shared_data("meshes/stanford-bunny.obj") else {
         return;

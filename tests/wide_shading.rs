@@ -236,6 +236,10 @@ fn furnace_lanes_equal_generic() {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn cornell_box_lanes_equal_generic() {
     let Some(mut scene) = cornell_box_original() else {
         return;
@@ -330,6 +334,10 @@ fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn cornell_box_sphere_lanes_equal_generic() {
     let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj") else {
         return;

@@ -2,7 +2,9 @@
 //!
 //! Tests that need it call [`shared_data`]; when the data is absent they skip with a message
 //! naming the missing path, unless `TANDEM_REQUIRE_DATA=1` is set (as `.ci/run` does), in
-//! which case the absence is a failure.
+//! which case the absence is a failure. So that the skip shows in the test summary, such tests
+//! also carry `#[cfg_attr(tandem_no_shared_data, ignore = "...")]`: the build script
+//! (`build.rs`) sets that cfg when the folder is absent and `TANDEM_REQUIRE_DATA` is not `1`.
 
 use std::path::{Path, PathBuf};
 

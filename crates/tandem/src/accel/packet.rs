@@ -1057,6 +1057,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(tandem_no_avx512, ignore = "this processor has no AVX-512")]
     fn sixteen_lanes_answer_as_eight_lanes() {
         #[cfg(target_arch = "x86_64")]
         let avx512 = isa::detected() == isa::Isa::Avx512;
