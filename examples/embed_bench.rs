@@ -8,13 +8,18 @@
 //!
 //! ```text
 //! RUSTFLAGS="" cargo run --release -p tandem-examples --example embed_bench \
-//!     --target-dir target/plain -- [RUNS]
+//!     --target-dir target/plain -- [RUNS] [OUT.exr]
 //! ```
+//!
+//! `OUT.exr` receives the last run's image, to compare byte for byte with the command's
+//! (`tandem render scenes/cornell-box.toml --spp 64 --out CLI.exr`): the image must not depend
+//! on how the crate was built.
 
 use tandem::Renderer;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let runs: usize = std::env::args().nth(1).map_or(Ok(5), |s| s.parse())?;
+    let out = std::env::args().nth(2);
     let built_for_avx2 = cfg!(target_feature = "avx2");
     let mut rates = Vec::new();
     for run in 0..runs.max(1) {
@@ -28,6 +33,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s.samples_per_second() / 1e6
         );
         rates.push(s.samples_per_second());
+        if let Some(out) = &out {
+            image.write_exr(out)?;
+        }
     }
     rates.sort_by(f64::total_cmp);
     println!(

@@ -1,15 +1,15 @@
-//! Facts about the build machine for the tests, so that a test which cannot run here is
-//! reported as ignored, with its reason, in the ordinary `cargo test` summary instead of passing
-//! after a message the harness captures:
-//!
-//! - `tandem_no_shared_data`: `../shared/data` (beside the repository) is absent and
-//!   `TANDEM_REQUIRE_DATA` is not `1`. With `TANDEM_REQUIRE_DATA=1` (CI) the tests run and a
-//!   missing file fails them.
-//! - `tandem_no_avx512`: the processor has no AVX-512 (F, VL, BW, DQ), so the sixteen-lane
-//!   kernels cannot be compared with the eight-lane ones here.
-//!
-//! Decided when the crate is built: after adding the data, `touch crates/tandem/build.rs` (or
-//! set `TANDEM_REQUIRE_DATA=1`) to have its tests run.
+// Facts about the build machine for the tests, so that a test which cannot run here is
+// reported as ignored, with its reason, in the ordinary `cargo test` summary instead of passing
+// after a message the harness captures:
+//
+// - `tandem_no_shared_data`: `../shared/data` (beside the repository) is absent and
+//   `TANDEM_REQUIRE_DATA` is not `1`. With `TANDEM_REQUIRE_DATA=1` (CI) the tests run and a
+//   missing file fails them.
+// - `tandem_no_avx512`: the processor has no AVX-512 (F, VL, BW, DQ), so the sixteen-lane
+//   kernels cannot be compared with the eight-lane ones here.
+//
+// Decided when the crate is built: after adding the data, `touch crates/tandem/build.rs` (or
+// set `TANDEM_REQUIRE_DATA=1`) to have its tests run.
 
 use std::path::Path;
 

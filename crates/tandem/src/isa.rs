@@ -9,6 +9,14 @@
 //! packet tests check both widths).
 //!
 //! `TANDEM_ISA=avx2` in the environment (read once) keeps the AVX2 build, for comparisons.
+//!
+//! A crate that depends on `tandem` is built without the workspace's `x86-64-v3` flag, so its
+//! copy of the baseline code is SSE2 only. The same hot loops are therefore also compiled with
+//! AVX2 and FMA enabled and chosen at run time where the processor has both ([`avx2_fma`]): the
+//! eight-lane wave (`integrator::path`), the Wide8 batch traversal (`accel`) and the eight-ray
+//! packets (`accel::packet`). They perform the same IEEE operations in the same order (Rust
+//! never contracts `a * b + c` into an FMA by itself), so the image does not depend on the
+//! build either.
 
 use std::sync::OnceLock;
 
@@ -25,7 +33,7 @@ impl Isa {
     /// A short name for logs and benchmark reports.
     pub fn name(self) -> &'static str {
         match self {
-            Isa::Baseline if cfg!(target_feature = "avx2") => "avx2",
+            Isa::Baseline if cfg!(target_feature = "avx2") || avx2_fma() => "avx2",
             Isa::Baseline => "baseline",
             Isa::Avx512 => "avx512",
         }
@@ -45,6 +53,22 @@ pub fn detected() -> Isa {
         }
     }
     Isa::Baseline
+}
+
+/// Whether the processor has AVX2 and FMA, for the run-time AVX2 copies of the hot loops
+/// (always true in a build that enables both). Decided once per process.
+pub fn avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static HAS: OnceLock<bool> = OnceLock::new();
+        *HAS.get_or_init(|| {
+            std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// The instruction set the hot loops run with: [`detected`], unless `TANDEM_ISA=avx2` (or

@@ -23,12 +23,15 @@
 //!
 //! # Speed
 //!
-//! The AVX-512 copies of the hot loops are chosen when they run ([`isa`]); the AVX2 and FMA
-//! code comes from the build. The workspace builds for `x86-64-v3` (`.cargo/config.toml`),
-//! which a dependent crate does not inherit: give yours the same flag (its own
+//! The hot loops choose their instruction set when they run ([`isa`]): AVX-512 copies where
+//! the processor has it, and AVX2 + FMA copies of the wave and the traversals in a build that
+//! does not enable AVX2 itself, as a dependent crate's default build does not (the workspace's
+//! `x86-64-v3` flag in `.cargo/config.toml` is not inherited). The image is the same either
+//! way. Those copies use the portable forms of the node, packet and mask code, so a default
+//! build is still measurably slower than the `tandem` command (`examples/embed_bench.rs`,
+//! figures in `docs/performance.md`); for full speed give your crate the same flag (its own
 //! `.cargo/config.toml` with `rustflags = ["-C", "target-cpu=x86-64-v3"]` under
-//! `[target.x86_64-unknown-linux-gnu]`) to render as fast as the `tandem` command
-//! (`examples/embed_bench.rs` measures the difference).
+//! `[target.x86_64-unknown-linux-gnu]`).
 
 #![warn(missing_docs)]
 

@@ -436,14 +436,13 @@ impl Bvh {
             return;
         }
         if let Layout::Wide8(w) = &self.layout {
-            let mut stack = w.new_stack();
-            for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = if ray_is_traceable(r) {
-                    w.intersect_in(r, &mut stack)
-                } else {
-                    Hit::MISS
-                };
+            #[cfg(target_arch = "x86_64")]
+            if !cfg!(target_feature = "avx2") && crate::isa::avx2_fma() {
+                // SAFETY: the processor has AVX2 and FMA.
+                unsafe { wide_closest_avx2(w, rays, hits) };
+                return;
             }
+            wide_closest(w, rays, hits);
             return;
         }
         for (r, h) in rays.iter().zip(hits.iter_mut()) {
@@ -460,16 +459,56 @@ impl Bvh {
             return;
         }
         if let Layout::Wide8(w) = &self.layout {
-            let mut stack = w.new_stack();
-            for (r, o) in rays.iter().zip(out.iter_mut()) {
-                *o = (ray_is_traceable(r) && w.occluded_in(r, &mut stack)) as u32;
+            #[cfg(target_arch = "x86_64")]
+            if !cfg!(target_feature = "avx2") && crate::isa::avx2_fma() {
+                // SAFETY: the processor has AVX2 and FMA.
+                unsafe { wide_occluded_avx2(w, rays, out) };
+                return;
             }
+            wide_occluded(w, rays, out);
             return;
         }
         for (r, o) in rays.iter().zip(out.iter_mut()) {
             *o = self.occluded(r) as u32;
         }
     }
+}
+
+/// Closest hits of a batch through the Wide8 tree.
+#[inline(always)]
+fn wide_closest(w: &wide::Wide8, rays: &[Ray], hits: &mut [Hit]) {
+    let mut stack = w.new_stack();
+    for (r, h) in rays.iter().zip(hits.iter_mut()) {
+        *h = if ray_is_traceable(r) {
+            w.intersect_in(r, &mut stack)
+        } else {
+            Hit::MISS
+        };
+    }
+}
+
+/// Occlusion answers of a batch through the Wide8 tree.
+#[inline(always)]
+fn wide_occluded(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
+    let mut stack = w.new_stack();
+    for (r, o) in rays.iter().zip(out.iter_mut()) {
+        *o = (ray_is_traceable(r) && w.occluded_in(r, &mut stack)) as u32;
+    }
+}
+
+/// [`wide_closest`] compiled with AVX2 and FMA, for builds that do not enable them (a
+/// dependent crate's; see [`crate::isa`]). Same operations, same answers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn wide_closest_avx2(w: &wide::Wide8, rays: &[Ray], hits: &mut [Hit]) {
+    wide_closest(w, rays, hits)
+}
+
+/// [`wide_occluded`] compiled with AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn wide_occluded_avx2(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
+    wide_occluded(w, rays, out)
 }
 
 /// Tests one triangle for the obvhs traversals, keeping the closest hit in `best` and `r.tmax`;

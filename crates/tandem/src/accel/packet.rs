@@ -718,6 +718,12 @@ fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
         }
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if !cfg!(target_feature = "avx2") && isa::avx2_fma() {
+        // SAFETY: the processor has AVX2 and FMA.
+        unsafe { x8::closest_batch_avx2(scene, rays, hits) };
+        return;
+    }
     x8::closest_batch_in(scene, rays, hits)
 }
 
@@ -733,6 +739,12 @@ fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
                 x8::occlusion_batch_evex(scene, rays, out)
             }
         }
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if !cfg!(target_feature = "avx2") && isa::avx2_fma() {
+        // SAFETY: the processor has AVX2 and FMA.
+        unsafe { x8::occlusion_batch_avx2(scene, rays, out) };
         return;
     }
     x8::occlusion_batch_in(scene, rays, out)

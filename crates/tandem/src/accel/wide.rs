@@ -624,14 +624,14 @@ impl Wide8 {
     }
 
     /// Closest hit reusing `stack` (from [`Wide8::new_stack`]); `ray` must be traceable.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn intersect_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> Hit {
         let r = RayPre::new(ray);
         self.intersect_with(ray, &r, stack)
     }
 
     /// Occlusion reusing `stack` (from [`Wide8::new_stack`]); `ray` must be traceable.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn occluded_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> bool {
         let r = RayPre::new(ray);
         self.occluded_with(ray, &r, stack)

@@ -302,6 +302,11 @@ impl PathWave {
             stats,
         };
         match &mut self.groups {
+            // SAFETY: the AVX2 copy runs only where the processor has AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            Groups::Eight(g) if !cfg!(target_feature = "avx2") && isa::avx2_fma() => unsafe {
+                shade_groups_avx2(g, ctx, shading, &batch, &mut sink)
+            },
             Groups::Eight(g) => shade_groups(g, ctx, shading, &batch, &mut sink),
             // SAFETY: sixteen-lane groups are built only when the processor has AVX-512
             // (`lanes`).
@@ -361,6 +366,24 @@ fn shade_groups<const N: usize>(
     target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")
 )]
 unsafe fn shade_groups_avx512<const N: usize>(
+    groups: &mut [Group<N>],
+    ctx: &RenderContext,
+    shading: Shading,
+    batch: &RayBatch,
+    sink: &mut Sink,
+) {
+    shade_groups(groups, ctx, shading, batch, sink)
+}
+
+/// [`shade_groups`] compiled with AVX2 and FMA, for builds that do not enable them (a
+/// dependent crate's, see [`crate::isa`]): each eight-lane loop is one 256-bit instruction, as
+/// in the `x86-64-v3` build. Same operations, same image.
+///
+/// # Safety
+/// The processor must have AVX2 and FMA ([`isa::avx2_fma`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn shade_groups_avx2<const N: usize>(
     groups: &mut [Group<N>],
     ctx: &RenderContext,
     shading: Shading,

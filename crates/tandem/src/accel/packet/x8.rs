@@ -35,3 +35,26 @@ pub(super) fn occlusion_batch_evex(
 ) {
     kernel::occlusion_batch_in(scene, rays, out)
 }
+
+/// [`kernel::closest_batch_in`] compiled with AVX2 and FMA, for builds that do not enable them
+/// (a dependent crate's): the plain-array lanes become 256-bit vectors. Same results.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(super) fn closest_batch_avx2(
+    scene: &super::PacketScene,
+    rays: &[crate::geometry::Ray],
+    hits: &mut [crate::geometry::Hit],
+) {
+    kernel::closest_batch_in(scene, rays, hits)
+}
+
+/// [`kernel::occlusion_batch_in`] compiled with AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(super) fn occlusion_batch_avx2(
+    scene: &super::PacketScene,
+    rays: &[crate::geometry::Ray],
+    out: &mut [u32],
+) {
+    kernel::occlusion_batch_in(scene, rays, out)
+}
