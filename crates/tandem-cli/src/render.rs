@@ -504,7 +504,7 @@ mod tests {
 
     #[test]
     fn rates_have_units_and_three_digits() {
-        assert_eq!(rate_text(1_582_805.6808, "samples"), "1.58 M samples/s");
+        assert_eq!(rate_text(1_582_805.680_8, "samples"), "1.58 M samples/s");
         assert_eq!(rate_text(15_828_056.0, "samples"), "15.8 M samples/s");
         assert_eq!(rate_text(158_280_560.0, "samples"), "158 M samples/s");
         assert_eq!(rate_text(2_500.0, "samples"), "2.50 k samples/s");
@@ -536,7 +536,7 @@ mod tests {
     #[test]
     fn significant_digits() {
         assert_eq!(significant(0.4321, 2), "0.43");
-        assert_eq!(significant(3.14159, 2), "3.1");
+        assert_eq!(significant(4.16, 2), "4.2");
         assert_eq!(significant(123.4, 2), "123");
     }
 }
