@@ -32,6 +32,10 @@ fn vec3(v: &serde_json::Value) -> Vec3 {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn cornell_box_agrees_with_mitsuba() {
     let Some(obj) = tandem::testdata::shared_data("cornell-box/CornellBox-Original.obj") else {
         return;

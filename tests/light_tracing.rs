@@ -109,6 +109,10 @@ fn lt_agrees_with_pt_on_the_shipped_cornell_box() {
 }
 
 #[test]
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
 fn lt_agrees_with_pt_on_cornell_box_original() {
     let Some(mut scene) = cornell_box_original() else {
         return;

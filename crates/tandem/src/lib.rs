@@ -5,9 +5,40 @@
 //!
 //! Data flows one way: [`scene`] → [`plan`] → [`accel`] → [`integrator`] ↔ [`tracer`] →
 //! [`film`]. See `docs/design.md` for the shape of the system.
+//!
+//! # Rendering in one call
+//!
+//! [`Renderer`] loads a scene, checks its settings, builds the CPU BVH and runs the driver:
+//!
+//! ```no_run
+//! let image = tandem::Renderer::from_path("scenes/cornell-box.toml")?.spp(16).render()?;
+//! image.write_exr("cornell.exr")?;
+//! # Ok::<(), tandem::RenderError>(())
+//! ```
+//!
+//! The parts it puts together stay public for programs that need them: [`scene::load`],
+//! [`interaction::ShadingScene`], [`accel::Bvh`], [`tracer::CpuTracer`] (or any
+//! [`tracer::Tracer`]), [`film::Film`] and [`integrator::render`]. The crate's `examples/`
+//! show each way in: a file, a scene built in code, a custom tracer, and the GPU.
+//!
+//! # Speed
+//!
+//! The hot loops choose their instruction set when they run ([`isa`]): AVX-512 copies where
+//! the processor has it, and AVX2 + FMA copies of the wave and the traversals in a build that
+//! does not enable AVX2 itself, as a dependent crate's default build does not (the workspace's
+//! `x86-64-v3` flag in `.cargo/config.toml` is not inherited). The image is the same either
+//! way. Those copies use the portable forms of the node, packet and mask code, so a default
+//! build is still measurably slower than the `tandem` command (`examples/embed_bench.rs`,
+//! figures in `docs/performance.md`); for full speed give your crate the same flag (its own
+//! `.cargo/config.toml` with `rustflags = ["-C", "target-cpu=x86-64-v3"]` under
+//! `[target.x86_64-unknown-linux-gnu]`).
+
+#![warn(missing_docs)]
 
 pub mod accel;
 pub mod bsdf;
+/// Test support: the chi-square harness of the BSDF and light sampling tests (not API).
+#[doc(hidden)]
 pub mod chi2;
 pub mod film;
 pub mod geometry;
@@ -19,9 +50,14 @@ pub mod light;
 pub mod material;
 pub mod plan;
 pub mod rayfile;
+pub mod renderer;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
+/// Test support: where the shared test data lives (not API).
+#[doc(hidden)]
 pub mod testdata;
 pub mod texture;
 pub mod tracer;
+
+pub use renderer::{Image, RenderError, Renderer};

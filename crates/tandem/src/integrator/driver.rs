@@ -23,10 +23,15 @@ use crate::tracer::{RayBatch, TraceQueue, Tracer};
 /// which a larger wave gains nothing.
 pub const MAX_WAVE_SIZE: usize = 1 << 20;
 
+/// The most worker threads a render runs ([`RenderOptions::threads`] is clamped to it): far
+/// more than any machine has cores, and few enough that the operating system grants them.
+pub const MAX_THREADS: usize = 1024;
+
 /// How a render is run (as opposed to what it computes, which is [`RenderSettings`]).
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
-    /// Worker threads.
+    /// Worker threads, from 1 to [`MAX_THREADS`] (values outside are clamped). If the operating
+    /// system refuses a thread, the render runs with those it got ([`RenderStats::threads`]).
     pub threads: usize,
     /// Stop after this long (samples in flight still finish), or run to the full sample count.
     pub time_limit: Option<Duration>,
@@ -47,6 +52,11 @@ pub struct RenderOptions {
     /// the processor has AVX-512, [`Isa::Baseline`] eight with the AVX2 build. Defaults to
     /// [`isa::active`]; the image is the same either way.
     pub isa: Isa,
+    /// Index of the first sample per pixel: the render computes samples `first_sample ..
+    /// first_sample + spp` of every pixel. A render continued into the same film with
+    /// `first_sample` = the samples already taken adds new samples, and the film then holds
+    /// exactly what one longer render would (the random numbers are keyed by sample index).
+    pub first_sample: u32,
 }
 
 impl Default for RenderOptions {
@@ -60,6 +70,7 @@ impl Default for RenderOptions {
             samples_per_pass: 4,
             wide_shading: true,
             isa: isa::active(),
+            first_sample: 0,
         }
     }
 }
@@ -162,7 +173,7 @@ impl WorkerStats {
 pub struct RenderStats {
     /// Wall-clock time of the render.
     pub wall: Duration,
-    /// Worker threads used.
+    /// Worker threads used (fewer than asked where the system refused some).
     pub threads: usize,
     /// The tracer's name.
     pub tracer: String,
@@ -225,7 +236,10 @@ pub(super) struct WorkQueue {
     /// Item count, or `u64::MAX` for a time-limited render without a sample count.
     items: u64,
     tile: u32,
-    spp: u32,
+    /// The first sample index of every pixel.
+    first: u32,
+    /// One past the last sample index of every pixel.
+    end: u32,
     per_pass: u32,
     width: u32,
     height: u32,
@@ -246,8 +260,8 @@ impl WorkQueue {
         let pass = i / self.tiles;
         let t = (i % self.tiles) as u32;
         let (tx, ty) = (t % self.tiles_x, t / self.tiles_x);
-        let s0 = (pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
-        let s1 = s0.saturating_add(self.per_pass).min(self.spp);
+        let s0 = (self.first as u64 + pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
+        let s1 = s0.saturating_add(self.per_pass).min(self.end);
         let x0 = tx * self.tile;
         let y0 = ty * self.tile;
         Some(Item {
@@ -354,14 +368,15 @@ pub fn render(
         tiles,
         items: tiles * passes,
         tile,
-        spp: settings.spp,
+        first: options.first_sample,
+        end: options.first_sample.saturating_add(settings.spp),
         per_pass,
         width: settings.width,
         height: settings.height,
         deadline: options.time_limit.map(|t| start + t),
     };
     let ctx = RenderContext::new(scene, settings, film);
-    let threads = options.threads.max(1);
+    let threads = options.threads.clamp(1, MAX_THREADS);
     let waves = options.waves_per_worker.max(1);
     let wave_size = options.wave_size.clamp(1, MAX_WAVE_SIZE);
     let materials = MaterialLanes::new(scene);
@@ -375,16 +390,30 @@ pub fn render(
         own_film: FilmWriter::own_bytes(film) * threads as u64 <= OWN_FILM_BUDGET,
     };
     let mut totals = WorkerStats::default();
-    std::thread::scope(|s| {
+    let threads = std::thread::scope(|s| {
+        let run = || worker(&ctx, tracer, &queue, control, waves, kind);
+        // A thread the system refuses (too many threads, too little memory) is not a failure:
+        // the render runs on those it got, or on this thread when it got none.
         let handles: Vec<_> = (0..threads)
-            .map(|_| s.spawn(|| worker(&ctx, tracer, &queue, control, waves, kind)))
+            .map_while(|i| {
+                std::thread::Builder::new()
+                    .name(format!("tandem-worker-{i}"))
+                    .spawn_scoped(s, run)
+                    .ok()
+            })
             .collect();
+        if handles.is_empty() {
+            totals.merge(&run());
+            return 1;
+        }
+        let spawned = handles.len();
         for h in handles {
             match h.join() {
                 Ok(st) => totals.merge(&st),
                 Err(e) => std::panic::resume_unwind(e),
             }
         }
+        spawned
     });
     let stopped_early =
         totals.samples < settings.width as u64 * settings.height as u64 * settings.spp as u64;
@@ -507,7 +536,8 @@ pub fn replay_sample(
         tiles: 1,
         items: 0,
         tile: 1,
-        spp: 0,
+        first: 0,
+        end: 0,
         per_pass: 1,
         width: settings.width,
         height: settings.height,
