@@ -137,10 +137,7 @@ impl LightWave {
         film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
-        let mut batch = std::mem::take(&mut self.spare);
-        batch.clear();
-        self.next_ray_slot.clear();
-        self.next_splats.clear();
+        let mut batch = self.begin_batch();
         let mut out = Out {
             source,
             batch: &mut batch,
@@ -155,9 +152,23 @@ impl LightWave {
             start_path(&mut self.paths, slot, ctx, &mut out);
         }
         out.commit();
+        self.end_batch();
+        batch
+    }
+
+    /// An empty batch to build the next step's rays in, with empty slot and splat lists.
+    fn begin_batch(&mut self) -> RayBatch {
+        let mut batch = std::mem::take(&mut self.spare);
+        batch.clear();
+        self.next_ray_slot.clear();
+        self.next_splats.clear();
+        batch
+    }
+
+    /// The lists built with the batch become those of the batch in flight.
+    fn end_batch(&mut self) {
         std::mem::swap(&mut self.ray_slot, &mut self.next_ray_slot);
         std::mem::swap(&mut self.splats, &mut self.next_splats);
-        batch
     }
 
     /// Whether the wave has no path left.
@@ -182,10 +193,7 @@ impl LightWave {
                 stats.record_splat(film, s.raster, s.value);
             }
         }
-        let mut next = std::mem::take(&mut self.spare);
-        next.clear();
-        self.next_ray_slot.clear();
-        self.next_splats.clear();
+        let mut next = self.begin_batch();
         let mut out = Out {
             source,
             batch: &mut next,
@@ -227,15 +235,22 @@ impl LightWave {
             }
         }
         out.commit();
-        std::mem::swap(&mut self.ray_slot, &mut self.next_ray_slot);
-        std::mem::swap(&mut self.splats, &mut self.next_splats);
+        self.end_batch();
         self.spare = batch;
         next
     }
 }
 
 impl Out<'_, '_, '_> {
-    /// Counts the light paths finished in this step on the film and in the statistics.
+    /// Counts one light path as finished (for the film at [`Out::commit`], and for progress).
+    #[inline]
+    fn path_done(&mut self) {
+        self.finished += 1;
+        self.stats.samples += 1;
+        self.source.sample_done();
+    }
+
+    /// Counts the light paths finished in this step on the film.
     fn commit(&mut self) {
         if self.finished > 0 {
             self.film.add_light_paths(self.finished);
@@ -274,9 +289,7 @@ fn end_path(paths: &mut [LightPath], slot: usize, ctx: &RenderContext, out: &mut
         return;
     }
     p.live = false;
-    out.finished += 1;
-    out.stats.samples += 1;
-    out.source.sample_done();
+    out.path_done();
     start_path(paths, slot, ctx, out);
 }
 
@@ -317,9 +330,7 @@ fn start_path(paths: &mut [LightPath], slot: usize, ctx: &RenderContext, out: &m
             return;
         }
         p.live = false;
-        out.finished += 1;
-        out.stats.samples += 1;
-        out.source.sample_done();
+        out.path_done();
     }
 }
 

@@ -5,8 +5,7 @@ use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 
 use super::{luminance, EmittedRay, LightContext, LightPoint, LightSample, SceneBounds};
-use crate::geometry::Ray;
-use crate::sampling::{concentric_disk, uniform_sphere, Frame, UNIFORM_SPHERE_PDF};
+use crate::sampling::{uniform_sphere, UNIFORM_SPHERE_PDF};
 
 /// The same radiance from every direction, infinitely far.
 #[derive(Clone, Copy, Debug)]
@@ -68,20 +67,10 @@ impl UniformEnvironment {
     #[inline]
     pub fn sample_le(&self, u_pos: Vec2, u_dir: Vec2) -> Option<EmittedRay> {
         let w = uniform_sphere(u_dir);
-        let frame = Frame::from_normal(-w);
-        let d = concentric_disk(u_pos);
-        let r = self.bounds.radius;
-        let on_disk = self.bounds.centre + r * frame.to_world(Vec3::new(d.x, d.y, 0.0));
-        let origin = on_disk + r * w;
-        Some(EmittedRay {
-            ray: Ray::new(origin, -w, 0.0, f32::INFINITY),
-            p: origin,
-            p_error: Vec3::ZERO,
-            n: -w,
-            radiance: self.radiance,
-            pdf_position: 1.0 / (PI * r * r),
-            pdf_direction: UNIFORM_SPHERE_PDF,
-        })
+        Some(
+            self.bounds
+                .emitted_from_infinity(w, u_pos, self.radiance, UNIFORM_SPHERE_PDF),
+        )
     }
 
     /// The densities of [`UniformEnvironment::sample_le`] for a ray travelling along `dir`:
@@ -89,8 +78,7 @@ impl UniformEnvironment {
     #[inline]
     pub fn pdf_le(&self, dir: Vec3) -> (f32, f32) {
         debug_assert!(dir.is_finite());
-        let r = self.bounds.radius;
-        (1.0 / (PI * r * r), UNIFORM_SPHERE_PDF)
+        (self.bounds.disk_density(), UNIFORM_SPHERE_PDF)
     }
 
     /// Power entering the scene's bounding sphere, in luminance units (pbrt-v4's

@@ -16,8 +16,7 @@ use std::f32::consts::PI;
 use std::sync::Arc;
 
 use super::{luminance, EmittedRay, LightContext, LightPoint, LightSample, SceneBounds};
-use crate::geometry::Ray;
-use crate::sampling::{concentric_disk, Frame, PiecewiseConstant2D};
+use crate::sampling::{Frame, PiecewiseConstant2D};
 use crate::texture::Texture;
 
 /// A latitude–longitude environment map.
@@ -169,28 +168,17 @@ impl EnvironmentMap {
     #[inline]
     pub fn sample_le(&self, u_pos: Vec2, u_dir: Vec2) -> Option<EmittedRay> {
         let (w, pdf_direction) = self.sample_direction(u_dir)?;
-        let frame = Frame::from_normal(-w);
-        let d = concentric_disk(u_pos);
-        let r = self.bounds.radius;
-        let on_disk = self.bounds.centre + r * frame.to_world(Vec3::new(d.x, d.y, 0.0));
-        let origin = on_disk + r * w;
-        Some(EmittedRay {
-            ray: Ray::new(origin, -w, 0.0, f32::INFINITY),
-            p: origin,
-            p_error: Vec3::ZERO,
-            n: -w,
-            radiance: self.radiance_along(w),
-            pdf_position: 1.0 / (PI * r * r),
-            pdf_direction,
-        })
+        Some(
+            self.bounds
+                .emitted_from_infinity(w, u_pos, self.radiance_along(w), pdf_direction),
+        )
     }
 
     /// The densities of [`EnvironmentMap::sample_le`] for a ray travelling along `dir`: per
     /// unit area of the disk and per unit solid angle.
     #[inline]
     pub fn pdf_le(&self, dir: Vec3) -> (f32, f32) {
-        let r = self.bounds.radius;
-        (1.0 / (PI * r * r), self.pdf_li(-dir))
+        (self.bounds.disk_density(), self.pdf_li(-dir))
     }
 
     /// Power entering the scene's bounding sphere, in luminance units:

@@ -74,6 +74,43 @@ impl SceneBounds {
     }
 }
 
+impl SceneBounds {
+    /// Density per unit area of the origins of [`SceneBounds::emitted_from_infinity`]: uniform
+    /// on a disk of the bounding radius.
+    #[inline]
+    pub fn disk_density(&self) -> f32 {
+        1.0 / (std::f32::consts::PI * self.radius * self.radius)
+    }
+
+    /// The emitted ray of a light at infinity arriving from direction `w` (unit, towards the
+    /// light) with `radiance` (pbrt-v4's `SampleLe` of its infinite lights): the origin uniform
+    /// on the disk of the bounding radius perpendicular to `w` from `u_pos`, pushed out of the
+    /// bounding sphere; `pdf_direction` is the light's density of `w`.
+    #[inline]
+    pub fn emitted_from_infinity(
+        &self,
+        w: Vec3,
+        u_pos: Vec2,
+        radiance: Vec3,
+        pdf_direction: f32,
+    ) -> EmittedRay {
+        let frame = crate::sampling::Frame::from_normal(-w);
+        let d = crate::sampling::concentric_disk(u_pos);
+        let r = self.radius;
+        let on_disk = self.centre + r * frame.to_world(Vec3::new(d.x, d.y, 0.0));
+        let origin = on_disk + r * w;
+        EmittedRay {
+            ray: Ray::new(origin, -w, 0.0, f32::INFINITY),
+            p: origin,
+            p_error: Vec3::ZERO,
+            n: -w,
+            radiance,
+            pdf_position: self.disk_density(),
+            pdf_direction,
+        }
+    }
+}
+
 /// The shading point a light is sampled from: position with its error bound, the shading
 /// normal and the geometric normal (portals and cosine-aware sampling use the normals).
 #[derive(Clone, Copy, Debug)]
