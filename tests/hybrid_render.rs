@@ -72,7 +72,7 @@ fn compare(scene: &Scene, cpu: &CpuTracer, gpu: &GpuTracer, options: &RenderOpti
     assert_eq!(sa.totals.samples, sb.totals.samples);
     assert_eq!(
         sa.totals.splats + sa.totals.splats_outside > 0,
-        label == IntegratorKind::LightTracing
+        label != IntegratorKind::Path
     );
     let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
     let mean = |img: &[Vec3]| img.iter().fold(Vec3::ZERO, |s, p| s + *p) / img.len() as f32;

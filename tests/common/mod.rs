@@ -27,6 +27,15 @@ pub fn cornell_box_original() -> Option<Scene> {
     Some(scene)
 }
 
+/// McGuire's `CornellBox-Sphere.obj` (a mirror sphere and a glass sphere among diffuse walls)
+/// with flat normals, seen as [`cornell_box_original`] is; `None` (skipping loudly) when the
+/// data is absent.
+pub fn cornell_box_sphere() -> Option<Scene> {
+    tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj")?;
+    let toml = tandem::testdata::repo_root().join("tests/scenes/cornell-sphere-mitsuba.toml");
+    Some(tandem::scene::load(&toml).unwrap())
+}
+
 /// Renders `scene` through `tracer` with `options`; returns the image and the statistics.
 pub fn render_with(
     scene: &Scene,

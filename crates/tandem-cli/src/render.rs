@@ -465,6 +465,11 @@ fn print_summary(
             "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
             t.splats, t.splats_outside, t.nonfinite_splats
         ),
+        tandem::scene::IntegratorKind::Bidirectional => println!(
+            "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
+            t.shadow_rays as f64 / t.samples.max(1) as f64,
+            t.splats, t.splats_outside, t.nonfinite_splats
+        ),
     }
     let pixels = scene.settings.width as u64 * scene.settings.height as u64;
     println!("  {}", stop_sentence(stop, stats, pixels));

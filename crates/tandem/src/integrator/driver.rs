@@ -9,6 +9,7 @@
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use super::bdpt::BdptWave;
 use super::context::RenderContext;
 use super::light_tracing::LightWave;
 use super::path::{self, MaterialLanes, PathWave, Shading};
@@ -449,6 +450,8 @@ enum Wave {
     Path(PathWave),
     /// Light paths ([`super::light_tracing`]).
     Light(LightWave),
+    /// Light and eye subpaths ([`super::bdpt`]).
+    Bidirectional(BdptWave),
 }
 
 fn worker(
@@ -477,6 +480,9 @@ fn worker(
         .map(|_| match ctx.settings.integrator {
             IntegratorKind::Path => Wave::Path(PathWave::new(kind.size, kind.isa)),
             IntegratorKind::LightTracing => Wave::Light(LightWave::new(kind.size)),
+            IntegratorKind::Bidirectional => {
+                Wave::Bidirectional(BdptWave::new(kind.size, ctx.settings.max_depth))
+            }
         })
         .collect();
     let submit = |q: &mut dyn TraceQueue, tag: usize, batch: RayBatch, stats: &mut WorkerStats| {
@@ -495,6 +501,7 @@ fn worker(
         let b = match w {
             Wave::Path(w) => w.start(ctx, &mut source),
             Wave::Light(w) => w.start(ctx, &mut source, &mut film, &mut stats),
+            Wave::Bidirectional(w) => w.start(ctx, &mut source, &mut film, &mut stats),
         };
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, b, &mut stats);
@@ -511,6 +518,7 @@ fn worker(
                 w.advance(ctx, kind.shading, batch, &mut source, &mut film, &mut stats)
             }
             Wave::Light(w) => w.advance(ctx, batch, &mut source, &mut film, &mut stats),
+            Wave::Bidirectional(w) => w.advance(ctx, batch, &mut source, &mut film, &mut stats),
         };
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, next, &mut stats);

@@ -6,11 +6,14 @@
 //! - [`path`]: unidirectional path tracing as one wave that advances its paths in stages, with
 //!   lane-wide kernels per BSDF kind.
 //! - [`light_tracing`]: light paths from the emitters, every vertex joined to the camera.
+//! - [`bdpt`]: bidirectional path tracing, every (s, t) strategy, Veach's power heuristic in
+//!   Georgiev's recursive form.
 //!
 //! Every random number is keyed by (seed, pixel, sample, dimension) and the film accumulates
 //! exactly, so the image does not depend on the thread count, the wave size, or which tracer
 //! answered.
 
+pub mod bdpt;
 pub mod context;
 pub mod driver;
 pub mod light_tracing;

@@ -249,6 +249,18 @@ impl Light {
         }
     }
 
+    /// What a ray travelling along `dir` out of the scene receives from this light, if it lies
+    /// at infinity: the radiance and the density per unit solid angle with which
+    /// [`Light::sample_li`] chooses that direction (the light's alone).
+    #[inline]
+    pub fn escaped(&self, dir: Vec3) -> Option<(Vec3, f32)> {
+        match self {
+            Light::Area(_) => None,
+            Light::Uniform(e) => Some((e.radiance_along(dir), e.pdf_li(dir))),
+            Light::Map(e) => Some((e.radiance_along(dir), e.pdf_li(dir))),
+        }
+    }
+
     /// Emitted power in luminance units.
     #[inline]
     pub fn power(&self) -> f32 {
@@ -421,17 +433,25 @@ impl LightSet {
     /// weighting each light's share by MIS.
     #[inline]
     pub fn escaped(&self, dir: Vec3) -> impl Iterator<Item = (Vec3, f32)> + '_ {
-        self.infinite
-            .iter()
-            .filter_map(move |&k| match &self.lights[k as usize] {
-                Light::Uniform(e) => {
-                    Some((e.radiance_along(dir), self.pmf(k as usize) * e.pdf_li(dir)))
-                }
-                Light::Map(e) => {
-                    Some((e.radiance_along(dir), self.pmf(k as usize) * e.pdf_li(dir)))
-                }
-                Light::Area(_) => None,
-            })
+        self.infinite.iter().filter_map(move |&k| {
+            let (radiance, pdf) = self.lights[k as usize].escaped(dir)?;
+            Some((radiance, self.pmf(k as usize) * pdf))
+        })
+    }
+
+    /// Indices into [`LightSet::lights`] of the lights at infinity.
+    #[inline]
+    pub fn infinite_indices(&self) -> &[u32] {
+        &self.infinite
+    }
+
+    /// The area light of scene triangle `triangle`: its index into [`LightSet::lights`] and
+    /// the probability that [`LightSet::choose`] picks it; `None` where the triangle emits
+    /// nothing.
+    #[inline]
+    pub fn area_light_of(&self, triangle: u32) -> Option<(usize, f32)> {
+        let k = *self.triangle_light.get(triangle as usize)?;
+        (k != u32::MAX).then(|| (k as usize, self.pmf(k as usize)))
     }
 
     /// An emitted ray of a light chosen by power with `u_choice`, and the probability of that

@@ -209,25 +209,34 @@ pub enum IntegratorKind {
     Path,
     /// Light tracing: paths from the lights, every vertex joined to the camera (`lt`).
     LightTracing,
+    /// Bidirectional path tracing: every (s, t) strategy joining a light and an eye subpath,
+    /// weighted by the power heuristic (`bdpt`).
+    Bidirectional,
 }
 
 impl IntegratorKind {
     /// Every technique, in the order the documentation lists them.
-    pub const ALL: [IntegratorKind; 2] = [IntegratorKind::Path, IntegratorKind::LightTracing];
+    pub const ALL: [IntegratorKind; 3] = [
+        IntegratorKind::Path,
+        IntegratorKind::LightTracing,
+        IntegratorKind::Bidirectional,
+    ];
 
     /// The short name the scene file and the command line use.
     pub fn name(self) -> &'static str {
         match self {
             IntegratorKind::Path => "pt",
             IntegratorKind::LightTracing => "lt",
+            IntegratorKind::Bidirectional => "bdpt",
         }
     }
 
-    /// The technique named `name` (`pt` or its older name `path`, `lt`), or `None`.
+    /// The technique named `name` (`pt` or its older name `path`, `lt`, `bdpt`), or `None`.
     pub fn from_name(name: &str) -> Option<IntegratorKind> {
         match name {
             "pt" | "path" => Some(IntegratorKind::Path),
             "lt" => Some(IntegratorKind::LightTracing),
+            "bdpt" => Some(IntegratorKind::Bidirectional),
             _ => None,
         }
     }

@@ -1,7 +1,9 @@
-//! Light tracing (`lt`) converges to the path tracer's image: per-block Welch tests over
-//! independent seeds, Šidák-corrected, on the shipped Cornell box, McGuire's CornellBox-Original,
-//! a scene whose interpolated normals make Veach's adjoint correction matter, and at depth
-//! limits 1 and 2; analytic furnaces; and the environment seen directly.
+//! Every technique converges to the path tracer's image: light tracing (`lt`) and bidirectional
+//! path tracing (`bdpt`) against `pt` by per-block Welch tests over independent seeds,
+//! Šidák-corrected, on the shipped Cornell box, McGuire's CornellBox-Original (and, for `bdpt`,
+//! CornellBox-Sphere with its mirror and glass), through a thin lens, a scene whose interpolated
+//! normals make Veach's adjoint correction matter, at depth limits 1 and 2 and under an
+//! environment map; analytic furnaces; the environment seen directly; hard cases without NaN.
 
 mod common;
 
@@ -21,6 +23,9 @@ fn options() -> RenderOptions {
     }
 }
 
+/// The techniques checked against the path tracer.
+const OTHERS: [IntegratorKind; 2] = [IntegratorKind::LightTracing, IntegratorKind::Bidirectional];
+
 fn with(scene: &Scene, integrator: IntegratorKind) -> Scene {
     let mut s = scene.clone();
     s.settings.integrator = integrator;
@@ -28,16 +33,34 @@ fn with(scene: &Scene, integrator: IntegratorKind) -> Scene {
 }
 
 /// Renders `scene` by `pt` (at eight times the samples: its samples are cheaper, and its image
-/// of a small light seen directly is the noisier) and `lt` over `seeds` and checks that blocks
-/// of `block` pixels and the whole image agree; also checks that the whole-image test rejects
-/// the path tracer's image scaled by `1 + detectable`, so that the test has the power it claims.
-fn assert_lt_agrees_with_pt(scene: &Scene, seeds: u64, block: u32, detectable: f64, label: &str) {
-    assert_lt_agrees_with_pt_at(scene, 8, seeds, block, detectable, label)
+/// of a small light seen directly is the noisier) and by each of [`OTHERS`] over `seeds` and
+/// checks that blocks of `block` pixels and the whole image agree; also checks that the
+/// whole-image test rejects the path tracer's image scaled by `1 + detectable`, so that the test
+/// has the power it claims.
+fn assert_others_agree_with_pt(
+    scene: &Scene,
+    seeds: u64,
+    block: u32,
+    detectable: f64,
+    label: &str,
+) {
+    for technique in OTHERS {
+        // The whole-image mean of these scenes varies with the pixels on the edge of the light
+        // seen directly, which bdpt samples as pt does (the same eye subpaths) and light tracing
+        // by splats, far less noisily: the bias bdpt's test can tell is twice as large.
+        let detectable = match technique {
+            IntegratorKind::Bidirectional => 2.0 * detectable,
+            _ => detectable,
+        };
+        assert_agrees_with_pt_at(scene, technique, 8, seeds, block, detectable, label)
+    }
 }
 
-/// [`assert_lt_agrees_with_pt`] with `pt_factor` times the samples for `pt`.
-fn assert_lt_agrees_with_pt_at(
+/// Checks `technique` against `pt` at `pt_factor` times the samples (see
+/// [`assert_others_agree_with_pt`]).
+fn assert_agrees_with_pt_at(
     scene: &Scene,
+    technique: IntegratorKind,
     pt_factor: u32,
     seeds: u64,
     block: u32,
@@ -48,44 +71,40 @@ fn assert_lt_agrees_with_pt_at(
     let mut pt_scene = with(scene, IntegratorKind::Path);
     pt_scene.settings.spp *= pt_factor;
     let pt = render_replicas(&pt_scene, 100..100 + seeds, &options());
-    let lt = render_replicas(
-        &with(scene, IntegratorKind::LightTracing),
-        200..200 + seeds,
-        &options(),
-    );
+    let other = render_replicas(&with(scene, technique), 200..200 + seeds, &options());
     let blocks = compare_block_means(
-        &block_means(&lt, w, h, block),
+        &block_means(&other, w, h, block),
         &block_means(&pt, w, h, block),
         1.0,
         ALPHA,
     );
     eprintln!(
-        "{label}: blocks of {block} px: worst {} (|t| / bound {:.2})",
+        "{label}, {technique}: blocks of {block} px: worst {} (|t| / bound {:.2})",
         blocks.worst, blocks.worst_ratio
     );
     assert!(
         blocks.agrees,
-        "{label}: lt disagrees with pt: {}",
+        "{label}: {technique} disagrees with pt: {}",
         blocks.worst
     );
-    let (lt_all, pt_all) = (
-        block_means(&lt, w, h, w.min(h)),
+    let (other_all, pt_all) = (
+        block_means(&other, w, h, w.min(h)),
         block_means(&pt, w, h, w.min(h)),
     );
-    let whole = compare_block_means(&lt_all, &pt_all, 1.0, ALPHA);
+    let whole = compare_block_means(&other_all, &pt_all, 1.0, ALPHA);
     eprintln!(
-        "{label}: whole image: {} (|t| / bound {:.2})",
+        "{label}, {technique}: whole image: {} (|t| / bound {:.2})",
         whole.worst, whole.worst_ratio
     );
     assert!(
         whole.agrees,
-        "{label}: lt disagrees with pt: {}",
+        "{label}: {technique} disagrees with pt: {}",
         whole.worst
     );
-    let biased = compare_block_means(&lt_all, &pt_all, 1.0 + detectable, ALPHA);
+    let biased = compare_block_means(&other_all, &pt_all, 1.0 + detectable, ALPHA);
     assert!(
         !biased.agrees,
-        "{label}: the test cannot tell a {:.1} % bias: {}",
+        "{label}, {technique}: the test cannot tell a {:.1} % bias: {}",
         100.0 * detectable,
         biased.worst
     );
@@ -103,9 +122,9 @@ fn shipped_cornell_box(size: u32, spp: u32, max_depth: u32) -> Scene {
 }
 
 #[test]
-fn lt_agrees_with_pt_on_the_shipped_cornell_box() {
+fn others_agree_with_pt_on_the_shipped_cornell_box() {
     let scene = shipped_cornell_box(48, 16, 8);
-    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "scenes/cornell-box.toml");
+    assert_others_agree_with_pt(&scene, 12, 8, 0.02, "scenes/cornell-box.toml");
 }
 
 #[test]
@@ -113,7 +132,7 @@ fn lt_agrees_with_pt_on_the_shipped_cornell_box() {
     tandem_no_shared_data,
     ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
 )]
-fn lt_agrees_with_pt_on_cornell_box_original() {
+fn others_agree_with_pt_on_cornell_box_original() {
     let Some(mut scene) = cornell_box_original() else {
         return;
     };
@@ -122,11 +141,29 @@ fn lt_agrees_with_pt_on_cornell_box_original() {
     scene.settings.spp = 16;
     scene.settings.max_depth = 8;
     scene.settings.rr_depth = Some(4);
-    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "CornellBox-Original");
+    assert_others_agree_with_pt(&scene, 12, 8, 0.02, "CornellBox-Original");
 }
 
 #[test]
-fn lt_agrees_with_pt_through_a_thin_lens() {
+#[cfg_attr(
+    tandem_no_shared_data,
+    ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
+)]
+fn bdpt_agrees_with_pt_on_cornell_box_sphere() {
+    // A mirror and a glass sphere: caustics on the floor (which bdpt samples far better) and
+    // specular surfaces seen directly (which light tracing cannot render, so lt is left out).
+    let Some(mut scene) = cornell_box_sphere() else {
+        return;
+    };
+    scene.settings.width = 48;
+    scene.settings.height = 48;
+    scene.settings.spp = 16;
+    let label = "CornellBox-Sphere";
+    assert_agrees_with_pt_at(&scene, IntegratorKind::Bidirectional, 8, 12, 8, 0.02, label);
+}
+
+#[test]
+fn others_agree_with_pt_through_a_thin_lens() {
     // Depth of field: a lens of 25 mm radius focused 900 mm away, near the box's middle; the
     // light and the back wall are out of focus.
     let mut scene = shipped_cornell_box(40, 16, 8);
@@ -136,14 +173,14 @@ fn lt_agrees_with_pt_through_a_thin_lens() {
             .plan
             .thin_lens
     );
-    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "thin lens");
+    assert_others_agree_with_pt(&scene, 12, 8, 0.02, "thin lens");
 }
 
 #[test]
-fn lt_agrees_with_pt_at_depth_one_and_two() {
+fn others_agree_with_pt_at_depth_one_and_two() {
     for depth in [1, 2] {
         let scene = shipped_cornell_box(32, 16, depth);
-        assert_lt_agrees_with_pt(&scene, 12, 8, 0.04, &format!("max_depth {depth}"));
+        assert_others_agree_with_pt(&scene, 12, 8, 0.04, &format!("max_depth {depth}"));
     }
 }
 
@@ -222,14 +259,14 @@ fn tilted_normals_floor() -> Scene {
 }
 
 #[test]
-fn lt_agrees_with_pt_with_interpolated_normals() {
+fn others_agree_with_pt_with_interpolated_normals() {
     let scene = tilted_normals_floor();
     assert!(
         tandem::interaction::ShadingScene::new(&scene)
             .plan
             .shading_normals
     );
-    assert_lt_agrees_with_pt(&scene, 12, 8, 0.02, "tilted shading normals");
+    assert_others_agree_with_pt(&scene, 12, 8, 0.02, "tilted shading normals");
 }
 
 /// Mean over the image of each replica, for analytic answers.
@@ -241,20 +278,22 @@ fn image_means(images: &[Vec<Vec3>]) -> Vec<f32> {
 }
 
 #[test]
-fn lt_furnace_matches_the_analytic_answer() {
+fn furnace_matches_the_analytic_answer() {
     // Inside a closed sphere of albedo 0.5 emitting 0.5: with at most 4 segments
     // L = Σ_{k<4} ρ^k Le; with Russian roulette and no practical depth limit, L = 1.
-    for (max_depth, rr, expected) in [
-        (4, None, 0.5 * (1.0 + 0.5 + 0.25 + 0.125)),
-        (64, Some(3), 1.0),
-    ] {
+    for (technique, max_depth, rr, expected) in OTHERS.into_iter().flat_map(|t| {
+        [
+            (t, 4, None, 0.5 * (1.0 + 0.5 + 0.25 + 0.125)),
+            (t, 64, Some(3), 1.0),
+        ]
+    }) {
         let settings = RenderSettings {
             width: 16,
             height: 16,
             spp: 16,
             max_depth,
             rr_depth: rr,
-            integrator: IntegratorKind::LightTracing,
+            integrator: technique,
             seed: 0,
         };
         let camera = Camera::look_at(
@@ -273,10 +312,10 @@ fn lt_furnace_matches_the_analytic_answer() {
         );
         let means = image_means(&render_replicas(&scene, 0..10, &options()));
         let (mean, se) = mean_and_standard_error(&means);
-        eprintln!("furnace, max_depth {max_depth}: {mean:.5} ± {se:.5} (expected {expected})");
+        eprintln!("furnace, {technique}, max_depth {max_depth}: {mean:.5} ± {se:.5} (expected {expected})");
         assert!(
             (mean - expected).abs() < 5.0 * se + 1e-5,
-            "max_depth {max_depth}: {mean} ± {se}, expected {expected}"
+            "{technique}, max_depth {max_depth}: {mean} ± {se}, expected {expected}"
         );
         assert!(
             se < 0.01 * expected,
@@ -286,55 +325,60 @@ fn lt_furnace_matches_the_analytic_answer() {
 }
 
 #[test]
-fn lt_sees_the_environment_and_a_diffuse_sphere_under_it_has_its_albedo() {
+fn the_environment_is_seen_directly_and_a_diffuse_sphere_under_it_has_its_albedo() {
     // A convex diffuse object under a uniform environment of radiance 1 reflects exactly ρ;
     // the background is the environment, seen by the camera rays.
     let rho = 0.6;
-    let camera = Camera::look_at(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, Vec3::Y, 30.0).unwrap();
-    let settings = RenderSettings {
-        width: 32,
-        height: 32,
-        spp: 128,
-        max_depth: 64,
-        rr_depth: Some(4),
-        integrator: IntegratorKind::LightTracing,
-        seed: 0,
-    };
-    let scene = single_material_scene(
-        icosphere(Vec3::ZERO, 1.0, 4, false),
-        diffuse("sphere", rho, 0.0),
-        camera,
-        Some(Environment::Uniform {
-            radiance: Vec3::ONE,
-        }),
-        settings,
-    );
-    let images = render_replicas(&scene, 0..10, &options());
-    // The centre 8×8 pixels see only the sphere, the corners only the background.
-    let mut inside = Vec::new();
-    for img in &images {
-        let mut s = 0.0;
-        for y in 12..20 {
-            for x in 12..20 {
-                s += img[y * 32 + x].x;
+    for technique in OTHERS {
+        let camera = Camera::look_at(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, Vec3::Y, 30.0).unwrap();
+        let settings = RenderSettings {
+            width: 32,
+            height: 32,
+            spp: 128,
+            max_depth: 64,
+            rr_depth: Some(4),
+            integrator: technique,
+            seed: 0,
+        };
+        let scene = single_material_scene(
+            icosphere(Vec3::ZERO, 1.0, 4, false),
+            diffuse("sphere", rho, 0.0),
+            camera,
+            Some(Environment::Uniform {
+                radiance: Vec3::ONE,
+            }),
+            settings,
+        );
+        let images = render_replicas(&scene, 0..10, &options());
+        // The centre 8×8 pixels see only the sphere, the corners only the background.
+        let mut inside = Vec::new();
+        for img in &images {
+            let mut s = 0.0;
+            for y in 12..20 {
+                for x in 12..20 {
+                    s += img[y * 32 + x].x;
+                }
+            }
+            inside.push(s / 64.0);
+            for (x, y) in [(0, 0), (31, 0), (0, 31), (31, 31)] {
+                let p = img[y * 32 + x];
+                assert!(
+                    (p - Vec3::ONE).abs().max_element() < 1e-6,
+                    "{technique}: background {p}"
+                );
             }
         }
-        inside.push(s / 64.0);
-        for (x, y) in [(0, 0), (31, 0), (0, 31), (31, 31)] {
-            let p = img[y * 32 + x];
-            assert!((p - Vec3::ONE).abs().max_element() < 1e-6, "background {p}");
-        }
+        let (mean, se) = mean_and_standard_error(&inside);
+        eprintln!("{technique}, sphere under the environment: {mean:.5} ± {se:.5} (albedo {rho})");
+        assert!(
+            (mean - rho as f64).abs() < 5.0 * se,
+            "{technique}: {mean} ± {se} vs {rho}"
+        );
+        assert!(
+            se < 0.01,
+            "standard error {se} too large for a meaningful test"
+        );
     }
-    let (mean, se) = mean_and_standard_error(&inside);
-    eprintln!("sphere under the environment: {mean:.5} ± {se:.5} (albedo {rho})");
-    assert!(
-        (mean - rho as f64).abs() < 5.0 * se,
-        "{mean} ± {se} vs {rho}"
-    );
-    assert!(
-        se < 0.01,
-        "standard error {se} too large for a meaningful test"
-    );
 }
 
 /// Hard cases in one scene: the camera inside a glass sphere, a light inside another, and a
@@ -497,7 +541,7 @@ fn outdoor_scene(environment: Environment) -> Scene {
 }
 
 #[test]
-fn lt_agrees_with_pt_under_an_environment_map() {
+fn others_agree_with_pt_under_an_environment_map() {
     let mut scene = outdoor_scene(Environment::Map {
         path: "<sky>".into(),
         image: sky_map(),
@@ -507,7 +551,9 @@ fn lt_agrees_with_pt_under_an_environment_map() {
     });
     // Light paths from a sky mostly miss the view: lt needs the samples here.
     scene.settings.spp = 96;
-    assert_lt_agrees_with_pt_at(&scene, 1, 12, 8, 0.03, "environment map");
+    for technique in OTHERS {
+        assert_agrees_with_pt_at(&scene, technique, 1, 12, 8, 0.03, "environment map");
+    }
 }
 
 #[test]

@@ -1,0 +1,845 @@
+//! Bidirectional path tracing (`bdpt`): a light subpath and an eye subpath per sample, joined
+//! by every (s, t) strategy, weighted by Veach's power heuristic.
+//!
+//! Estimator (Veach 1997, ch. 10). Each (pixel, sample) work item traces a light subpath
+//! `y₀ … y_{s−1}` from an emitter chosen by power (its random numbers keyed by
+//! [`SampleKey::light`], as light tracing's) and then an eye subpath `z₀ … z_{t−1}` from the
+//! lens (keyed as the path tracer's camera sample, so `z` is the path tracer's path). The
+//! strategies:
+//!
+//! - `s = 0`: the eye subpath hits an emitter, or escapes to a light at infinity;
+//! - `s = 1`: next-event estimation at each non-delta eye vertex (a fresh light sample, as the
+//!   path tracer takes);
+//! - `s ≥ 2, t ≥ 2`: each non-delta eye vertex joined to each stored non-delta light vertex
+//!   by a shadow ray;
+//! - `t = 1`: each non-delta light vertex joined to the lens and splatted, as light tracing
+//!   does.
+//!
+//! `s = 1, t = 1` (a point on an emitter joined to the lens) is left out, so an emitter seen
+//! directly is weighted 1 (as a light at infinity seen directly must be: no light path reaches
+//! it). Path length counts segments (`s + t − 1`), so `max_depth` means what it means for the
+//! path tracer, and the techniques converge to the same image.
+//!
+//! # MIS with fixed state per vertex
+//!
+//! The power-heuristic weight of every strategy is computed in constant time from two running
+//! quantities per subpath vertex, `dVCM` and `dVC` (Georgiev, Křivánek, Davidovič, Slusallek,
+//! "Light transport simulation with vertex connection and merging", 2012, and its technical
+//! report "Implementing Vertex Connection and Merging", with merging switched off; the
+//! quantities are kept already squared, `Mis(x) = x²`). Each is a sum over the strategies
+//! that sample more of the path from the other side, divided by the density of the current
+//! strategy, and is carried forward by a recurrence at each sampled direction and each hit.
+//! Densities of positions are per unit area (geometric cosines); a light at infinity's
+//! positions are directions (per unit solid angle), and its first segment has no distance
+//! term. A delta lobe sets `dVCM` to zero (no strategy can join at it) and scales `dVC` by the
+//! cosine only (its forward and reverse probabilities are equal). Russian roulette is left out
+//! of the weights, which stay a partition of unity, so the estimator is unbiased.
+//!
+//! The light subpath uses importance-mode BSDFs ([`TransportMode::Importance`]: Veach's adjoint
+//! correction for shading normals), the eye subpath radiance mode.
+//!
+//! # The wave
+//!
+//! A [`BdptWave`] holds a fixed number of slots, each running one work item in two phases: the
+//! light phase traces the light subpath (storing its non-delta vertices in the slot's fixed
+//! vertex store, `max_depth − 1` entries, and sending each one's camera connection), then the
+//! eye phase traces the eye subpath, and at each eye vertex queues the light sample and the
+//! connections to every stored light vertex together, so one step's connection rays leave in
+//! one shadow batch. A contribution waits in the wave until its shadow ray is answered: to the
+//! film as a splat (`t = 1`) or to the slot's pixel sum; a slot whose eye subpath ended waits
+//! for its last answers before its sample goes to the film and the slot takes the next one.
+
+// `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use glam::{Vec2, Vec3};
+
+use super::context::RenderContext;
+use super::driver::{record_sample, SampleSource, WorkerStats};
+use crate::bsdf::TransportMode;
+use crate::film::FilmWriter;
+use crate::geometry::spawn::{offset_ray_origin, spawn_ray, spawn_ray_to};
+use crate::geometry::{Hit, Ray};
+use crate::interaction::SurfacePoint;
+use crate::light::{LightContext, LightPoint};
+use crate::rng::{EyeDims, LightDims, SampleKey};
+use crate::tracer::RayBatch;
+
+/// The vertex stores of a wave take at most about this many bytes; a wave with a long depth
+/// limit gets fewer slots.
+const VERTEX_BUDGET: usize = 64 << 20;
+
+/// The power heuristic's `Mis(x) = x²`.
+#[inline(always)]
+fn mis(x: f32) -> f32 {
+    x * x
+}
+
+/// `1 / (1 + others)`: the weight of a strategy given the sum of the others' squared density
+/// ratios; zero where that sum is not finite.
+#[inline(always)]
+fn weight(others: f32) -> f32 {
+    let w = 1.0 / (1.0 + others);
+    if w.is_finite() {
+        w
+    } else {
+        0.0
+    }
+}
+
+/// What a slot is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    /// No work.
+    Empty,
+    /// Tracing its light subpath.
+    Light,
+    /// Tracing its eye subpath.
+    Eye,
+    /// The eye subpath ended; waiting for the answers of its last connections.
+    Draining,
+}
+
+/// The subpath a slot is extending, with its MIS state.
+#[derive(Clone, Copy, Debug)]
+struct Subpath {
+    /// Throughput: for a light subpath the emitted radiance over the densities of the emission
+    /// times the BSDF weights, for an eye subpath the BSDF weights.
+    beta: Vec3,
+    /// The BSDF weights alone, which Russian roulette acts on (as for the path tracer).
+    rr: Vec3,
+    /// Georgiev's `dVCM` and `dVC`, squared, for the vertex the ray in flight will reach.
+    d_vcm: f32,
+    d_vc: f32,
+    /// Segments traced, including the one in flight.
+    depth: u32,
+    /// Where the ray in flight left from (a surface point, a lens point, a disk point).
+    from: Vec3,
+    /// Whether the ray in flight is the first of a light subpath from a light at infinity
+    /// (whose hit has no distance term).
+    from_infinity: bool,
+}
+
+impl Subpath {
+    const EMPTY: Subpath = Subpath {
+        beta: Vec3::ZERO,
+        rr: Vec3::ZERO,
+        d_vcm: 0.0,
+        d_vc: 0.0,
+        depth: 0,
+        from: Vec3::ZERO,
+        from_infinity: false,
+    };
+}
+
+/// One work item in flight.
+#[derive(Clone, Copy, Debug)]
+struct Slot {
+    phase: Phase,
+    pixel: u32,
+    sample: u32,
+    /// The subpath being extended.
+    path: Subpath,
+    /// The pixel sample so far (every strategy but `t = 1`).
+    radiance: Vec3,
+    /// Light vertices stored.
+    vertices: u32,
+    /// Connections to the pixel sum in flight.
+    pending: u32,
+}
+
+impl Slot {
+    const EMPTY: Slot = Slot {
+        phase: Phase::Empty,
+        pixel: 0,
+        sample: 0,
+        path: Subpath::EMPTY,
+        radiance: Vec3::ZERO,
+        vertices: 0,
+        pending: 0,
+    };
+}
+
+/// A stored vertex of a light subpath (non-delta, at a surface).
+#[derive(Clone, Copy, Debug)]
+struct LightVertex {
+    sp: SurfacePoint,
+    /// Unit direction towards the previous vertex of the light subpath.
+    wo: Vec3,
+    /// Throughput of the light subpath up to this vertex.
+    beta: Vec3,
+    /// `dVCM` and `dVC` at this vertex, squared.
+    d_vcm: f32,
+    d_vc: f32,
+    /// Segments from the light.
+    depth: u32,
+}
+
+/// Where the contribution of a shadow ray goes.
+const SPLAT: u32 = u32::MAX;
+
+/// A contribution waiting for the answer of its shadow ray.
+#[derive(Clone, Copy, Debug)]
+struct Connection {
+    value: Vec3,
+    /// Film position of a splat.
+    raster: Vec2,
+    /// The slot whose pixel sum it adds to, or [`SPLAT`].
+    slot: u32,
+}
+
+/// A wave of bidirectional samples.
+pub struct BdptWave {
+    slots: Vec<Slot>,
+    /// `capacity` vertices per slot.
+    vertices: Vec<LightVertex>,
+    capacity: usize,
+    /// For each closest-hit ray of the batch in flight: its slot.
+    ray_slot: Vec<u32>,
+    /// For each shadow ray of the batch in flight: the contribution it decides.
+    connections: Vec<Connection>,
+    next_ray_slot: Vec<u32>,
+    next_connections: Vec<Connection>,
+    spare: RayBatch,
+}
+
+/// Where one step's results go.
+struct Out<'s, 'a, 'f> {
+    source: &'s mut SampleSource<'a>,
+    batch: &'s mut RayBatch,
+    ray_slot: &'s mut Vec<u32>,
+    connections: &'s mut Vec<Connection>,
+    film: &'s mut FilmWriter<'f>,
+    stats: &'s mut WorkerStats,
+    /// Light paths (work items) finished in this step.
+    finished: u64,
+}
+
+impl Out<'_, '_, '_> {
+    #[inline]
+    fn trace(&mut self, ray: Ray, slot: usize) {
+        self.batch.closest.push(ray);
+        self.ray_slot.push(slot as u32);
+    }
+
+    #[inline]
+    fn connect(&mut self, ray: Ray, c: Connection) {
+        self.batch.shadow.push(ray);
+        self.connections.push(c);
+    }
+
+    fn commit(&mut self) {
+        if self.finished > 0 {
+            self.film.add_light_paths(self.finished);
+            self.finished = 0;
+        }
+    }
+}
+
+impl BdptWave {
+    /// An empty wave of up to `capacity` samples for renders with depth limit `max_depth`
+    /// (fewer where the vertex stores would pass their budget).
+    pub fn new(capacity: usize, max_depth: u32) -> Self {
+        let per_slot = (max_depth.max(2) - 1) as usize;
+        let bytes = per_slot * std::mem::size_of::<LightVertex>();
+        let slots = capacity.clamp(1, (VERTEX_BUDGET / bytes).max(1));
+        let empty = LightVertex {
+            sp: SurfacePoint {
+                p: Vec3::ZERO,
+                p_error: Vec3::ZERO,
+                ng: Vec3::Z,
+                scatter: crate::bsdf::SurfaceScatter::geometric(
+                    crate::bsdf::Bsdf::lambertian(Vec3::ZERO),
+                    Vec3::Z,
+                ),
+                emission: Vec3::ZERO,
+            },
+            wo: Vec3::Z,
+            beta: Vec3::ZERO,
+            d_vcm: 0.0,
+            d_vc: 0.0,
+            depth: 0,
+        };
+        BdptWave {
+            slots: vec![Slot::EMPTY; slots],
+            vertices: vec![empty; slots * per_slot],
+            capacity: per_slot,
+            ray_slot: Vec::new(),
+            connections: Vec::new(),
+            next_ray_slot: Vec::new(),
+            next_connections: Vec::new(),
+            spare: RayBatch::default(),
+        }
+    }
+
+    /// Fills the wave and returns the first batch (empty when the source is exhausted).
+    pub fn start(
+        &mut self,
+        ctx: &RenderContext,
+        source: &mut SampleSource,
+        film: &mut FilmWriter,
+        stats: &mut WorkerStats,
+    ) -> RayBatch {
+        let mut batch = self.begin_batch();
+        let mut out = Out {
+            source,
+            batch: &mut batch,
+            ray_slot: &mut self.next_ray_slot,
+            connections: &mut self.next_connections,
+            film,
+            stats,
+            finished: 0,
+        };
+        for slot in 0..self.slots.len() {
+            self.slots[slot] = Slot::EMPTY;
+            start_sample(&mut self.slots[slot], slot, ctx, &mut out);
+        }
+        out.commit();
+        self.end_batch();
+        batch
+    }
+
+    fn begin_batch(&mut self) -> RayBatch {
+        let mut batch = std::mem::take(&mut self.spare);
+        batch.clear();
+        self.next_ray_slot.clear();
+        self.next_connections.clear();
+        batch
+    }
+
+    fn end_batch(&mut self) {
+        std::mem::swap(&mut self.ray_slot, &mut self.next_ray_slot);
+        std::mem::swap(&mut self.connections, &mut self.next_connections);
+    }
+
+    /// Whether the wave has no work left.
+    pub fn is_empty(&self) -> bool {
+        self.slots.iter().all(|s| s.phase == Phase::Empty)
+    }
+
+    /// Applies the answered connections of the traced `batch`, shades its hits, ends and
+    /// starts samples, and returns the next batch.
+    pub fn advance(
+        &mut self,
+        ctx: &RenderContext,
+        batch: RayBatch,
+        source: &mut SampleSource,
+        film: &mut FilmWriter,
+        stats: &mut WorkerStats,
+    ) -> RayBatch {
+        debug_assert_eq!(batch.shadow.len(), self.connections.len());
+        debug_assert_eq!(batch.closest.len(), self.ray_slot.len());
+        let mut next = self.begin_batch();
+        let mut out = Out {
+            source,
+            batch: &mut next,
+            ray_slot: &mut self.next_ray_slot,
+            connections: &mut self.next_connections,
+            film,
+            stats,
+            finished: 0,
+        };
+        let cap = self.capacity;
+        for (c, &occluded) in self.connections.iter().zip(&batch.occluded) {
+            if c.slot == SPLAT {
+                if occluded == 0 {
+                    out.stats.record_splat(out.film, c.raster, c.value);
+                }
+                continue;
+            }
+            let slot = c.slot as usize;
+            let s = &mut self.slots[slot];
+            if occluded == 0 {
+                s.radiance += c.value;
+            }
+            s.pending -= 1;
+            if s.pending == 0 && s.phase == Phase::Draining {
+                finish_sample(s, &mut out);
+                start_sample(s, slot, ctx, &mut out);
+            }
+        }
+        for (j, &slot) in self.ray_slot.iter().enumerate() {
+            let slot = slot as usize;
+            let s = &mut self.slots[slot];
+            let store = &mut self.vertices[slot * cap..(slot + 1) * cap];
+            let ray = &batch.closest[j];
+            let hit = &batch.hits[j];
+            match s.phase {
+                Phase::Light => {
+                    if !light_vertex(s, store, slot, ray, hit, ctx, &mut out) {
+                        start_eye(s, slot, ctx, &mut out);
+                    }
+                }
+                Phase::Eye => {
+                    if !eye_vertex(s, store, slot, ray, hit, ctx, &mut out) {
+                        if s.pending > 0 {
+                            s.phase = Phase::Draining;
+                        } else {
+                            finish_sample(s, &mut out);
+                            start_sample(s, slot, ctx, &mut out);
+                        }
+                    }
+                }
+                Phase::Empty | Phase::Draining => debug_assert!(false, "a ray of an idle slot"),
+            }
+        }
+        out.commit();
+        self.end_batch();
+        self.spare = batch;
+        next
+    }
+}
+
+/// The pixel sample of slot `s` goes to the film; its light path is counted.
+fn finish_sample(s: &mut Slot, out: &mut Out) {
+    record_sample(
+        out.film, out.source, out.stats, s.pixel, s.sample, s.radiance,
+    );
+    out.finished += 1;
+    s.phase = Phase::Empty;
+}
+
+/// Starts the source's next sample in slot `s`: its light subpath, or at once its eye subpath
+/// where the emission fails. Leaves the slot empty when the source has run out.
+fn start_sample(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
+    let Some((pixel, sample)) = out.source.next_sample() else {
+        *s = Slot::EMPTY;
+        return;
+    };
+    *s = Slot {
+        phase: Phase::Light,
+        pixel,
+        sample,
+        ..Slot::EMPTY
+    };
+    if !emit(s, slot, ctx, out) {
+        start_eye(s, slot, ctx, out);
+    }
+}
+
+/// Samples the emission of slot `s`'s light subpath and queues the emitted ray. Whether a ray
+/// was queued.
+fn emit(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) -> bool {
+    let settings = ctx.settings;
+    // A light vertex joins an eye vertex (two more segments at least) or the lens (one).
+    if settings.max_depth < 2 {
+        return false;
+    }
+    let key = SampleKey::light(settings.seed, s.pixel, s.sample);
+    let lights = &ctx.scene.lights;
+    let Some((k, pick)) = lights.choose(key.uniform(LightDims::EMITTER_CHOICE)) else {
+        return false;
+    };
+    let light = &lights.lights()[k];
+    let Some(e) = light.sample_le(
+        key.uniform2(LightDims::EMITTER_POINT),
+        key.uniform2(LightDims::EMITTER_DIRECTION),
+    ) else {
+        return false;
+    };
+    let dir = Vec3::from(e.ray.dir);
+    let emission_pdf = pick * e.pdf_position * e.pdf_direction;
+    if !(emission_pdf > 0.0) {
+        return false;
+    }
+    let infinite = light.is_infinite();
+    // Light sampling's density of the same point: by area on an emitter, by solid angle for a
+    // light at infinity (whose "positions" are directions).
+    let direct_pdf = pick
+        * if infinite {
+            e.pdf_direction
+        } else {
+            e.pdf_position
+        };
+    let cos = if infinite { 1.0 } else { e.n.dot(dir).abs() };
+    let beta = e.radiance * (cos / emission_pdf);
+    if !beta.is_finite() || beta == Vec3::ZERO {
+        return false;
+    }
+    s.path = Subpath {
+        beta,
+        rr: Vec3::ONE,
+        d_vcm: mis(direct_pdf / emission_pdf),
+        d_vc: mis(cos / emission_pdf),
+        depth: 1,
+        from: e.p,
+        from_infinity: infinite,
+    };
+    out.trace(e.ray, slot);
+    true
+}
+
+/// Updates the MIS state of `path` for the vertex `p` its ray reached, where the ray's unit
+/// direction meets the geometric normal at cosine `cos`. Whether the vertex can be used
+/// (grazing and degenerate hits cannot).
+#[inline]
+fn arrive(path: &mut Subpath, p: Vec3, cos: f32) -> bool {
+    if !(cos > 0.0) {
+        return false;
+    }
+    if !path.from_infinity {
+        path.d_vcm *= mis((p - path.from).length_squared());
+    }
+    path.d_vcm /= mis(cos);
+    path.d_vc /= mis(cos);
+    path.from_infinity = false;
+    path.d_vcm.is_finite() && path.d_vc.is_finite()
+}
+
+/// Samples the next direction of `path` at `sp` (where the path arrived along `-wo`) in
+/// `mode`, updates throughput, roulette and MIS state, and returns the next ray.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn scatter(
+    path: &mut Subpath,
+    sp: &SurfacePoint,
+    wo: Vec3,
+    key: SampleKey,
+    dims: crate::rng::VertexDims,
+    mode: TransportMode,
+    ctx: &RenderContext,
+) -> Option<Ray> {
+    let (wi, w, bs) = sp.scatter.sample(
+        wo,
+        key.uniform(dims.bsdf_lobe()),
+        key.uniform2(dims.bsdf_direction()),
+        mode,
+    )?;
+    let mut rr = path.rr * w;
+    let mut beta = path.beta * w;
+    if let Some(start) = ctx.settings.rr_depth {
+        if path.depth >= start {
+            let q = rr.max_element().min(0.95);
+            if !(key.uniform(dims.roulette()) < q) {
+                return None;
+            }
+            rr /= q;
+            beta /= q;
+        }
+    }
+    if beta == Vec3::ZERO || !beta.is_finite() {
+        return None;
+    }
+    let cos_out = wi.dot(sp.ng).abs();
+    if bs.is_delta {
+        path.d_vcm = 0.0;
+        path.d_vc *= mis(cos_out);
+    } else {
+        let reverse = match mode {
+            TransportMode::Radiance => TransportMode::Importance,
+            TransportMode::Importance => TransportMode::Radiance,
+        };
+        let pdf_rev = sp.scatter.pdf(wi, wo, reverse);
+        path.d_vc = mis(cos_out / bs.pdf) * (path.d_vc * mis(pdf_rev) + path.d_vcm);
+        path.d_vcm = mis(1.0 / bs.pdf);
+    }
+    path.beta = beta;
+    path.rr = rr;
+    path.depth += 1;
+    path.from = sp.p;
+    Some(spawn_ray(sp.p, sp.p_error, sp.ng, wi))
+}
+
+/// Shades the vertex the light subpath of slot `s` reached: stores it, joins it to the lens,
+/// and queues the next ray. Whether the light subpath goes on.
+fn light_vertex(
+    s: &mut Slot,
+    store: &mut [LightVertex],
+    slot: usize,
+    ray: &Ray,
+    hit: &Hit,
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> bool {
+    if !hit.is_hit() {
+        return false;
+    }
+    let settings = ctx.settings;
+    let sp = ctx.scene.surface(hit);
+    let wo = -Vec3::from(ray.dir);
+    if !arrive(&mut s.path, sp.p, wo.dot(sp.ng).abs()) {
+        return false;
+    }
+    let key = SampleKey::light(settings.seed, s.pixel, s.sample);
+    let dims = LightDims::vertex(s.path.depth);
+    let path = s.path;
+    if !sp.scatter.bsdf.is_delta() {
+        if (s.vertices as usize) < store.len() {
+            store[s.vertices as usize] = LightVertex {
+                sp,
+                wo,
+                beta: path.beta,
+                d_vcm: path.d_vcm,
+                d_vc: path.d_vc,
+                depth: path.depth,
+            };
+            s.vertices += 1;
+        }
+        // `t = 1`: the lens, one more segment.
+        if path.depth < settings.max_depth {
+            connect_to_lens(&sp, wo, &path, key.uniform2(dims.lens_point()), ctx, out);
+        }
+    }
+    // A further vertex joins at least the lens: one more segment after the next.
+    if path.depth + 1 >= settings.max_depth {
+        return false;
+    }
+    match scatter(
+        &mut s.path,
+        &sp,
+        wo,
+        key,
+        dims,
+        TransportMode::Importance,
+        ctx,
+    ) {
+        Some(r) => {
+            out.trace(r, slot);
+            true
+        }
+        None => false,
+    }
+}
+
+/// The `t = 1` strategy at light vertex `sp` (reached along `-wo` by `path`): joins it to a
+/// lens point chosen with `u_lens`, weighted against the strategies with more eye vertices.
+fn connect_to_lens(
+    sp: &SurfacePoint,
+    wo: Vec3,
+    path: &Subpath,
+    u_lens: Vec2,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    let camera = &ctx.camera;
+    let Some(cs) = camera.sample_incident(sp.p, u_lens) else {
+        return;
+    };
+    let f = sp.scatter.eval_cos(wo, cs.wi, TransportMode::Importance);
+    if f == Vec3::ZERO || !(cs.pdf_solid_angle > 0.0) {
+        return;
+    }
+    // The density with which the camera's ray would have reached this vertex, per unit area.
+    let (_, pdf_dir) = camera.pdf_importance(cs.lens, -cs.wi);
+    let camera_pdf_a = pdf_dir * cs.wi.dot(sp.ng).abs() / (cs.distance * cs.distance);
+    let pdf_rev = sp.scatter.pdf(cs.wi, wo, TransportMode::Radiance);
+    let w = weight(mis(camera_pdf_a) * (path.d_vcm + path.d_vc * mis(pdf_rev)));
+    let value = path.beta * f * (cs.importance / cs.pdf_solid_angle * w);
+    if value == Vec3::ZERO {
+        return;
+    }
+    let o = offset_ray_origin(sp.p, sp.p_error, sp.ng, cs.lens - sp.p);
+    out.connect(
+        Ray::new(o, cs.lens - o, 0.0, 1.0 - 1e-4),
+        Connection {
+            value,
+            raster: cs.raster,
+            slot: SPLAT,
+        },
+    );
+}
+
+/// Starts the eye subpath of slot `s`: the camera ray of its (pixel, sample), the path
+/// tracer's.
+fn start_eye(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
+    let settings = ctx.settings;
+    let key = SampleKey::new(settings.seed, s.pixel, s.sample);
+    let (x, y) = (s.pixel % settings.width, s.pixel / settings.width);
+    let j = key.uniform2(EyeDims::PIXEL_JITTER);
+    let u_lens = SampleKey::lens(settings.seed, s.pixel, s.sample).uniform2(EyeDims::LENS);
+    let ray = ctx
+        .camera
+        .generate_through_lens(x as f32 + j.x, y as f32 + j.y, u_lens);
+    let origin = ray.o();
+    let (_, pdf_dir) = ctx.camera.pdf_importance(origin, Vec3::from(ray.dir));
+    s.phase = Phase::Eye;
+    s.path = Subpath {
+        beta: Vec3::ONE,
+        rr: Vec3::ONE,
+        // The light subpaths (one per eye sample) reach the first vertex through the lens
+        // with the camera's density; no light subpath reaches the lens itself.
+        d_vcm: mis(1.0 / pdf_dir),
+        d_vc: 0.0,
+        depth: 1,
+        from: origin,
+        from_infinity: false,
+    };
+    out.trace(ray, slot);
+}
+
+/// Shades the vertex the eye subpath of slot `s` reached: emission (`s = 0`), the light sample
+/// (`s = 1`), the connections to the stored light vertices, and the next ray. Whether the eye
+/// subpath goes on.
+fn eye_vertex(
+    s: &mut Slot,
+    store: &[LightVertex],
+    slot: usize,
+    ray: &Ray,
+    hit: &Hit,
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> bool {
+    let scene = ctx.scene;
+    let settings = ctx.settings;
+    let lights = &scene.lights;
+    let dir = Vec3::from(ray.dir);
+    if !hit.is_hit() {
+        escaped(s, dir, ctx);
+        return false;
+    }
+    let sp = scene.surface(hit);
+    let wo = -dir;
+    if !arrive(&mut s.path, sp.p, wo.dot(sp.ng).abs()) {
+        return false;
+    }
+    let path = s.path;
+    let depth = path.depth;
+    // `s = 0`: an emitter hit.
+    let le = sp.emitted(wo);
+    if le != Vec3::ZERO {
+        let w = if depth == 1 {
+            1.0
+        } else {
+            match lights.area_light_of(hit.prim) {
+                Some((k, pick)) => {
+                    let (pdf_pos, pdf_dir) = lights.lights()[k].pdf_le(wo);
+                    weight(
+                        mis(pick * pdf_pos) * path.d_vcm
+                            + mis(pick * pdf_pos * pdf_dir) * path.d_vc,
+                    )
+                }
+                None => 1.0,
+            }
+        };
+        s.radiance += path.beta * le * w;
+    }
+    if depth >= settings.max_depth {
+        return false;
+    }
+    let key = SampleKey::new(settings.seed, s.pixel, s.sample);
+    let dims = EyeDims::vertex(depth);
+    if !sp.scatter.bsdf.is_delta() {
+        // `s = 1`: a light sample.
+        if let Some((k, pick)) = lights.choose(key.uniform(dims.light_choice())) {
+            let here = LightContext {
+                p: sp.p,
+                p_error: sp.p_error,
+                n: sp.scatter.frame.n,
+                ng: sp.ng,
+            };
+            let light = &lights.lights()[k];
+            if let Some(ls) = light.sample_li(&here, key.uniform2(dims.light_point())) {
+                let (f, pdf_fwd) = sp.scatter.eval_cos_pdf(wo, ls.wi, TransportMode::Radiance);
+                let pdf_li = pick * ls.pdf_solid_angle;
+                if f != Vec3::ZERO && pdf_li > 0.0 {
+                    let pdf_rev = sp.scatter.pdf(ls.wi, wo, TransportMode::Importance);
+                    let (pdf_pos, pdf_dir) = light.pdf_le(-ls.wi);
+                    let cos_light = match ls.point {
+                        LightPoint::Surface { n, .. } => n.dot(ls.wi).abs(),
+                        LightPoint::Infinite => 1.0,
+                    };
+                    let cos_here = ls.wi.dot(sp.ng).abs();
+                    let w_light = mis(pdf_fwd / pdf_li);
+                    let w_eye = mis(pdf_pos * pdf_dir * cos_here / (ls.pdf_solid_angle * cos_light))
+                        * (path.d_vcm + path.d_vc * mis(pdf_rev));
+                    let value = path.beta * f * ls.radiance * (weight(w_light + w_eye) / pdf_li);
+                    if value != Vec3::ZERO {
+                        s.pending += 1;
+                        out.connect(
+                            ls.shadow_ray(&here),
+                            Connection {
+                                value,
+                                raster: Vec2::ZERO,
+                                slot: slot as u32,
+                            },
+                        );
+                    }
+                }
+            }
+        }
+        // `s ≥ 2`: the stored light vertices, in order of depth.
+        for v in &store[..s.vertices as usize] {
+            if depth + v.depth + 1 > settings.max_depth {
+                break;
+            }
+            if let Some(value) = connect_vertices(&sp, wo, &path, v) {
+                s.pending += 1;
+                out.connect(
+                    spawn_ray_to(sp.p, sp.p_error, sp.ng, v.sp.p, v.sp.p_error, v.sp.ng),
+                    Connection {
+                        value,
+                        raster: Vec2::ZERO,
+                        slot: slot as u32,
+                    },
+                );
+            }
+        }
+    }
+    match scatter(
+        &mut s.path,
+        &sp,
+        wo,
+        key,
+        dims,
+        TransportMode::Radiance,
+        ctx,
+    ) {
+        Some(r) => {
+            out.trace(r, slot);
+            true
+        }
+        None => false,
+    }
+}
+
+/// The contribution of joining eye vertex `sp` (reached along `-wo` by `eye`) to light vertex
+/// `v`, weighted, before its visibility is known; `None` where it is zero.
+#[inline]
+fn connect_vertices(sp: &SurfacePoint, wo: Vec3, eye: &Subpath, v: &LightVertex) -> Option<Vec3> {
+    let d = v.sp.p - sp.p;
+    let dist2 = d.length_squared();
+    if !(dist2 > 0.0) {
+        return None;
+    }
+    let w = d / dist2.sqrt();
+    let (f_eye, pdf_eye) = sp.scatter.eval_cos_pdf(wo, w, TransportMode::Radiance);
+    if f_eye == Vec3::ZERO {
+        return None;
+    }
+    let (f_light, pdf_light) =
+        v.sp.scatter
+            .eval_cos_pdf(v.wo, -w, TransportMode::Importance);
+    if f_light == Vec3::ZERO {
+        return None;
+    }
+    let pdf_eye_rev = sp.scatter.pdf(w, wo, TransportMode::Importance);
+    let pdf_light_rev = v.sp.scatter.pdf(-w, v.wo, TransportMode::Radiance);
+    // Each side's density of the other's vertex, per unit area.
+    let eye_reaches_light = pdf_eye * w.dot(v.sp.ng).abs() / dist2;
+    let light_reaches_eye = pdf_light * w.dot(sp.ng).abs() / dist2;
+    let w_light = mis(eye_reaches_light) * (v.d_vcm + v.d_vc * mis(pdf_light_rev));
+    let w_eye = mis(light_reaches_eye) * (eye.d_vcm + eye.d_vc * mis(pdf_eye_rev));
+    let value = eye.beta * f_eye * f_light * v.beta * (weight(w_light + w_eye) / dist2);
+    (value != Vec3::ZERO).then_some(value)
+}
+
+/// The eye subpath of slot `s` escaped along `dir`: what each light at infinity sends back,
+/// weighted against light sampling and the light subpaths that start there.
+fn escaped(s: &mut Slot, dir: Vec3, ctx: &RenderContext) {
+    let lights = &ctx.scene.lights;
+    let path = s.path;
+    for &k in lights.infinite_indices() {
+        let light = &lights.lights()[k as usize];
+        let Some((le, pdf_li)) = light.escaped(dir) else {
+            continue;
+        };
+        let w = if path.depth == 1 {
+            1.0
+        } else {
+            let pick = lights.pmf(k as usize);
+            let (pdf_pos, pdf_dir) = light.pdf_le(-dir);
+            weight(mis(pick * pdf_li) * path.d_vcm + mis(pick * pdf_pos * pdf_dir) * path.d_vc)
+        };
+        s.radiance += path.beta * le * w;
+    }
+}
