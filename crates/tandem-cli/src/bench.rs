@@ -1,4 +1,5 @@
-//! `tandem bench`: the same scene and seed rendered in several modes, one table.
+//! `tandem bench`: the same scene and seed rendered by several techniques in several modes,
+//! one table.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -17,9 +18,13 @@ use crate::mode::{make_tracer, GpuArgs, Mode};
 pub struct BenchArgs {
     /// Scene file (.toml) or model (.obj).
     pub scene: PathBuf,
-    /// Modes to compare, comma-separated (cpu, hybrid); the first is the baseline.
+    /// Modes to compare, comma-separated (cpu, hybrid); the first is each technique's baseline.
     #[arg(long, value_delimiter = ',', default_value = "cpu")]
     pub modes: Vec<String>,
+    /// Techniques to compare, comma-separated (pt, lt, bdpt); default: the one --integrator or
+    /// the scene file names.
+    #[arg(long, value_delimiter = ',', value_parser = crate::render::parse_integrator)]
+    pub integrators: Vec<tandem::scene::IntegratorKind>,
     /// Worker threads, 0 to 1024; 0 (the default) uses every core.
     #[arg(long, value_parser = crate::render::threads_parser())]
     pub threads: Option<usize>,
@@ -46,6 +51,9 @@ pub struct BenchArgs {
 
 struct ModeResult {
     mode: String,
+    /// Speed-up over the first mode of the same technique, and that mode's Amdahl bound.
+    speedup: f64,
+    amdahl: f64,
     stats: RenderStats,
     /// Median over the repeats of samples per second of process CPU time (all threads), which
     /// a busy machine disturbs much less than wall-clock rates; `None` without schedstat.
@@ -63,6 +71,23 @@ fn shade_share(s: &RenderStats) -> f64 {
     s.totals.shade_time.as_secs_f64() / worker.max(1e-12)
 }
 
+/// Share of the rays that are shadow rays: light samples and, for the bidirectional
+/// techniques, the connections between subpaths and to the lens.
+fn connection_share(s: &RenderStats) -> f64 {
+    let t = &s.totals;
+    t.shadow_rays as f64 / (t.closest_rays + t.shadow_rays).max(1) as f64
+}
+
+/// Worker time per sample, microseconds: (shading, tracing).
+fn per_sample_micros(s: &RenderStats) -> (f64, f64) {
+    let t = &s.totals;
+    let n = t.samples.max(1) as f64;
+    (
+        1e6 * t.shade_time.as_secs_f64() / n,
+        1e6 * (t.submit_time + t.wait_time).as_secs_f64() / n,
+    )
+}
+
 use crate::cpu_time::process_cpu_seconds;
 
 /// Runs `tandem bench`.
@@ -78,7 +103,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
         wide_shading: !args.scalar_shading,
         ..RenderOptions::default()
     };
-    let mut results = Vec::new();
+    let techniques = if args.integrators.is_empty() {
+        vec![settings.integrator]
+    } else {
+        args.integrators.clone()
+    };
+    let mut modes = Vec::new();
     for mode in &args.modes {
         let m = match mode.as_str() {
             "cpu" => Mode::Cpu,
@@ -88,46 +118,65 @@ pub fn run(args: BenchArgs) -> Result<()> {
         };
         let (active, note) = make_tracer(m, &args.gpu, bvh.clone())?;
         eprintln!("{note}");
-        let tracer = active.as_tracer();
-        let mut per_cpu_second = Vec::new();
-        let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
-            .map(|_| {
-                let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
-                let cpu0 = process_cpu_seconds();
-                let stats = render(
-                    &shading,
-                    &settings,
-                    tracer,
-                    &film,
-                    &options,
-                    &RenderControl::default(),
-                );
-                if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
-                    per_cpu_second.push(stats.totals.samples as f64 / (b - a).max(1e-9));
-                }
-                stats
-            })
-            .collect();
-        runs.sort_by(|a, b| a.samples_per_second().total_cmp(&b.samples_per_second()));
-        let median = runs.swap_remove(runs.len() / 2);
-        per_cpu_second.sort_by(f64::total_cmp);
-        results.push(ModeResult {
-            mode: mode.clone(),
-            stats: median,
-            samples_per_cpu_second: per_cpu_second.get(per_cpu_second.len() / 2).copied(),
-        });
+        modes.push((mode.clone(), active));
+    }
+    let mut results: Vec<ModeResult> = Vec::new();
+    for &technique in &techniques {
+        let mut settings = settings.clone();
+        settings.integrator = technique;
+        let first = results.len();
+        for (mode, active) in &modes {
+            let tracer = active.as_tracer();
+            let mut per_cpu_second = Vec::new();
+            let mut runs: Vec<RenderStats> = (0..args.repeat.max(1))
+                .map(|_| {
+                    let film =
+                        Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
+                    let cpu0 = process_cpu_seconds();
+                    let stats = render(
+                        &shading,
+                        &settings,
+                        tracer,
+                        &film,
+                        &options,
+                        &RenderControl::default(),
+                    );
+                    if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+                        per_cpu_second.push(stats.totals.samples as f64 / (b - a).max(1e-9));
+                    }
+                    stats
+                })
+                .collect();
+            runs.sort_by(|a, b| a.samples_per_second().total_cmp(&b.samples_per_second()));
+            let median = runs.swap_remove(runs.len() / 2);
+            per_cpu_second.sort_by(f64::total_cmp);
+            let (speedup, amdahl) = match results.get(first) {
+                Some(base) => (
+                    median.samples_per_second() / base.stats.samples_per_second(),
+                    base.amdahl,
+                ),
+                // Amdahl: a tracer of zero cost would remove the baseline's tracing share of
+                // worker time.
+                None => (1.0, 1.0 / (1.0 - trace_share(&median)).max(1e-9)),
+            };
+            results.push(ModeResult {
+                mode: mode.clone(),
+                speedup,
+                amdahl,
+                stats: median,
+                samples_per_cpu_second: per_cpu_second.get(per_cpu_second.len() / 2).copied(),
+            });
+        }
     }
     let base = &results[0].stats;
-    let base_sps = base.samples_per_second();
-    // Amdahl: a tracer of zero cost would remove the baseline's tracing share of worker time.
-    let amdahl = 1.0 / (1.0 - trace_share(base)).max(1e-9);
     if args.json {
         let rows: Vec<serde_json::Value> = results
             .iter()
             .map(|r| {
                 let s = &r.stats;
-                let speedup = s.samples_per_second() / base_sps;
+                let (shade_us, trace_us) = per_sample_micros(s);
                 serde_json::json!({
+                    "integrator": s.integrator.name(),
                     "mode": r.mode,
                     "tracer": s.tracer,
                     "wide_shading": s.wide_shading,
@@ -143,9 +192,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     "mean_batch_size": s.mean_batch_size(),
                     "shading_share": shade_share(s),
                     "tracing_share": trace_share(s),
-                    "speedup": speedup,
-                    "amdahl_bound": amdahl,
-                    "share_of_amdahl_bound": speedup / amdahl,
+                    "connection_ray_share": connection_share(s),
+                    "shading_micros_per_sample": shade_us,
+                    "tracing_micros_per_sample": trace_us,
+                    "speedup": r.speedup,
+                    "amdahl_bound": r.amdahl,
+                    "share_of_amdahl_bound": r.speedup / r.amdahl,
                 })
             })
             .collect();
@@ -177,12 +229,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
         crate::render::shading_note(base.lanes, base.wide_shading, Some(&base.totals))
     );
     println!(
-        "{:<8} {:>10} {:>12} {:>14} {:>12} {:>9} {:>8} {:>8} {:>9}",
+        "{:<5} {:<8} {:>9} {:>11} {:>14} {:>9} {:>7} {:>13} {:>8} {:>8} {:>8} {:>9}",
+        "tech",
         "mode",
         "seconds",
         "Msamples/s",
         "Msamples/CPU-s",
         "Mrays/s",
+        "conn %",
+        "µs/spl sh+tr",
         "speedup",
         "shade %",
         "trace %",
@@ -190,19 +245,22 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
     for r in &results {
         let s = &r.stats;
-        let speedup = s.samples_per_second() / base_sps;
+        let (shade_us, trace_us) = per_sample_micros(s);
         println!(
-            "{:<8} {:>10.3} {:>12.3} {:>14} {:>12.3} {:>8.2}× {:>8.1} {:>8.1} {:>8.1}%",
+            "{:<5} {:<8} {:>9.3} {:>11.3} {:>14} {:>9.3} {:>7.1} {:>13} {:>7.2}× {:>8.1} {:>8.1} {:>8.1}%",
+            s.integrator.name(),
             r.mode,
             s.wall.as_secs_f64(),
             s.samples_per_second() / 1e6,
             r.samples_per_cpu_second
                 .map_or("-".into(), |v| format!("{:.3}", v / 1e6)),
             s.rays_per_second() / 1e6,
-            speedup,
+            100.0 * connection_share(s),
+            format!("{shade_us:.2}+{trace_us:.2}"),
+            r.speedup,
             100.0 * shade_share(s),
             100.0 * trace_share(s),
-            100.0 * speedup / amdahl
+            100.0 * r.speedup / r.amdahl
         );
     }
     println!(
@@ -210,8 +268,16 @@ pub fn run(args: BenchArgs) -> Result<()> {
          disturbed by a busy machine than wall-clock rates"
     );
     println!(
-        "Amdahl bound (zero-cost tracer, from the {} run): {:.2}×",
-        results[0].mode, amdahl
+        "conn %: shadow rays (light samples, subpath and lens connections) among all rays; \
+         µs/spl: worker time per sample shading + tracing"
     );
+    for r in results.iter().filter(|r| r.speedup == 1.0) {
+        println!(
+            "Amdahl bound of {} (zero-cost tracer, from the {} run): {:.2}×",
+            r.stats.integrator.name(),
+            r.mode,
+            r.amdahl
+        );
+    }
     Ok(())
 }

@@ -620,8 +620,7 @@ fn connect_to_lens(
         return;
     }
     // The density with which the camera's ray would have reached this vertex, per unit area.
-    let (_, pdf_dir) = camera.pdf_importance(cs.lens, -cs.wi);
-    let camera_pdf_a = pdf_dir * cs.wi.dot(sp.ng).abs() / (cs.distance * cs.distance);
+    let camera_pdf_a = cs.pdf_direction * cs.wi.dot(sp.ng).abs() / (cs.distance * cs.distance);
     let pdf_rev = sp.scatter.pdf(cs.wi, wo, TransportMode::Radiance);
     let w = weight(mis(camera_pdf_a) * (path.d_vcm + path.d_vc * mis(pdf_rev)));
     let value = path.beta * f * (cs.importance / cs.pdf_solid_angle * w);
@@ -651,7 +650,7 @@ fn start_eye(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
         .camera
         .generate_through_lens(x as f32 + j.x, y as f32 + j.y, u_lens);
     let origin = ray.o();
-    let (_, pdf_dir) = ctx.camera.pdf_importance(origin, Vec3::from(ray.dir));
+    let pdf_dir = ctx.camera.pdf_direction_on_film(ray.d());
     s.phase = Phase::Eye;
     s.path = Subpath {
         beta: Vec3::ONE,

@@ -248,6 +248,9 @@ pub struct CameraSample {
     pub importance: f32,
     /// Density of choosing `lens`, per unit solid angle at the scene point.
     pub pdf_solid_angle: f32,
+    /// Density per unit solid angle with which the camera emits the ray from `lens` towards
+    /// the scene point (the directional part of [`FilmRays::pdf_importance`]).
+    pub pdf_direction: f32,
     /// Where on the film the ray from `lens` lands, in pixels (origin at the top-left corner).
     pub raster: Vec2,
 }
@@ -340,6 +343,14 @@ impl FilmRays {
         )
     }
 
+    /// The directional density of [`FilmRays::pdf_importance`] for a ray known to land on the
+    /// film (a ray [`FilmRays::generate_through_lens`] made): `1 / (A cos³θ)`.
+    #[inline]
+    pub fn pdf_direction_on_film(&self, dir: Vec3) -> f32 {
+        let cos = dir.dot(self.camera.forward);
+        1.0 / (self.plane_area() * cos * cos * cos)
+    }
+
     /// A lens point seen from scene point `p`, chosen uniformly by area with `u_lens` (the
     /// pinhole has one point and ignores it), with the importance of the ray from it to `p` and
     /// where that ray lands on the film; `None` when `p` is behind the lens, off the film, or on
@@ -362,11 +373,14 @@ impl FilmRays {
         let wi = d / distance;
         let raster = self.raster_from(lens, -wi)?;
         let cos = (-wi).dot(c.forward);
+        // `importance` and `pdf_importance` for a ray known to land on the film.
+        let pdf_direction = 1.0 / (self.plane_area() * cos * cos * cos);
         Some(CameraSample {
             wi,
             lens,
             distance,
-            importance: self.importance(lens, -wi),
+            importance: pdf_direction / (self.lens_area() * cos),
+            pdf_direction,
             // The lens point has density 1 / A_lens per unit area (`pdf_importance`), which
             // per unit solid angle at `p` is dist² / (|cos| A_lens) (the lens faces along
             // `forward`).
