@@ -5,6 +5,7 @@
 //! image of the samples finished is written first).
 
 mod bench;
+mod compare;
 mod cpu_time;
 mod info;
 mod mode;
@@ -36,6 +37,8 @@ enum Command {
     Trace(trace::TraceArgs),
     /// Write a benchmark ray file (coherent camera rays or incoherent random rays) for a mesh.
     Rays(trace::RaysArgs),
+    /// Measure images against a reference: relative MSE, MSE, mean ratio.
+    Compare(compare::CompareArgs),
 }
 
 /// The exit status of a render that Ctrl-C stopped (128 + SIGINT, the shell's convention).
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a).map(|()| ExitCode::SUCCESS),
         Command::Trace(a) => trace::run_trace(&a).map(|()| ExitCode::SUCCESS),
         Command::Rays(a) => trace::run_rays(&a).map(|()| ExitCode::SUCCESS),
+        Command::Compare(a) => compare::run(a).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

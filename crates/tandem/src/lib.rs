@@ -48,6 +48,7 @@ pub mod isa;
 pub mod lanes;
 pub mod light;
 pub mod material;
+pub mod metric;
 pub mod plan;
 pub mod rayfile;
 pub mod renderer;
