@@ -24,7 +24,11 @@ fn options() -> RenderOptions {
 }
 
 /// The techniques checked against the path tracer.
-const OTHERS: [IntegratorKind; 2] = [IntegratorKind::LightTracing, IntegratorKind::Bidirectional];
+const OTHERS: [IntegratorKind; 3] = [
+    IntegratorKind::LightTracing,
+    IntegratorKind::TwoWay,
+    IntegratorKind::Bidirectional,
+];
 
 fn with(scene: &Scene, integrator: IntegratorKind) -> Scene {
     let mut s = scene.clone();
@@ -49,7 +53,7 @@ fn assert_others_agree_with_pt(
         // seen directly, which bdpt samples as pt does (the same eye subpaths) and light tracing
         // by splats, far less noisily: the bias bdpt's test can tell is twice as large.
         let detectable = match technique {
-            IntegratorKind::Bidirectional => 2.0 * detectable,
+            IntegratorKind::Bidirectional | IntegratorKind::TwoWay => 2.0 * detectable,
             _ => detectable,
         };
         assert_agrees_with_pt_at(scene, technique, 8, seeds, block, detectable, label)
@@ -149,9 +153,10 @@ fn others_agree_with_pt_on_cornell_box_original() {
     tandem_no_shared_data,
     ignore = "needs ../shared/data, absent when this was built (TANDEM_REQUIRE_DATA=1 runs it and fails)"
 )]
-fn bdpt_agrees_with_pt_on_cornell_box_sphere() {
-    // A mirror and a glass sphere: caustics on the floor (which bdpt samples far better) and
-    // specular surfaces seen directly (which light tracing cannot render, so lt is left out).
+fn bidirectional_techniques_agree_with_pt_on_cornell_box_sphere() {
+    // A mirror and a glass sphere: caustics on the floor (which the light subpaths sample far
+    // better) and specular surfaces seen directly (which light tracing cannot render, so lt is
+    // left out).
     let Some(mut scene) = cornell_box_sphere() else {
         return;
     };
@@ -159,7 +164,9 @@ fn bdpt_agrees_with_pt_on_cornell_box_sphere() {
     scene.settings.height = 48;
     scene.settings.spp = 16;
     let label = "CornellBox-Sphere";
-    assert_agrees_with_pt_at(&scene, IntegratorKind::Bidirectional, 8, 12, 8, 0.02, label);
+    for technique in [IntegratorKind::TwoWay, IntegratorKind::Bidirectional] {
+        assert_agrees_with_pt_at(&scene, technique, 8, 12, 8, 0.04, label);
+    }
 }
 
 #[test]

@@ -59,6 +59,9 @@ fn integrator(k: IntegratorKind) -> &'static str {
     match k {
         IntegratorKind::Path => "pt: path tracing (next-event estimation, MIS)",
         IntegratorKind::LightTracing => "lt: light tracing (light paths joined to the camera)",
+        IntegratorKind::TwoWay => {
+            "twoway: two-way path tracing (light sampling, emitter hits, lens connections)"
+        }
         IntegratorKind::Bidirectional => {
             "bdpt: bidirectional path tracing (every (s, t) strategy, power heuristic)"
         }

@@ -373,7 +373,8 @@ pub struct Overrides {
     /// Russian roulette start depth, 1 to 1024, or 0 to disable it (overrides the scene file).
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_DEPTH as i64))]
     pub rr_depth: Option<u32>,
-    /// The light-transport technique: pt (path tracing) or lt (light tracing); overrides the
+    /// The light-transport technique: pt (path tracing), lt (light tracing), twoway (two-way path
+    /// tracing) or bdpt (bidirectional path tracing); overrides the
     /// scene file's render.integrator.
     #[arg(long, value_parser = parse_integrator)]
     pub integrator: Option<tandem::scene::IntegratorKind>,
@@ -465,7 +466,7 @@ fn print_summary(
             "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
             t.splats, t.splats_outside, t.nonfinite_splats
         ),
-        tandem::scene::IntegratorKind::Bidirectional => println!(
+        tandem::scene::IntegratorKind::Bidirectional | tandem::scene::IntegratorKind::TwoWay => println!(
             "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
             t.shadow_rays as f64 / t.samples.max(1) as f64,
             t.splats, t.splats_outside, t.nonfinite_splats

@@ -63,6 +63,7 @@ use crate::geometry::{Hit, Ray};
 use crate::interaction::SurfacePoint;
 use crate::light::{LightContext, LightPoint};
 use crate::rng::{EyeDims, LightDims, SampleKey};
+use crate::scene::IntegratorKind;
 use crate::tracer::RayBatch;
 
 /// The vertex stores of a wave take at most about this many bytes (a wave with a long depth
@@ -75,6 +76,25 @@ const VERTEX_BUDGET: usize = 1 << 20;
 /// A wave keeps at least this many slots, whatever the depth limit, so that its batches stay
 /// large enough for a GPU.
 const MIN_SLOTS: usize = 256;
+
+/// Whether the render is two-way path tracing: only the strategies where one subpath has one
+/// vertex (`s ≤ 1` or `t = 1`).
+#[inline(always)]
+fn two_way(ctx: &RenderContext) -> bool {
+    ctx.settings.integrator == IntegratorKind::TwoWay
+}
+
+/// The `dVCM` term of a subpath at `path`'s current vertex in a weight or a recurrence: the
+/// strategy that splits the path there. Two-way path tracing has it only at each subpath's
+/// first vertex (where it is light sampling's or the lens connection's strategy).
+#[inline(always)]
+fn split_term(path: &Subpath, ctx: &RenderContext) -> f32 {
+    if two_way(ctx) && path.depth > 1 {
+        0.0
+    } else {
+        path.d_vcm
+    }
+}
 
 /// The power heuristic's `Mis(x) = x²`.
 #[inline(always)]
@@ -246,9 +266,16 @@ impl Out<'_, '_, '_> {
 impl BdptWave {
     /// An empty wave of up to `capacity` samples for renders with depth limit `max_depth`
     /// (fewer where the vertex stores would pass their budget).
-    pub fn new(capacity: usize, max_depth: u32) -> Self {
-        let per_slot = (max_depth.max(2) - 1) as usize;
-        let bytes = per_slot * std::mem::size_of::<LightVertex>();
+    ///
+    /// For two-way path tracing (`two_way`) the slots store no light vertices, so the state per
+    /// sample is fixed whatever the depth limit.
+    pub fn new(capacity: usize, max_depth: u32, two_way: bool) -> Self {
+        let per_slot = if two_way {
+            0
+        } else {
+            (max_depth.max(2) - 1) as usize
+        };
+        let bytes = (per_slot * std::mem::size_of::<LightVertex>()).max(1);
         let slots = capacity.clamp(1, (VERTEX_BUDGET / bytes).max(MIN_SLOTS));
         let empty = LightVertex {
             sp: SurfacePoint {
@@ -537,7 +564,7 @@ fn scatter(
             TransportMode::Importance => TransportMode::Radiance,
         };
         let pdf_rev = sp.scatter.pdf(wi, wo, reverse);
-        path.d_vc = mis(cos_out / bs.pdf) * (path.d_vc * mis(pdf_rev) + path.d_vcm);
+        path.d_vc = mis(cos_out / bs.pdf) * (path.d_vc * mis(pdf_rev) + split_term(path, ctx));
         path.d_vcm = mis(1.0 / bs.pdf);
     }
     path.beta = beta;
@@ -629,7 +656,7 @@ fn connect_to_lens(
     // The density with which the camera's ray would have reached this vertex, per unit area.
     let camera_pdf_a = cs.pdf_direction * cs.wi.dot(sp.ng).abs() / (cs.distance * cs.distance);
     let pdf_rev = sp.scatter.pdf(cs.wi, wo, TransportMode::Radiance);
-    let w = weight(mis(camera_pdf_a) * (path.d_vcm + path.d_vc * mis(pdf_rev)));
+    let w = weight(mis(camera_pdf_a) * (split_term(path, ctx) + path.d_vc * mis(pdf_rev)));
     let value = path.beta * f * (cs.importance / cs.pdf_solid_angle * w);
     if value == Vec3::ZERO {
         return;
@@ -747,7 +774,7 @@ fn eye_vertex(
                     let cos_here = ls.wi.dot(sp.ng).abs();
                     let w_light = mis(pdf_fwd / pdf_li);
                     let w_eye = mis(pdf_pos * pdf_dir * cos_here / (ls.pdf_solid_angle * cos_light))
-                        * (path.d_vcm + path.d_vc * mis(pdf_rev));
+                        * (split_term(&path, ctx) + path.d_vc * mis(pdf_rev));
                     let value = path.beta * f * ls.radiance * (weight(w_light + w_eye) / pdf_li);
                     if value != Vec3::ZERO {
                         s.pending += 1;

@@ -450,7 +450,7 @@ enum Wave {
     Path(PathWave),
     /// Light paths ([`super::light_tracing`]).
     Light(LightWave),
-    /// Light and eye subpaths ([`super::bdpt`]).
+    /// Light and eye subpaths, every strategy or two-way ([`super::bdpt`]).
     Bidirectional(BdptWave),
 }
 
@@ -480,8 +480,12 @@ fn worker(
         .map(|_| match ctx.settings.integrator {
             IntegratorKind::Path => Wave::Path(PathWave::new(kind.size, kind.isa)),
             IntegratorKind::LightTracing => Wave::Light(LightWave::new(kind.size)),
-            IntegratorKind::Bidirectional => {
-                Wave::Bidirectional(BdptWave::new(kind.size, ctx.settings.max_depth))
+            k @ (IntegratorKind::Bidirectional | IntegratorKind::TwoWay) => {
+                Wave::Bidirectional(BdptWave::new(
+                    kind.size,
+                    ctx.settings.max_depth,
+                    k == IntegratorKind::TwoWay,
+                ))
             }
         })
         .collect();

@@ -209,6 +209,9 @@ pub enum IntegratorKind {
     Path,
     /// Light tracing: paths from the lights, every vertex joined to the camera (`lt`).
     LightTracing,
+    /// Two-way path tracing: eye paths that hit and sample the lights, light paths joined to
+    /// the lens, weighted by the power heuristic over those strategies alone (`twoway`).
+    TwoWay,
     /// Bidirectional path tracing: every (s, t) strategy joining a light and an eye subpath,
     /// weighted by the power heuristic (`bdpt`).
     Bidirectional,
@@ -216,9 +219,10 @@ pub enum IntegratorKind {
 
 impl IntegratorKind {
     /// Every technique, in the order the documentation lists them.
-    pub const ALL: [IntegratorKind; 3] = [
+    pub const ALL: [IntegratorKind; 4] = [
         IntegratorKind::Path,
         IntegratorKind::LightTracing,
+        IntegratorKind::TwoWay,
         IntegratorKind::Bidirectional,
     ];
 
@@ -227,15 +231,17 @@ impl IntegratorKind {
         match self {
             IntegratorKind::Path => "pt",
             IntegratorKind::LightTracing => "lt",
+            IntegratorKind::TwoWay => "twoway",
             IntegratorKind::Bidirectional => "bdpt",
         }
     }
 
-    /// The technique named `name` (`pt` or its older name `path`, `lt`, `bdpt`), or `None`.
+    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`), or `None`.
     pub fn from_name(name: &str) -> Option<IntegratorKind> {
         match name {
             "pt" | "path" => Some(IntegratorKind::Path),
             "lt" => Some(IntegratorKind::LightTracing),
+            "twoway" => Some(IntegratorKind::TwoWay),
             "bdpt" => Some(IntegratorKind::Bidirectional),
             _ => None,
         }
