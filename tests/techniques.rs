@@ -622,3 +622,24 @@ fn a_constant_environment_map_renders_as_the_uniform_dome() {
         assert!(se < 0.01, "{integrator}: standard error {se} too large");
     }
 }
+
+#[test]
+fn auto_runs_the_technique_the_plan_picks() {
+    // The diffuse box has no caustic path: the path tracer. The hard-case room has glass among
+    // diffuse walls lit by area lights: two-way path tracing, the very same image.
+    let boxed = with(&shipped_cornell_box(16, 2, 8), IntegratorKind::Auto);
+    let (_, stats) = render_cpu(&boxed, &options());
+    assert_eq!(stats.integrator, IntegratorKind::Path);
+    let room = hard_cases_scene(6, IntegratorKind::Auto);
+    let plan = tandem::interaction::ShadingScene::new(&room).plan;
+    assert_eq!(plan.choose_integrator().0, IntegratorKind::TwoWay);
+    let (auto, stats) = render_cpu(&room, &options());
+    assert_eq!(stats.integrator, IntegratorKind::TwoWay);
+    let (twoway, _) = render_cpu(&with(&room, IntegratorKind::TwoWay), &options());
+    assert_eq!(auto, twoway);
+    assert_eq!(
+        IntegratorKind::from_name("auto"),
+        Some(IntegratorKind::Auto)
+    );
+    assert!(IntegratorKind::names().contains("\"auto\""));
+}

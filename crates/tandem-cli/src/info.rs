@@ -65,6 +65,7 @@ fn integrator(k: IntegratorKind) -> &'static str {
         IntegratorKind::Bidirectional => {
             "bdpt: bidirectional path tracing (every (s, t) strategy, power heuristic)"
         }
+        IntegratorKind::Auto => "auto: the technique the render plan picks",
     }
 }
 
@@ -194,6 +195,9 @@ pub fn run(args: InfoArgs) -> Result<()> {
         s.seed,
         integrator(s.integrator)
     );
+    // What `auto` runs (or would run) for this scene, and why.
+    let (k, why) = shading.plan.choose_integrator();
+    println!("  auto picks         {}: {why}", integrator(k));
     for w in &scene.warnings {
         println!("  warning: {w}");
     }

@@ -374,7 +374,7 @@ pub struct Overrides {
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_DEPTH as i64))]
     pub rr_depth: Option<u32>,
     /// The light-transport technique: pt (path tracing), lt (light tracing), twoway (two-way path
-    /// tracing) or bdpt (bidirectional path tracing); overrides the
+    /// tracing), bdpt (bidirectional path tracing) or auto (the render plan's pick); overrides the
     /// scene file's render.integrator.
     #[arg(long, value_parser = parse_integrator)]
     pub integrator: Option<tandem::scene::IntegratorKind>,
@@ -448,7 +448,11 @@ fn print_summary(
         "rendered {} ({} triangles) by {} with {} on {} {}",
         scene.source.display(),
         scene.mesh.len(),
-        scene.settings.integrator,
+        if scene.settings.integrator == stats.integrator {
+            stats.integrator.to_string()
+        } else {
+            format!("{} (auto)", stats.integrator)
+        },
         stats.tracer,
         stats.threads,
         if stats.threads == 1 {
@@ -458,7 +462,7 @@ fn print_summary(
         }
     );
     match stats.integrator {
-        tandem::scene::IntegratorKind::Path => println!(
+        tandem::scene::IntegratorKind::Path | tandem::scene::IntegratorKind::Auto => println!(
             "  shading: {}",
             shading_note(stats.lanes, stats.wide_shading, Some(&stats.totals))
         ),

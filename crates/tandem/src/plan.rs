@@ -115,6 +115,30 @@ impl RenderPlan {
     pub fn has_lights(&self) -> bool {
         self.area_lights > 0 || self.environment.is_some()
     }
+
+    /// The technique `render.integrator = "auto"` runs for this plan, and why.
+    ///
+    /// Where a delta surface (mirror, glass) and a diffuse or glossy one are lit by area
+    /// lights, caustic paths exist (light → specular → diffuse → eye), which eye paths find
+    /// only by chance and light subpaths sample directly: two-way path tracing, which reached
+    /// a relative MSE at 2.1× less time than path tracing on CornellBox-Sphere (and was a
+    /// little ahead of bdpt there, docs/performance.md). Everywhere else path tracing is the
+    /// most efficient technique Tandem has.
+    pub fn choose_integrator(&self) -> (crate::scene::IntegratorKind, &'static str) {
+        use crate::scene::IntegratorKind;
+        if (self.mirror || self.dielectric) && (self.diffuse || self.glossy) && self.area_lights > 0
+        {
+            (
+                IntegratorKind::TwoWay,
+                "specular surfaces among diffuse ones lit by area lights: caustic paths, which light subpaths sample",
+            )
+        } else {
+            (
+                IntegratorKind::Path,
+                "no caustic path (no mirror or glass lit by an area light next to a diffuse surface)",
+            )
+        }
+    }
 }
 
 impl fmt::Display for RenderPlan {

@@ -358,6 +358,17 @@ pub fn render(
     control: &RenderControl,
 ) -> RenderStats {
     let start = Instant::now();
+    // `auto` becomes the technique the plan picks; nothing below sees it.
+    let resolved;
+    let settings = if settings.integrator == IntegratorKind::Auto {
+        resolved = RenderSettings {
+            integrator: settings.integrator.resolve(&scene.plan),
+            ..settings.clone()
+        };
+        &resolved
+    } else {
+        settings
+    };
     let tile = options.tile_size.max(1);
     let tiles_x = settings.width.div_ceil(tile);
     let tiles = tiles_x as u64 * settings.height.div_ceil(tile) as u64;
@@ -478,7 +489,10 @@ fn worker(
     let mut q = tracer.queue();
     let mut wave: Vec<Wave> = (0..waves)
         .map(|_| match ctx.settings.integrator {
-            IntegratorKind::Path => Wave::Path(PathWave::new(kind.size, kind.isa)),
+            // (`render` resolved `auto`; the path tracer is its fallback all the same.)
+            IntegratorKind::Path | IntegratorKind::Auto => {
+                Wave::Path(PathWave::new(kind.size, kind.isa))
+            }
             IntegratorKind::LightTracing => Wave::Light(LightWave::new(kind.size)),
             k @ (IntegratorKind::Bidirectional | IntegratorKind::TwoWay) => {
                 Wave::Bidirectional(BdptWave::new(

@@ -215,10 +215,14 @@ pub enum IntegratorKind {
     /// Bidirectional path tracing: every (s, t) strategy joining a light and an eye subpath,
     /// weighted by the power heuristic (`bdpt`).
     Bidirectional,
+    /// The technique the render plan picks ([`crate::plan::RenderPlan::choose_integrator`]);
+    /// resolved before the render starts (`auto`).
+    Auto,
 }
 
 impl IntegratorKind {
-    /// Every technique, in the order the documentation lists them.
+    /// Every technique, in the order the documentation lists them ([`IntegratorKind::Auto`]
+    /// picks one of these).
     pub const ALL: [IntegratorKind; 4] = [
         IntegratorKind::Path,
         IntegratorKind::LightTracing,
@@ -233,16 +237,18 @@ impl IntegratorKind {
             IntegratorKind::LightTracing => "lt",
             IntegratorKind::TwoWay => "twoway",
             IntegratorKind::Bidirectional => "bdpt",
+            IntegratorKind::Auto => "auto",
         }
     }
 
-    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`), or `None`.
+    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`, `auto`), or `None`.
     pub fn from_name(name: &str) -> Option<IntegratorKind> {
         match name {
             "pt" | "path" => Some(IntegratorKind::Path),
             "lt" => Some(IntegratorKind::LightTracing),
             "twoway" => Some(IntegratorKind::TwoWay),
             "bdpt" => Some(IntegratorKind::Bidirectional),
+            "auto" => Some(IntegratorKind::Auto),
             _ => None,
         }
     }
@@ -251,9 +257,21 @@ impl IntegratorKind {
     pub fn names() -> String {
         let v: Vec<String> = IntegratorKind::ALL
             .iter()
+            .chain([&IntegratorKind::Auto])
             .map(|k| format!("\"{}\"", k.name()))
             .collect();
         v.join(", ")
+    }
+}
+
+impl IntegratorKind {
+    /// The technique that runs for a scene with render plan `plan`: this one, or for
+    /// [`IntegratorKind::Auto`] the plan's choice.
+    pub fn resolve(self, plan: &crate::plan::RenderPlan) -> IntegratorKind {
+        match self {
+            IntegratorKind::Auto => plan.choose_integrator().0,
+            k => k,
+        }
     }
 }
 
