@@ -31,7 +31,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Print what a scene loads as, and its render plan.
     Info(info::InfoArgs),
-    /// Render one scene in several modes (cpu, hybrid) with the same seed and compare speed.
+    /// Render one scene by several techniques in several modes (cpu, hybrid) with the same seed
+    /// and compare speed.
     Bench(bench::BenchArgs),
     /// Trace a binary ray file against a mesh (CPU or GPU tracer); report rays per second.
     Trace(trace::TraceArgs),

@@ -351,7 +351,10 @@ fn help_lists_every_subcommand_truthfully() {
         .filter_map(|l| l.split_whitespace().next())
         .filter(|c| *c != "help")
         .collect();
-    assert_eq!(commands, ["render", "info", "bench", "trace", "rays"]);
+    assert_eq!(
+        commands,
+        ["render", "info", "bench", "trace", "rays", "compare"]
+    );
     for c in commands {
         assert!(about.contains(c), "{c} missing from {about:?}");
     }
@@ -371,4 +374,104 @@ fn info_prints_for_people() {
     }
     assert!(s.contains("pinhole"), "{s}");
     assert!(s.contains("up (0, 1, 0)"), "{s}");
+}
+
+#[test]
+fn every_technique_renders_by_name_and_auto_says_what_it_ran() {
+    let dir = scratch("techniques");
+    for (name, runs) in [
+        ("pt", "by pt "),
+        ("lt", "by lt "),
+        ("twoway", "by twoway "),
+        ("bdpt", "by bdpt "),
+        ("auto", "by pt (auto) "),
+    ] {
+        let out = dir.join(format!("{name}.exr"));
+        let scene = cornell();
+        let o = tandem()
+            .args(["render", scene.to_str().unwrap()])
+            .args([
+                "--spp", "1", "--width", "8", "--height", "8", "--mode", "cpu",
+            ])
+            .args(["--integrator", name, "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert_no_panic(&o);
+        assert!(o.status.success(), "{name}: {}", text(&o.stderr));
+        let s = text(&o.stdout);
+        assert!(s.contains(runs), "{name}: {s}");
+        assert!(out.exists(), "{name}: no image");
+    }
+    let o = render_tiny(&["--integrator", "bidir"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o.stderr);
+    for name in ["pt", "lt", "twoway", "bdpt", "auto"] {
+        assert!(err.contains(name), "{name} missing from {err}");
+    }
+}
+
+#[test]
+fn compare_measures_against_the_mean_of_references() {
+    let dir = scratch("compare");
+    let scene = cornell();
+    let render = |seed: &str, file: &str| {
+        let o = tandem()
+            .args(["render", scene.to_str().unwrap()])
+            .args([
+                "--spp", "4", "--width", "16", "--height", "16", "--mode", "cpu",
+            ])
+            .args(["--seed", seed, "--quiet", "--out"])
+            .arg(dir.join(file))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", text(&o.stderr));
+    };
+    render("1", "a.exr");
+    render("2", "b.exr");
+    render("3", "c.exr");
+    let o = tandem()
+        .current_dir(&dir)
+        .args([
+            "compare",
+            "a.exr",
+            "b.exr",
+            "--reference",
+            "b.exr",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rel = |i: usize| v[i]["relative_mse"].as_f64().unwrap();
+    assert!(rel(0) > 0.0 && rel(0).is_finite(), "{v}");
+    assert_eq!(rel(1), 0.0, "an image against itself");
+    // Against the mean of two references, the error of a third render is smaller than
+    // against either alone (the references' own noise averages out).
+    let against = |refs: &[&str]| {
+        let mut c = tandem();
+        c.current_dir(&dir).args(["compare", "a.exr", "--json"]);
+        for r in refs {
+            c.args(["--reference", r]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v[0]["relative_mse"].as_f64().unwrap()
+    };
+    let both = against(&["b.exr", "c.exr"]);
+    assert!(both < against(&["b.exr"]) && both < against(&["c.exr"]));
+    // A missing reference is an error naming it.
+    let o = tandem()
+        .current_dir(&dir)
+        .args(["compare", "a.exr", "--reference", "missing.exr"])
+        .output()
+        .unwrap();
+    assert_no_panic(&o);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("missing.exr"),
+        "{}",
+        text(&o.stderr)
+    );
 }
