@@ -477,6 +477,144 @@ impl Film {
     }
 }
 
+/// One pixel's exact accumulation: fixed-point RGB sums (units of [`Film::resolution`]) and
+/// how many samples (or splats) they hold.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PixelSums {
+    /// RGB sums in units of the film's resolution.
+    pub sum: [i128; 3],
+    /// Samples (or splats) summed.
+    pub count: u64,
+}
+
+/// Everything a film has accumulated, exactly: what a shard of a distributed render stores and
+/// what merging adds ([`Film::sums`], [`Film::from_sums`], [`Film::add_sums`]). A film made
+/// from the sums of several films of the same size and exponent gives the image one film
+/// holding all their samples would, bit for bit, because the sums are integers.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FilmSums {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// The film exponent ([`Film::exponent`]).
+    pub exponent: i32,
+    /// Per pixel, row-major from the top-left: the samples' sums and counts.
+    pub pixels: Vec<PixelSums>,
+    /// Per pixel: the splats' sums and counts, or `None` when nothing splatted.
+    pub splats: Option<Vec<PixelSums>>,
+    /// Light paths counted ([`Film::light_paths`]).
+    pub light_paths: u64,
+    /// Clamped samples and splats ([`Film::clamped_samples`]).
+    pub clamped: u64,
+}
+
+/// Why [`Film::from_sums`] or [`Film::add_sums`] refused sums.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum SumsMismatch {
+    /// The sums are of another image size, or hold the wrong number of pixels.
+    #[error("the sums are of a {got_w}×{got_h} film ({got_pixels} pixels), not {want_w}×{want_h}")]
+    Size {
+        /// Width of the sums.
+        got_w: u32,
+        /// Height of the sums.
+        got_h: u32,
+        /// Pixels held.
+        got_pixels: usize,
+        /// Width of the film.
+        want_w: u32,
+        /// Height of the film.
+        want_h: u32,
+    },
+    /// The sums are in other units.
+    #[error("the sums are at film exponent {got}, not {want}")]
+    Exponent {
+        /// Exponent of the sums.
+        got: i32,
+        /// Exponent of the film.
+        want: i32,
+    },
+}
+
+impl Film {
+    /// A copy of everything the film has accumulated (read it when no writer is adding).
+    pub fn sums(&self) -> FilmSums {
+        let read = |b: &[AtomicBlock]| {
+            b.iter()
+                .map(|p| PixelSums {
+                    sum: p.sums(),
+                    count: p.count(),
+                })
+                .collect()
+        };
+        FilmSums {
+            width: self.width,
+            height: self.height,
+            exponent: self.exponent,
+            pixels: read(&self.pixels),
+            splats: self.splats.get().map(|s| read(s)),
+            light_paths: self.light_paths(),
+            clamped: self.clamped_samples(),
+        }
+    }
+
+    /// A film holding exactly `sums`: its size, exponent (which must be in
+    /// [`MIN_EXPONENT`]`..=`[`MAX_EXPONENT`]), sums and counts.
+    pub fn from_sums(sums: &FilmSums) -> Result<Film, SumsMismatch> {
+        let clamped = sums.exponent.clamp(MIN_EXPONENT, MAX_EXPONENT);
+        if clamped != sums.exponent {
+            return Err(SumsMismatch::Exponent {
+                got: sums.exponent,
+                want: clamped,
+            });
+        }
+        let film = Film::with_exponent(sums.width, sums.height, sums.exponent);
+        film.add_sums(sums)?;
+        Ok(film)
+    }
+
+    /// Adds `sums` (of a film of the same size and exponent) to this film: afterwards it holds
+    /// the samples of both, exactly (sums modulo 2¹²⁸, which the clamping keeps from wrapping
+    /// while the counts stay within [`HEADROOM_SAMPLES`] per pixel).
+    pub fn add_sums(&self, sums: &FilmSums) -> Result<(), SumsMismatch> {
+        let size_ok = (sums.width, sums.height) == (self.width, self.height)
+            && sums.pixels.len() == self.pixels.len()
+            && sums
+                .splats
+                .as_ref()
+                .is_none_or(|s| s.len() == self.pixels.len());
+        if !size_ok {
+            return Err(SumsMismatch::Size {
+                got_w: sums.width,
+                got_h: sums.height,
+                got_pixels: sums.pixels.len(),
+                want_w: self.width,
+                want_h: self.height,
+            });
+        }
+        if sums.exponent != self.exponent {
+            return Err(SumsMismatch::Exponent {
+                got: sums.exponent,
+                want: self.exponent,
+            });
+        }
+        let add = |to: &[AtomicBlock], from: &[PixelSums]| {
+            for (p, s) in to.iter().zip(from) {
+                if s.count != 0 || s.sum != [0; 3] {
+                    p.add(s.sum, s.count);
+                }
+            }
+        };
+        add(&self.pixels, &sums.pixels);
+        if let Some(s) = &sums.splats {
+            add(self.splat_blocks(), s);
+        }
+        self.add_light_paths(sums.light_paths);
+        self.clamped.fetch_add(sums.clamped, Ordering::Relaxed);
+        Ok(())
+    }
+}
+
 /// The film exponent for a scene whose brightest emitted radiance is `peak`: `floor(log2 peak)`
 /// (read from the f32's exponent), clamped to [`MIN_EXPONENT`]`..=`[`MAX_EXPONENT`]; 0 for a
 /// peak that is not positive and finite.
@@ -1121,6 +1259,42 @@ mod tests {
         }
         assert_eq!(Film::new(1, 1).resolution(), pow2(-54));
         assert!((Film::new(1, 1).max_sample_value() as f64 - 2.2e12).abs() < 1e10);
+    }
+
+    #[test]
+    fn sums_copy_and_add_exactly() {
+        let (a, b) = (Film::with_peak(3, 2, 5.0), Film::with_peak(3, 2, 5.0));
+        a.add_sample(0, Vec3::new(0.1, 2.0, -3.0));
+        a.add_sample(5, Vec3::splat(1e13));
+        b.add_sample(0, Vec3::new(0.7, 1e-9, 4.0));
+        assert!(b.add_splat(1.5, 0.5, Vec3::ONE));
+        b.add_light_paths(4);
+        let both = Film::from_sums(&a.sums()).unwrap();
+        assert_eq!(both.sums(), a.sums());
+        assert!(both.sums().splats.is_none());
+        both.add_sums(&b.sums()).unwrap();
+        let one = Film::with_peak(3, 2, 5.0);
+        one.add_sample(0, Vec3::new(0.7, 1e-9, 4.0));
+        one.add_sample(5, Vec3::splat(1e13));
+        one.add_sample(0, Vec3::new(0.1, 2.0, -3.0));
+        one.add_splat(1.5, 0.5, Vec3::ONE);
+        one.add_light_paths(4);
+        assert_eq!(both.sums(), one.sums());
+        assert_eq!(both.image(), one.image());
+        assert_eq!(both.clamped_samples(), 1);
+        let other = Film::new(3, 2);
+        assert!(matches!(
+            other.add_sums(&a.sums()),
+            Err(SumsMismatch::Exponent { got: 2, want: 0 })
+        ));
+        let small = Film::with_peak(2, 2, 5.0);
+        assert!(matches!(
+            small.add_sums(&a.sums()),
+            Err(SumsMismatch::Size { .. })
+        ));
+        let mut bad = a.sums();
+        bad.exponent = MAX_EXPONENT + 1;
+        assert!(Film::from_sums(&bad).is_err());
     }
 
     #[test]

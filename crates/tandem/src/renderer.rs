@@ -154,6 +154,14 @@ impl Renderer {
                 return invalid("the time limit must be positive".into());
             }
         }
+        if o.sample_stride > 1 {
+            return invalid(format!(
+                "sample_stride = {} is invalid here: a Renderer renders consecutive samples (a \
+                 shard of a distributed render runs integrator::render with shard::ShardSpec's \
+                 options)",
+                o.sample_stride
+            ));
+        }
         if !(1..=integrator::MAX_WAVE_SIZE).contains(&o.wave_size) {
             return invalid(format!(
                 "wave_size = {} is invalid: must be in 1..={}",

@@ -57,6 +57,12 @@ pub struct RenderOptions {
     /// `first_sample` = the samples already taken adds new samples, and the film then holds
     /// exactly what one longer render would (the random numbers are keyed by sample index).
     pub first_sample: u32,
+    /// Step between the sample indices of a pixel (0 is taken as 1): the render computes
+    /// samples `first_sample + k · sample_stride` for `k` in `0 .. spp`. With stride `N` and
+    /// `first_sample` `0 .. N`, `N` renders take disjoint shares of the samples that together
+    /// are those of one render with stride 1 (a shard of a distributed render); the last index
+    /// must fit in a `u32`.
+    pub sample_stride: u32,
 }
 
 impl Default for RenderOptions {
@@ -71,6 +77,7 @@ impl Default for RenderOptions {
             wide_shading: true,
             isa: isa::active(),
             first_sample: 0,
+            sample_stride: 1,
         }
     }
 }
@@ -240,6 +247,8 @@ pub(super) struct WorkQueue {
     first: u32,
     /// One past the last sample index of every pixel.
     end: u32,
+    /// Step between sample indices.
+    stride: u32,
     per_pass: u32,
     width: u32,
     height: u32,
@@ -260,8 +269,9 @@ impl WorkQueue {
         let pass = i / self.tiles;
         let t = (i % self.tiles) as u32;
         let (tx, ty) = (t % self.tiles_x, t / self.tiles_x);
-        let s0 = (self.first as u64 + pass * self.per_pass as u64).min(u32::MAX as u64) as u32;
-        let s1 = s0.saturating_add(self.per_pass).min(self.end);
+        let span = self.per_pass as u64 * self.stride as u64;
+        let s0 = (self.first as u64 + pass * span).min(u32::MAX as u64) as u32;
+        let s1 = (s0 as u64 + span).min(self.end as u64) as u32;
         let x0 = tx * self.tile;
         let y0 = ty * self.tile;
         Some(Item {
@@ -317,7 +327,7 @@ impl SampleSource<'_> {
                         it.y += 1;
                         if it.y == it.y1 {
                             it.y = it.y0;
-                            it.s += 1;
+                            it.s = it.s.saturating_add(self.queue.stride);
                         }
                     }
                     return Some(r);
@@ -362,6 +372,7 @@ pub fn render(
     let tiles = tiles_x as u64 * settings.height.div_ceil(tile) as u64;
     let per_pass = options.samples_per_pass.max(1);
     let passes = settings.spp.div_ceil(per_pass) as u64;
+    let stride = options.sample_stride.max(1);
     let queue = WorkQueue {
         next: AtomicU64::new(0),
         tiles_x,
@@ -369,7 +380,9 @@ pub fn render(
         items: tiles * passes,
         tile,
         first: options.first_sample,
-        end: options.first_sample.saturating_add(settings.spp),
+        end: (options.first_sample as u64 + settings.spp as u64 * stride as u64)
+            .min(u32::MAX as u64) as u32,
+        stride,
         per_pass,
         width: settings.width,
         height: settings.height,
@@ -538,6 +551,7 @@ pub fn replay_sample(
         tile: 1,
         first: 0,
         end: 0,
+        stride: 1,
         per_pass: 1,
         width: settings.width,
         height: settings.height,
