@@ -54,6 +54,7 @@ pub mod renderer;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
+pub mod shard;
 /// Test support: where the shared test data lives (not API).
 #[doc(hidden)]
 pub mod testdata;
