@@ -1,4 +1,4 @@
-//! `tandem`: render scenes, inspect them, compare modes, and trace ray files.
+//! `tandem`: render scenes (whole or in shards, merged exactly), inspect them, compare modes, and trace ray files.
 //!
 //! Exit status: 0 on success, 1 on an error (printed once, on one `error:` line), 2 for a
 //! command line that does not parse (clap's usage error), 130 when Ctrl-C stopped a render (the
@@ -7,9 +7,11 @@
 mod bench;
 mod cpu_time;
 mod info;
+mod merge;
 mod mode;
 mod output;
 mod render;
+mod shard;
 mod trace;
 
 use std::process::ExitCode;
@@ -28,6 +30,9 @@ struct Cli {
 enum Command {
     /// Render a scene file (.toml) or a bare model (.obj) to EXR (with a PNG preview) or PNG.
     Render(render::RenderArgs),
+    /// Add the shard files of one render (`render --shard K/N`) into its image, exactly; or
+    /// show which shards in a folder are done, running or missing (`--status DIR`).
+    Merge(merge::MergeArgs),
     /// Print what a scene loads as, and its render plan.
     Info(info::InfoArgs),
     /// Render one scene in several modes (cpu, hybrid) with the same seed and compare speed.
@@ -48,6 +53,7 @@ fn main() -> ExitCode {
             render::Finished::Complete => ExitCode::SUCCESS,
             render::Finished::Interrupted => ExitCode::from(EXIT_INTERRUPTED),
         }),
+        Command::Merge(a) => merge::run(a).map(|()| ExitCode::SUCCESS),
         Command::Info(a) => info::run(a).map(|()| ExitCode::SUCCESS),
         Command::Bench(a) => bench::run(a).map(|()| ExitCode::SUCCESS),
         Command::Trace(a) => trace::run_trace(&a).map(|()| ExitCode::SUCCESS),

@@ -16,9 +16,11 @@ use tandem::integrator::{
 };
 use tandem::interaction::ShadingScene;
 use tandem::scene::RenderSettings;
+use tandem::shard::{ShardFile, ShardSpec, ShardStats};
 
 use crate::mode::{make_tracer, ActiveTracer, GpuArgs, Mode};
 use crate::output::Output;
+use crate::shard;
 
 /// Arguments of `tandem render`.
 #[derive(Args, Debug)]
@@ -57,6 +59,17 @@ pub struct RenderArgs {
     /// Where rays are traced: cpu, hybrid (GPU), or auto (hybrid if a hardware GPU exists).
     #[arg(long, value_enum, default_value_t = Mode::Auto)]
     pub mode: Mode,
+    /// Render only shard K of N (1 <= K <= N): the sample indices s with s mod N = K - 1 of
+    /// every pixel, written with the film's exact sums to a shard file (--out FILE.shard;
+    /// default out/SCENE-K-of-N.shard) that `tandem merge` adds to the others.
+    #[arg(long, value_name = "K/N", value_parser = ShardSpec::parse)]
+    pub shard: Option<ShardSpec>,
+}
+
+/// Where a render goes: an image, or a shard file.
+enum Target {
+    Image(Output),
+    Shard(ShardSpec, PathBuf),
 }
 
 /// `--threads`: 0 ("every core") to [`MAX_THREADS`].
@@ -111,8 +124,21 @@ pub fn shading_note(lanes: usize, lane_kernels: bool, totals: Option<&WorkerStat
 
 /// Runs `tandem render`.
 pub fn run(args: RenderArgs) -> Result<Finished> {
-    let out = Output::new(args.out.clone().unwrap_or_else(|| default_out(&args.scene)))?;
-    out.check_writable()?;
+    let target = match args.shard {
+        Some(spec) => {
+            let path = args
+                .out
+                .clone()
+                .unwrap_or_else(|| shard::default_path(&args.scene, spec));
+            shard::check_out(&path)?;
+            Target::Shard(spec, path)
+        }
+        None => {
+            let out = Output::new(args.out.clone().unwrap_or_else(|| default_out(&args.scene)))?;
+            out.check_writable()?;
+            Target::Image(out)
+        }
+    };
 
     let t_load = Instant::now();
     let scene = load_scene(&args.scene, &args.settings)?;
@@ -127,10 +153,10 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
     let (tracer, mode_note) = make_tracer(args.mode, &args.gpu, Arc::new(bvh))?;
     eprintln!("{mode_note}");
     let shading = ShadingScene::new(&scene);
-    let settings = scene.settings.clone();
+    let mut settings = scene.settings.clone();
     let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
     let time_limit = args.settings.time.map(Duration::from_secs_f64);
-    let options = RenderOptions {
+    let mut options = RenderOptions {
         threads: threads_or_all(args.threads),
         time_limit,
         wave_size: args.wave_size.max(1),
@@ -138,6 +164,31 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
         waves_per_worker: args.waves.max(1),
         ..RenderOptions::default()
     };
+    // A shard renders its share of the samples with the stride of the shard count, and says
+    // so while it runs.
+    let mut running = None;
+    let mut render_id = 0;
+    if let Target::Shard(spec, path) = &target {
+        render_id = tandem::shard::render_id(&scene, spec.count)?;
+        let n = spec.samples_of(settings.spp);
+        if n == 0 {
+            bail!(
+                "--shard {spec}: the render has {} samples per pixel, so shard {} would have \
+                 none; split it into at most {} shards",
+                settings.spp,
+                spec.index,
+                settings.spp
+            );
+        }
+        settings.spp = n;
+        options = spec.options(&options);
+        running = Some(shard::Running::start(
+            path,
+            render_id,
+            *spec,
+            &scene_name(&scene),
+        )?);
+    }
 
     let control = Arc::new(RenderControl::default());
     {
@@ -211,25 +262,57 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
     };
 
     let t_out = Instant::now();
-    let written = out.write(&film, args.exposure);
+    let written = match &target {
+        Target::Image(out) => out
+            .write(&film, args.exposure)
+            .map_err(|failure| failure.into_error()),
+        Target::Shard(spec, path) => {
+            let file = ShardFile {
+                render_id,
+                spec: *spec,
+                version: env!("CARGO_PKG_VERSION").into(),
+                scene: scene_name(&scene),
+                integrator: scene.settings.integrator.to_string(),
+                spp: scene.settings.spp,
+                seed: scene.settings.seed,
+                time_limit_ms: time_limit.map_or(0, |t| t.as_millis().min(u64::MAX as u128) as u64),
+                stats: ShardStats::of(&stats),
+                film: film.sums(),
+            };
+            let w = file.write(path).map(|()| vec![path.clone()]);
+            drop(running);
+            w.map_err(anyhow::Error::from)
+        }
+    };
     let out_time = t_out.elapsed();
 
     let stop = StopReason {
         finished,
         time_limit,
-        spp_asked: args
-            .settings
-            .spp
-            .or((time_limit.is_none()).then_some(settings.spp)),
+        spp_asked: (args.settings.spp.is_some() || time_limit.is_none()).then_some(settings.spp),
     };
     print_summary(
         &scene, &stats, &tracer, load_time, bvh_time, out_time, &stop,
     );
-    match written {
-        Ok(files) => println!("  wrote {}", crate::output::list(&files)),
-        Err(failure) => return Err(failure.into_error()),
+    if let Target::Shard(spec, _) = &target {
+        println!(
+            "  shard {spec} of render {}: sample indices {} + {}·k of {} per pixel",
+            tandem::shard::id_text(render_id),
+            spec.first_sample(),
+            spec.count,
+            scene.settings.spp
+        );
     }
+    println!("  wrote {}", crate::output::list(&written?));
     Ok(finished)
+}
+
+/// The scene file's name, for shard files and messages.
+fn scene_name(scene: &tandem::scene::Scene) -> String {
+    scene.source.file_name().map_or_else(
+        || scene.source.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// What the summary says stopped the render.
