@@ -126,7 +126,7 @@ pub fn run(args: MergeArgs) -> Result<()> {
         println!(
             "  {} stopped before the last sample (time limit or interrupt): each pixel is the \
              mean of the samples it got, {lo} to {hi}",
-            shards_are(&early).replace(" are", "").replace(" is", "")
+            shards_named(&early)
         );
     }
     let render: Duration = set
@@ -158,13 +158,18 @@ pub fn run(args: MergeArgs) -> Result<()> {
     Ok(())
 }
 
+/// `shard 2` or `shards 1-3, 5`.
+fn shards_named(indices: &[u32]) -> String {
+    match indices {
+        [one] => format!("shard {one}"),
+        _ => format!("shards {}", list_ranges(indices)),
+    }
+}
+
 /// `shard 2 is` or `shards 1-3, 5 are`.
 fn shards_are(indices: &[u32]) -> String {
-    if indices.len() == 1 {
-        format!("shard {} is", indices[0])
-    } else {
-        format!("shards {} are", list_ranges(indices))
-    }
+    let verb = if indices.len() == 1 { "is" } else { "are" };
+    format!("{} {verb}", shards_named(indices))
 }
 
 /// One render's shards in a folder.
