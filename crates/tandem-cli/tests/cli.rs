@@ -351,7 +351,7 @@ fn help_lists_every_subcommand_truthfully() {
         .filter_map(|l| l.split_whitespace().next())
         .filter(|c| *c != "help")
         .collect();
-    assert_eq!(commands, ["render", "info", "bench", "trace", "rays"]);
+    assert_eq!(commands, ["render", "merge", "info", "bench", "trace", "rays"]);
     for c in commands {
         assert!(about.contains(c), "{c} missing from {about:?}");
     }
