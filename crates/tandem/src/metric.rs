@@ -62,8 +62,9 @@ mod tests {
         let image = vec![Vec3::new(1.1, 0.1, 0.5), Vec3::splat(2.0)];
         let e = image_error(&image, &reference).unwrap();
         let expected = (0.01 / (1.0 + 0.01) + 0.01 / 0.01) / 6.0;
-        assert!((e.relative_mse - expected).abs() < 1e-9, "{e:?}");
-        assert!((e.mse - 0.02 / 6.0).abs() < 1e-9);
+        // (The f32 inputs are not the decimals: 1.1f32 is 1.10000002….)
+        assert!((e.relative_mse - expected).abs() < 1e-6, "{e:?}");
+        assert!((e.mse - 0.02 / 6.0).abs() < 1e-6);
         assert!((e.mean_ratio - 7.7 / 7.5).abs() < 1e-6);
         assert_eq!(
             image_error(&reference, &reference).unwrap().relative_mse,

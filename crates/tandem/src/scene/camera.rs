@@ -322,9 +322,11 @@ impl FilmRays {
         if self.raster_from(lens, dir).is_none() {
             return 0.0;
         }
+        // Written as `sample_incident` computes it (the directional density over
+        // `A_lens cos θ`), so the two agree to the bit.
         let cos = dir.dot(self.camera.forward);
-        let cos2 = cos * cos;
-        1.0 / (self.plane_area() * self.lens_area() * cos2 * cos2)
+        let pdf_direction = 1.0 / (self.plane_area() * cos * cos * cos);
+        pdf_direction / (self.lens_area() * cos)
     }
 
     /// The densities with which the camera emits a ray from lens point `lens` along unit
