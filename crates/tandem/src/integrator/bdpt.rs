@@ -56,9 +56,10 @@ use glam::{Vec2, Vec3};
 
 use super::context::RenderContext;
 use super::driver::{record_sample, SampleSource, WorkerStats};
+use super::light_tracing::ray_to_lens;
 use crate::bsdf::TransportMode;
 use crate::film::FilmWriter;
-use crate::geometry::spawn::{offset_ray_origin, spawn_ray, spawn_ray_to};
+use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
 use crate::geometry::{Hit, Ray};
 use crate::interaction::SurfacePoint;
 use crate::light::{LightContext, LightPoint};
@@ -661,9 +662,8 @@ fn connect_to_lens(
     if value == Vec3::ZERO {
         return;
     }
-    let o = offset_ray_origin(sp.p, sp.p_error, sp.ng, cs.lens - sp.p);
     out.connect(
-        Ray::new(o, cs.lens - o, 0.0, 1.0 - 1e-4),
+        ray_to_lens(sp.p, sp.p_error, sp.ng, cs.lens),
         Connection {
             value,
             raster: cs.raster,

@@ -276,7 +276,7 @@ impl Out<'_, '_, '_> {
 /// The shadow ray from surface point `p` (error bound `p_error`, geometric normal `ng`) to the
 /// lens point `lens`, stopping just short of it.
 #[inline]
-fn ray_to_lens(p: Vec3, p_error: Vec3, ng: Vec3, lens: Vec3) -> Ray {
+pub(super) fn ray_to_lens(p: Vec3, p_error: Vec3, ng: Vec3, lens: Vec3) -> Ray {
     let o = offset_ray_origin(p, p_error, ng, lens - p);
     Ray::new(o, lens - o, 0.0, 1.0 - 1e-4)
 }
