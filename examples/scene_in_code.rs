@@ -108,6 +108,7 @@ fn scene(width: u32, height: u32) -> Scene {
         ],
         camera,
         environment: None,
+        portals: Vec::new(),
         settings,
         warnings: Vec::new(),
     }

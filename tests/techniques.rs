@@ -3,7 +3,8 @@
 //! Šidák-corrected, on the shipped Cornell box, McGuire's CornellBox-Original (and, for `bdpt`,
 //! CornellBox-Sphere with its mirror and glass), through a thin lens, a scene whose interpolated
 //! normals make Veach's adjoint correction matter, at depth limits 1 and 2 and under an
-//! environment map; analytic furnaces; the environment seen directly; hard cases without NaN.
+//! environment map and under the Preetham sun and sky (whose two ways of choosing between sun
+//! and sky give the same image); analytic furnaces; the environment seen directly; hard cases without NaN.
 
 mod common;
 
@@ -252,6 +253,7 @@ fn tilted_normals_floor() -> Scene {
         ],
         camera,
         environment: None,
+        portals: Vec::new(),
         settings: RenderSettings {
             width: 32,
             height: 32,
@@ -442,6 +444,7 @@ fn hard_cases_scene(max_depth: u32, integrator: IntegratorKind) -> Scene {
         ],
         camera,
         environment: None,
+        portals: Vec::new(),
         settings: RenderSettings {
             width: 24,
             height: 24,
@@ -534,6 +537,7 @@ fn outdoor_scene(environment: Environment) -> Scene {
         )
         .unwrap(),
         environment: Some(environment),
+        portals: Vec::new(),
         settings: RenderSettings {
             width: 32,
             height: 32,
@@ -560,6 +564,77 @@ fn others_agree_with_pt_under_an_environment_map() {
     scene.settings.spp = 96;
     for technique in OTHERS {
         assert_agrees_with_pt_at(&scene, technique, 1, 12, 8, 0.03, "environment map");
+    }
+}
+
+/// A low sun and its sky (so that the sun lights the sphere's side and casts a long shadow),
+/// at about unit radiance.
+fn sun_and_sky(sampling: tandem::light::SunSkySampling) -> Environment {
+    Environment::Sky(tandem::light::SunSkySettings {
+        turbidity: 4.0,
+        sun_elevation: 25.0,
+        sun_azimuth: 60.0,
+        intensity: 2e-4,
+        // A larger sun (same illuminance), so that BSDF-sampled paths find it too.
+        sun_diameter: 3.0,
+        sampling,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn others_agree_with_pt_under_the_sun_and_sky() {
+    let mut scene = outdoor_scene(sun_and_sky(tandem::light::SunSkySampling::Contribution));
+    scene.settings.spp = 96;
+    for technique in OTHERS {
+        assert_agrees_with_pt_at(&scene, technique, 1, 12, 8, 0.03, "sun and sky");
+    }
+}
+
+#[test]
+fn choosing_the_sun_by_power_or_by_contribution_gives_the_same_image() {
+    // The two ways of sharing light samples between the sun and the sky (two densities of one
+    // mixture) change the noise, never the expected image; pt and bdpt both weigh them by MIS.
+    use tandem::light::SunSkySampling;
+    let (w, h) = (32, 32);
+    for technique in [IntegratorKind::Path, IntegratorKind::Bidirectional] {
+        let mut by_power = outdoor_scene(sun_and_sky(SunSkySampling::Power));
+        let mut by_contribution = outdoor_scene(sun_and_sky(SunSkySampling::Contribution));
+        by_power.settings.integrator = technique;
+        by_contribution.settings.integrator = technique;
+        by_power.settings.spp = 64;
+        by_contribution.settings.spp = 64;
+        let a = render_replicas(&by_power, 300..310, &options());
+        let b = render_replicas(&by_contribution, 400..410, &options());
+        let blocks = compare_block_means(
+            &block_means(&a, w, h, 8),
+            &block_means(&b, w, h, 8),
+            1.0,
+            ALPHA,
+        );
+        eprintln!(
+            "{technique}: power vs contribution: worst {} (|t| / bound {:.2})",
+            blocks.worst, blocks.worst_ratio
+        );
+        assert!(blocks.agrees, "{technique}: {}", blocks.worst);
+        let whole = compare_block_means(
+            &block_means(&a, w, h, 32),
+            &block_means(&b, w, h, 32),
+            1.0,
+            ALPHA,
+        );
+        assert!(whole.agrees, "{technique}: {}", whole.worst);
+        let biased = compare_block_means(
+            &block_means(&a, w, h, 32),
+            &block_means(&b, w, h, 32),
+            1.03,
+            ALPHA,
+        );
+        assert!(
+            !biased.agrees,
+            "{technique}: the test cannot tell 3 %: {}",
+            biased.worst
+        );
     }
 }
 

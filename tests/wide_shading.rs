@@ -182,6 +182,7 @@ fn procedural_room(settings: RenderSettings) -> Scene {
         ],
         camera: Camera::look_at(v(0.0, 1.0, 3.5), v(0.0, 1.0, 0.0), Vec3::Y, 40.0).unwrap(),
         environment: None,
+        portals: Vec::new(),
         settings,
         warnings: Vec::new(),
     }

@@ -147,6 +147,7 @@ pub fn single_material_scene(
         materials: vec![material],
         camera,
         environment,
+        portals: Vec::new(),
         settings,
         warnings: Vec::new(),
     }

@@ -13,6 +13,7 @@ mod mode;
 mod output;
 mod render;
 mod shard;
+mod sky;
 mod trace;
 
 use std::process::ExitCode;
@@ -45,6 +46,9 @@ enum Command {
     Rays(trace::RaysArgs),
     /// Measure images against a reference: relative MSE, MSE, mean ratio.
     Compare(compare::CompareArgs),
+    /// Bake the Preetham sun and sky to a latitude–longitude EXR, or print the sky's colour in
+    /// given directions (`--query`).
+    Sky(sky::SkyArgs),
 }
 
 /// The exit status of a render that Ctrl-C stopped (128 + SIGINT, the shell's convention).
@@ -63,6 +67,7 @@ fn main() -> ExitCode {
         Command::Trace(a) => trace::run_trace(&a).map(|()| ExitCode::SUCCESS),
         Command::Rays(a) => trace::run_rays(&a).map(|()| ExitCode::SUCCESS),
         Command::Compare(a) => compare::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Sky(a) => sky::run(a).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

@@ -654,6 +654,9 @@ pub fn peak_radiance(scene: &Scene) -> f32 {
             }
             m * scale
         }
+        Environment::Sky(settings) => {
+            crate::light::SunSky::new(settings).map_or(0.0, |sky| sky.peak_radiance().max_element())
+        }
     });
     emitted
         .chain(environment)

@@ -16,6 +16,8 @@ pub enum EnvironmentKind {
     Uniform,
     /// A latitude–longitude map, importance sampled.
     Map,
+    /// The Preetham sun and sky.
+    Sky,
 }
 
 /// The effects a scene needs.
@@ -26,6 +28,8 @@ pub struct RenderPlan {
     pub area_lights: usize,
     /// The environment, if any.
     pub environment: Option<EnvironmentKind>,
+    /// Portals the lights at infinity are sampled through.
+    pub portals: usize,
     /// Whether any surface is diffuse.
     pub diffuse: bool,
     /// Whether any surface is glossy (Blinn, GGX).
@@ -75,9 +79,15 @@ impl RenderPlan {
             .count();
         RenderPlan {
             area_lights,
+            portals: if scene.environment.is_some() {
+                scene.portals.len()
+            } else {
+                0
+            },
             environment: scene.environment.as_ref().map(|e| match e {
                 Environment::Uniform { .. } => EnvironmentKind::Uniform,
                 Environment::Map { .. } => EnvironmentKind::Map,
+                Environment::Sky(_) => EnvironmentKind::Sky,
             }),
             diffuse: used_materials().any(|m| {
                 matches!(
@@ -155,10 +165,21 @@ impl fmt::Display for RenderPlan {
                 f,
                 "  environment        latitude-longitude map, sampled by luminance x sin(theta)"
             )?,
+            Some(EnvironmentKind::Sky) => writeln!(
+                f,
+                "  environment        Preetham sun and sky, sampled together (sun disk and sky grid)"
+            )?,
             None => writeln!(
                 f,
                 "  environment        none (escaped rays end without lookup)"
             )?,
+        }
+        if self.portals > 0 {
+            writeln!(
+                f,
+                "  portals            {}: light from infinity sampled through them inside",
+                self.portals
+            )?;
         }
         let mut kinds = Vec::new();
         for (on, name) in [
@@ -223,6 +244,7 @@ mod tests {
             materials,
             camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 40.0).unwrap(),
             environment: None,
+            portals: Vec::new(),
             settings: RenderSettings::default(),
             warnings: Vec::new(),
         }

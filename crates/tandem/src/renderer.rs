@@ -392,6 +392,7 @@ mod tests {
             ],
             camera: Camera::look_at(Vec3::new(0.0, 1.0, 4.0), Vec3::ZERO, Vec3::Y, 45.0).unwrap(),
             environment: None,
+            portals: Vec::new(),
             settings: RenderSettings {
                 width: 16,
                 height: 12,

@@ -143,9 +143,13 @@ struct Subpath {
     depth: u32,
     /// Where the ray in flight left from (a surface point, a lens point, a disk point).
     from: Vec3,
+    /// The shading normal there (zero off surfaces): lights at infinity may sample by it.
+    from_n: Vec3,
     /// Whether the ray in flight is the first of a light subpath from a light at infinity
     /// (whose hit has no distance term).
     from_infinity: bool,
+    /// The light a light subpath left (index into the light set).
+    light: u32,
 }
 
 impl Subpath {
@@ -156,7 +160,9 @@ impl Subpath {
         d_vc: 0.0,
         depth: 0,
         from: Vec3::ZERO,
+        from_n: Vec3::ZERO,
         from_infinity: false,
+        light: 0,
     };
 }
 
@@ -478,14 +484,10 @@ fn emit(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) -> bool {
         return false;
     }
     let infinite = light.is_infinite();
-    // Light sampling's density of the same point: by area on an emitter, by solid angle for a
-    // light at infinity (whose "positions" are directions).
-    let direct_pdf = pick
-        * if infinite {
-            e.pdf_direction
-        } else {
-            e.pdf_position
-        };
+    // Light sampling's density of the same point: by area on an emitter; for a light at
+    // infinity (whose "positions" are directions) by solid angle, which may depend on the
+    // receiver (the sun and sky choose by its normal), so it joins at the first vertex.
+    let direct_pdf = if infinite { 1.0 } else { pick * e.pdf_position };
     let cos = if infinite { 1.0 } else { e.n.dot(dir).abs() };
     let beta = e.radiance * (cos / emission_pdf);
     if !beta.is_finite() || beta == Vec3::ZERO {
@@ -498,7 +500,9 @@ fn emit(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) -> bool {
         d_vc: mis(cos / emission_pdf),
         depth: 1,
         from: e.p,
+        from_n: Vec3::ZERO,
         from_infinity: infinite,
+        light: k as u32,
     };
     out.trace(e.ray, slot);
     true
@@ -572,6 +576,7 @@ fn scatter(
     path.rr = rr;
     path.depth += 1;
     path.from = sp.p;
+    path.from_n = sp.scatter.frame.n;
     Some(spawn_ray(sp.p, sp.p_error, sp.ng, wi))
 }
 
@@ -592,6 +597,21 @@ fn light_vertex(
     let settings = ctx.settings;
     let sp = ctx.scene.surface(hit);
     let wo = -Vec3::from(ray.dir);
+    if s.path.from_infinity {
+        // Light sampling's density of the direction the light at infinity sent, from here.
+        let lights = &ctx.scene.lights;
+        let k = s.path.light as usize;
+        let here = LightContext {
+            p: sp.p,
+            p_error: sp.p_error,
+            n: sp.scatter.frame.n,
+            ng: sp.ng,
+        };
+        let pdf = lights.lights()[k]
+            .escaped(Some(&here), wo)
+            .map_or(0.0, |(_, pdf)| pdf);
+        s.path.d_vcm *= mis(lights.pmf(k) * pdf);
+    }
     if !arrive(&mut s.path, sp.p, wo.dot(sp.ng).abs()) {
         return false;
     }
@@ -695,7 +715,9 @@ fn start_eye(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
         d_vc: 0.0,
         depth: 1,
         from: origin,
+        from_n: Vec3::ZERO,
         from_infinity: false,
+        light: 0,
     };
     out.trace(ray, slot);
 }
@@ -861,9 +883,16 @@ fn connect_vertices(sp: &SurfacePoint, wo: Vec3, eye: &Subpath, v: &LightVertex)
 fn escaped(s: &mut Slot, dir: Vec3, ctx: &RenderContext) {
     let lights = &ctx.scene.lights;
     let path = s.path;
+    // The receiver light sampling would have been done from: the vertex the ray left.
+    let from = LightContext {
+        p: path.from,
+        p_error: Vec3::ZERO,
+        n: path.from_n,
+        ng: Vec3::ZERO,
+    };
     for &k in lights.infinite_indices() {
         let light = &lights.lights()[k as usize];
-        let Some((le, pdf_li)) = light.escaped(dir) else {
+        let Some((le, pdf_li)) = light.escaped(Some(&from), dir) else {
             continue;
         };
         let w = if path.depth == 1 {

@@ -402,7 +402,7 @@ fn camera_ray_answered(
     let mut l = Vec3::ZERO;
     if !hit.is_hit() {
         let dir = Vec3::from(ray.dir);
-        for (radiance, _) in ctx.scene.lights.escaped(dir) {
+        for (radiance, _) in ctx.scene.lights.escaped(None, dir) {
             l += radiance;
         }
     }

@@ -174,6 +174,8 @@ struct Group<const N: usize> {
     prev_delta: Mx<N>,
     /// The surface point that sample left from (where light sampling would have been done).
     prev_p: Vx<N>,
+    /// The shading normal there (lights at infinity may sample by it).
+    prev_n: Vx<N>,
 }
 
 impl<const N: usize> Group<N> {
@@ -191,6 +193,7 @@ impl<const N: usize> Group<N> {
         prev_pdf: Fx([0.0; N]),
         prev_delta: Mx::<N>::NONE,
         prev_p: Vx::<N>::ZERO,
+        prev_n: Vx::<N>::ZERO,
     };
 }
 
@@ -449,7 +452,13 @@ fn shade_hits<const N: usize>(
         for l in (ending & has_ray).bits() {
             let unweighted = g.depth[l] == 1 || g.prev_delta.get(l);
             let mut r = g.radiance.get(l);
-            for (le, pdf_light) in lights.escaped(d.get(l)) {
+            let from = LightContext {
+                p: g.prev_p.get(l),
+                p_error: Vec3::ZERO,
+                n: g.prev_n.get(l),
+                ng: Vec3::ZERO,
+            };
+            for (le, pdf_light) in lights.escaped(Some(&from), d.get(l)) {
                 let w = if unweighted {
                     1.0
                 } else {
@@ -825,6 +834,7 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
     g.prev_pdf = Fx::<N>::select(on, pdf, g.prev_pdf);
     g.prev_delta = g.prev_delta & !on;
     g.prev_p = Vx::<N>::select(on, p, g.prev_p);
+    g.prev_n = Vx::<N>::select(on, frame.n, g.prev_n);
 
     // The rays, lane by lane over the lanes that spawn them.
     g.pending = Vx::select(nee, contribution, g.pending);
@@ -909,6 +919,7 @@ fn generic_lane<const N: usize>(
     g.prev_pdf.0[l] = s.pdf;
     g.prev_delta.set(l, s.is_delta);
     g.prev_p.set(l, sp.p);
+    g.prev_n.set(l, sp.scatter.frame.n);
     if let Some(rr) = settings.rr_depth {
         if g.depth[l] >= rr {
             let q = throughput.max_element().min(0.95);

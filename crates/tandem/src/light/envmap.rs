@@ -11,12 +11,13 @@
 //! `p(u, v) / (2π² sin θ)`; directions at the poles (`sin θ = 0`) have density zero and are
 //! never sampled. The column index wraps at the seam.
 
-use glam::{Mat3, Vec2, Vec3};
+use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 use std::sync::Arc;
 
+use super::orientation::SkyFrame;
 use super::{luminance, EmittedRay, LightContext, LightPoint, LightSample, SceneBounds};
-use crate::sampling::{Frame, PiecewiseConstant2D};
+use crate::sampling::PiecewiseConstant2D;
 use crate::texture::Texture;
 
 /// A latitude–longitude environment map.
@@ -26,10 +27,8 @@ pub struct EnvironmentMap {
     image: Arc<Texture>,
     /// Radiance multiplier.
     scale: f32,
-    /// World to the map's frame (orthonormal).
-    to_local: Mat3,
-    /// The map's frame to world.
-    to_world: Mat3,
+    /// The map's frame.
+    frame: SkyFrame,
     /// Over `(u, v)`, by luminance × `sin θ` per texel.
     distribution: Arc<PiecewiseConstant2D>,
     /// The sphere bounding the scene ([`EnvironmentMap::preprocess`]).
@@ -41,8 +40,8 @@ impl EnvironmentMap {
     /// turned by `rotation_degrees` about it. `None` when the image has no light at all, or
     /// `up` or `scale` are unusable.
     pub fn new(image: Arc<Texture>, scale: f32, up: Vec3, rotation_degrees: f32) -> Option<Self> {
-        let up = up.try_normalize()?;
-        if !(scale > 0.0 && scale.is_finite() && rotation_degrees.is_finite()) {
+        let frame = SkyFrame::new(up, rotation_degrees)?;
+        if !(scale > 0.0 && scale.is_finite()) {
             return None;
         }
         let (w, h) = (image.width(), image.height());
@@ -63,15 +62,10 @@ impl EnvironmentMap {
             return None;
         }
         let distribution = PiecewiseConstant2D::new(&weights, w, h)?;
-        // The map's frame: y = up, x and z completing it, then turned about up.
-        let f = Frame::from_normal(up);
-        let base = Mat3::from_cols(f.s, f.n, -f.t);
-        let to_world = base * Mat3::from_rotation_y(rotation_degrees.to_radians());
         Some(EnvironmentMap {
             image,
             scale,
-            to_local: to_world.transpose(),
-            to_world,
+            frame,
             distribution: Arc::new(distribution),
             bounds: SceneBounds::UNIT,
         })
@@ -85,7 +79,7 @@ impl EnvironmentMap {
     /// `(u, v)` of world direction `dir` (unit), and `sin θ`.
     #[inline]
     fn uv(&self, dir: Vec3) -> (Vec2, f32) {
-        let d = self.to_local * dir;
+        let d = self.frame.local(dir);
         let cos_theta = d.y.clamp(-1.0, 1.0);
         let theta = cos_theta.acos();
         let phi = d.x.atan2(-d.z);
@@ -105,7 +99,7 @@ impl EnvironmentMap {
         let (sin_t, cos_t) = theta.sin_cos();
         let (sin_p, cos_p) = phi.sin_cos();
         let local = Vec3::new(sin_t * sin_p, cos_t, -sin_t * cos_p);
-        ((self.to_world * local).normalize(), sin_t)
+        (self.frame.world(local).normalize(), sin_t)
     }
 
     /// The texel at `uv` (nearest, wrapping in `u`), times the scale.

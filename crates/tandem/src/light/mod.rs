@@ -11,8 +11,8 @@
 //! - a preprocess step that receives the scene's bounds ([`SceneBounds`]), which lights at
 //!   infinity need for their power and emitted rays.
 //!
-//! Kinds: [`AreaLight`] (an emissive triangle) and [`UniformEnvironment`] (light from infinity);
-//! environment maps, the sun and sky, and portal-sampled lights join as further variants.
+//! Kinds: [`AreaLight`] (an emissive triangle), and the lights at infinity: [`UniformEnvironment`],
+//! [`EnvironmentMap`] and [`SunSky`] (the Preetham sun and sky, [`preetham`]).
 //! Densities returned by [`LightSet`] include the probability of choosing the light, which is
 //! what multiple importance sampling needs.
 
@@ -22,6 +22,10 @@
 mod area;
 mod environment;
 mod envmap;
+mod orientation;
+mod portal;
+pub mod preetham;
+mod sunsky;
 
 use glam::{Vec2, Vec3};
 
@@ -33,6 +37,9 @@ use crate::scene::{Environment, Scene};
 pub use area::AreaLight;
 pub use environment::UniformEnvironment;
 pub use envmap::EnvironmentMap;
+pub use orientation::SkyFrame;
+pub use portal::{Portal, PortalLight, Portals};
+pub use sunsky::{SunSky, SunSkySampling, SunSkySettings};
 
 /// Luminance of linear sRGB/Rec.709 RGB.
 #[inline]
@@ -199,13 +206,20 @@ pub enum Light {
     Uniform(UniformEnvironment),
     /// Light from infinity given by a latitude–longitude image.
     Map(EnvironmentMap),
+    /// The Preetham sun and sky (boxed: its model is the largest light by far).
+    Sky(Box<SunSky>),
+    /// A light at infinity sampled through the scene's portals.
+    Portal(Box<PortalLight>),
 }
 
 impl Light {
     /// Whether the light lies at infinity (rays that escape the scene see it).
     #[inline]
     pub fn is_infinite(&self) -> bool {
-        matches!(self, Light::Uniform(_) | Light::Map(_))
+        matches!(
+            self,
+            Light::Uniform(_) | Light::Map(_) | Light::Sky(_) | Light::Portal(_)
+        )
     }
 
     /// Receives the scene's bounds (lights at infinity need them).
@@ -214,6 +228,8 @@ impl Light {
             Light::Area(_) => {}
             Light::Uniform(e) => e.preprocess(bounds),
             Light::Map(e) => e.preprocess(bounds),
+            Light::Sky(e) => e.preprocess(bounds),
+            Light::Portal(p) => p.light.preprocess(bounds),
         }
     }
 
@@ -225,6 +241,8 @@ impl Light {
             Light::Area(l) => l.sample_li(ctx, u),
             Light::Uniform(e) => Some(e.sample_li(ctx, u)),
             Light::Map(e) => e.sample_li(ctx, u),
+            Light::Sky(e) => e.sample_li(ctx, u),
+            Light::Portal(p) => p.sample_li(ctx, u),
         }
     }
 
@@ -235,6 +253,8 @@ impl Light {
             Light::Area(l) => l.sample_le(u_pos, u_dir),
             Light::Uniform(e) => e.sample_le(u_pos, u_dir),
             Light::Map(e) => e.sample_le(u_pos, u_dir),
+            Light::Sky(e) => e.sample_le(u_pos, u_dir),
+            Light::Portal(p) => p.sample_le(u_pos, u_dir),
         }
     }
 
@@ -246,18 +266,24 @@ impl Light {
             Light::Area(l) => l.pdf_le(dir),
             Light::Uniform(e) => e.pdf_le(dir),
             Light::Map(e) => e.pdf_le(dir),
+            Light::Sky(e) => e.pdf_le(dir),
+            Light::Portal(p) => p.light.pdf_le(dir),
         }
     }
 
     /// What a ray travelling along `dir` out of the scene receives from this light, if it lies
     /// at infinity: the radiance and the density per unit solid angle with which
-    /// [`Light::sample_li`] chooses that direction (the light's alone).
+    /// [`Light::sample_li`] chooses that direction (the light's alone) at the receiver `from`
+    /// the ray left (its position and shading normal; `None` where no light sample was taken
+    /// there, the density is then that of emitted rays).
     #[inline]
-    pub fn escaped(&self, dir: Vec3) -> Option<(Vec3, f32)> {
+    pub fn escaped(&self, from: Option<&LightContext>, dir: Vec3) -> Option<(Vec3, f32)> {
         match self {
             Light::Area(_) => None,
             Light::Uniform(e) => Some((e.radiance_along(dir), e.pdf_li(dir))),
             Light::Map(e) => Some((e.radiance_along(dir), e.pdf_li(dir))),
+            Light::Sky(e) => Some((e.radiance_along(dir), e.pdf_li(from, dir))),
+            Light::Portal(p) => Some((p.radiance_along(dir), p.pdf_li(from, dir))),
         }
     }
 
@@ -268,6 +294,8 @@ impl Light {
             Light::Area(l) => l.power(),
             Light::Uniform(e) => e.power(),
             Light::Map(e) => e.power(),
+            Light::Sky(e) => e.power(),
+            Light::Portal(p) => p.light.power(),
         }
     }
 }
@@ -323,11 +351,32 @@ impl LightSet {
                         lights.push(Light::Map(m));
                     }
                 }
+                // Settings the loader did not check (a scene built in code) that the model
+                // refuses give no light; the loader reports them as errors.
+                Environment::Sky(settings) => {
+                    if let Ok(sky) = SunSky::new(settings) {
+                        lights.push(Light::Sky(Box::new(sky)));
+                    }
+                }
             }
         }
         let bounds = SceneBounds::of_triangles(&mesh.positions);
         for l in &mut lights {
             l.preprocess(bounds);
+        }
+        // With portals, every light at infinity is sampled through them.
+        if !scene.portals.is_empty() {
+            let portals = Portals::new(scene.portals.clone());
+            for l in &mut lights {
+                if l.is_infinite() {
+                    let light =
+                        std::mem::replace(l, Light::Uniform(UniformEnvironment::new(Vec3::ZERO)));
+                    *l = Light::Portal(Box::new(PortalLight {
+                        light,
+                        portals: portals.clone(),
+                    }));
+                }
+            }
         }
         LightSet::from_lights(lights, triangle_light)
     }
@@ -385,6 +434,10 @@ impl LightSet {
     pub fn environment(&self) -> Option<&UniformEnvironment> {
         self.infinite_lights().find_map(|l| match l {
             Light::Uniform(e) => Some(e),
+            Light::Portal(p) => match &p.light {
+                Light::Uniform(e) => Some(e),
+                _ => None,
+            },
             _ => None,
         })
     }
@@ -429,12 +482,16 @@ impl LightSet {
 
     /// What a ray travelling along `dir` out of the scene receives from each light at
     /// infinity: its radiance and the density per unit solid angle with which
-    /// [`LightSet::sample`] would have chosen that direction on it (the choice included), for
-    /// weighting each light's share by MIS.
+    /// [`LightSet::sample`] would have chosen that direction on it (the choice included) at
+    /// the receiver `from` the ray left, for weighting each light's share by MIS.
     #[inline]
-    pub fn escaped(&self, dir: Vec3) -> impl Iterator<Item = (Vec3, f32)> + '_ {
+    pub fn escaped<'s>(
+        &'s self,
+        from: Option<&'s LightContext>,
+        dir: Vec3,
+    ) -> impl Iterator<Item = (Vec3, f32)> + 's {
         self.infinite.iter().filter_map(move |&k| {
-            let (radiance, pdf) = self.lights[k as usize].escaped(dir)?;
+            let (radiance, pdf) = self.lights[k as usize].escaped(from, dir)?;
             Some((radiance, self.pmf(k as usize) * pdf))
         })
     }

@@ -187,7 +187,7 @@ fn the_set_chooses_by_power_and_its_densities_include_the_choice() {
                 assert!((pdf - s.pdf_solid_angle).abs() <= 1e-5 * pdf);
             }
             LightPoint::Infinite => {
-                let (le, pdf): (Vec3, f32) = set.escaped(s.wi).next().unwrap();
+                let (le, pdf): (Vec3, f32) = set.escaped(None, s.wi).next().unwrap();
                 assert_eq!(le, s.radiance);
                 assert!((pdf - pick * UNIFORM_SPHERE_PDF_TEST).abs() < 1e-9);
                 assert_eq!(pdf, s.pdf_solid_angle);
@@ -340,4 +340,308 @@ fn a_constant_environment_map_has_the_power_of_the_uniform_dome() {
     let c = (67.5f32).to_radians();
     let p = m.pdf_li(Vec3::new(c.sin() * 0.6, c.cos(), -c.sin() * 0.8));
     assert!((p * 4.0 * PI - 1.0).abs() < 0.03, "{p}");
+}
+
+fn sun_sky(elevation: f32, turbidity: f32, sampling: SunSkySampling) -> SunSky {
+    let mut s = SunSky::new(&SunSkySettings {
+        turbidity,
+        sun_elevation: elevation,
+        sun_azimuth: 35.0,
+        up: Vec3::new(0.1, 1.0, -0.2),
+        intensity: 1e-4,
+        sun_diameter: 2.0,
+        sampling,
+        ..SunSkySettings::default()
+    })
+    .unwrap();
+    s.preprocess(SceneBounds {
+        centre: Vec3::ZERO,
+        radius: 3.0,
+    });
+    s
+}
+
+/// `∫ f dω` over the sphere, split into the sun's cone (of `radius` about `sun`) and the
+/// rest, each by its own uniform directions.
+fn integrate_split(sun: Vec3, radius: f32, f: impl Fn(Vec3) -> f64) -> f64 {
+    let frame = crate::sampling::Frame::from_normal(sun);
+    let omc = 1.0 - (radius as f64).cos();
+    let omega_cone = 2.0 * std::f64::consts::PI * omc;
+    let n = 200_000;
+    let (mut cone, mut rest) = (0.0f64, 0.0f64);
+    for u in lattice(n) {
+        let c = 1.0 - u.x as f64 * omc;
+        let s = (1.0 - c * c).max(0.0).sqrt();
+        let phi = 2.0 * std::f64::consts::PI * u.y as f64;
+        let d = frame
+            .to_world(Vec3::new(
+                (s * phi.cos()) as f32,
+                (s * phi.sin()) as f32,
+                c as f32,
+            ))
+            .normalize();
+        cone += f(d);
+        let w = uniform_sphere(u);
+        if w.dot(sun) < (radius * 1.02).cos() {
+            rest += f(w);
+        }
+    }
+    cone * omega_cone / n as f64 + rest * 4.0 * std::f64::consts::PI / n as f64
+}
+
+#[test]
+fn sun_and_sky_density_integrates_to_one_and_matches_its_samples() {
+    let radius = 1f32.to_radians();
+    for elevation in [3.0, 30.0, 85.0] {
+        for sampling in [SunSkySampling::Power, SunSkySampling::Contribution] {
+            let sky = sun_sky(elevation, 3.0, sampling);
+            let sun = sky.sun_direction();
+            for n in [Vec3::Y, sun, -sun, Vec3::new(1.0, 0.2, 0.3).normalize()] {
+                let ctx = LightContext {
+                    n,
+                    ..context(Vec3::ZERO)
+                };
+                let integral = integrate_split(sun, radius, |d| sky.pdf_li(Some(&ctx), d) as f64);
+                assert!(
+                    (integral - 1.0).abs() < 1e-2,
+                    "elevation {elevation}, {sampling:?}, n {n}: ∫ pdf dω = {integral}"
+                );
+                // The samples carry the density and radiance of their direction, and
+                // E[L / pdf] = ∫ L dω.
+                let mut est = 0.0f64;
+                let k = 100_000;
+                for u in lattice(k) {
+                    let Some(s) = sky.sample_li(&ctx, u) else {
+                        continue;
+                    };
+                    let pdf = sky.pdf_li(Some(&ctx), s.wi);
+                    assert!(
+                        (pdf / s.pdf_solid_angle - 1.0).abs() < 1e-3,
+                        "{pdf} vs {}",
+                        s.pdf_solid_angle
+                    );
+                    assert_eq!(s.radiance, sky.radiance_along(s.wi));
+                    assert!(s.radiance.is_finite() && s.pdf_solid_angle.is_finite());
+                    est += (luminance(s.radiance) / s.pdf_solid_angle) as f64;
+                }
+                let exact =
+                    integrate_split(sun, radius, |d| luminance(sky.radiance_along(d)) as f64);
+                let est = est / k as f64;
+                assert!(
+                    (est / exact - 1.0).abs() < 1e-2,
+                    "elevation {elevation}, {sampling:?}: E[L/pdf] = {est} vs ∫ L dω = {exact}"
+                );
+                let power = std::f64::consts::PI * 9.0 * exact;
+                assert!(
+                    (sky.power() as f64 / power - 1.0).abs() < 1e-2,
+                    "power {} vs {power}",
+                    sky.power()
+                );
+            }
+            // Emitted rays: their densities are those pdf_le gives.
+            for u in lattice(2000) {
+                if let Some(e) = sky.sample_le(u, u) {
+                    let (pa, pd) = sky.pdf_le(e.ray.d());
+                    assert!(
+                        (pa - e.pdf_position).abs() < 1e-6
+                            && (pd / e.pdf_direction - 1.0).abs() < 1e-3
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_sun_is_chosen_where_it_lights_the_receiver() {
+    let sky = sun_sky(40.0, 3.0, SunSkySampling::Contribution);
+    let sun = sky.sun_direction();
+    let at = |n: Vec3| {
+        sky.sun_share(Some(&LightContext {
+            n,
+            ..context(Vec3::ZERO)
+        }))
+    };
+    // Facing the sun (either side of a two-sided receiver): mostly the sun (a clear sky at 40°
+    // gives about a third of the sun's illuminance on a surface facing it, on both sides).
+    assert!(
+        at(sun) > 0.6 && at(-sun) == at(sun),
+        "{} {}",
+        at(sun),
+        at(-sun)
+    );
+    // Edge-on to the sun: the sky, but never less than the floor.
+    let edge = sun.cross(Vec3::X).normalize();
+    assert!((at(edge) - 0.05).abs() < 1e-6, "{}", at(edge));
+    // Without a normal, and by power: the sun's share of the power, the same everywhere.
+    let power = sun_sky(40.0, 3.0, SunSkySampling::Power);
+    assert_eq!(
+        sky.sun_share(None),
+        power.sun_share(Some(&context(Vec3::ZERO)))
+    );
+    assert!(sky.sun_share(None) > 0.5);
+    // Without the sun, the sky takes every sample.
+    let mut no_sun = SunSkySettings {
+        sun: false,
+        ..SunSkySettings::default()
+    };
+    assert_eq!(SunSky::new(&no_sun).unwrap().sun_share(None), 0.0);
+    // A sun wholly below the horizon is left out; the sky stays, as for a sun on it.
+    no_sun.sun = true;
+    no_sun.sun_elevation = -5.0;
+    let below = SunSky::new(&no_sun).unwrap();
+    assert!(!below.has_sun() && below.power() > 0.0);
+}
+
+#[test]
+fn sun_and_sky_stay_finite_at_the_ends_of_their_ranges() {
+    for (elevation, turbidity, diameter) in [
+        (90.0, 3.0, 0.53),
+        (0.0, 3.0, 0.53),
+        (-0.1, 3.0, 0.53),
+        (-1.0, 3.0, 0.53),
+        (-30.0, 6.0, 0.53),
+        (10.0, 1.7, 0.53),
+        (10.0, 10.0, 0.53),
+        (0.0, 10.0, 0.53),
+        (45.0, 3.0, 0.01),
+        (45.0, 3.0, 30.0),
+    ] {
+        for sampling in [SunSkySampling::Power, SunSkySampling::Contribution] {
+            let settings = SunSkySettings {
+                turbidity,
+                sun_elevation: elevation,
+                sun_diameter: diameter,
+                sampling,
+                ..SunSkySettings::default()
+            };
+            let label = format!("elevation {elevation}, T {turbidity}, diameter {diameter}");
+            let sky = SunSky::new(&settings).unwrap_or_else(|e| panic!("{label}: {e}"));
+            assert!(sky.power().is_finite() && sky.power() > 0.0, "{label}");
+            let peak = sky.peak_radiance();
+            assert!(peak.is_finite() && peak.max_element() > 0.0, "{label}");
+            for n in [Vec3::Y, sky.sun_direction(), Vec3::X] {
+                let ctx = LightContext {
+                    n,
+                    ..context(Vec3::ZERO)
+                };
+                for u in lattice(4000) {
+                    if let Some(s) = sky.sample_li(&ctx, u) {
+                        assert!(
+                            s.pdf_solid_angle.is_finite()
+                                && s.pdf_solid_angle > 0.0
+                                && s.radiance.is_finite()
+                                && s.radiance.min_element() >= 0.0
+                                && s.wi.is_finite(),
+                            "{label}: {s:?}"
+                        );
+                    }
+                    let d = uniform_sphere(u);
+                    let pdf = sky.pdf_li(Some(&ctx), d);
+                    let l = sky.radiance_along(d);
+                    assert!(
+                        pdf.is_finite() && pdf >= 0.0 && l.is_finite(),
+                        "{label}: {d}"
+                    );
+                    // Light arrives only where it is sampled.
+                    assert!(
+                        l == Vec3::ZERO || pdf > 0.0,
+                        "{label}: {d} has {l} but no density"
+                    );
+                }
+            }
+            assert!(sky
+                .bake(64)
+                .iter()
+                .all(|v| v.is_finite() && v.min_element() >= 0.0));
+        }
+    }
+    // Out of range: one clear message naming the setting.
+    for (settings, key) in [
+        (
+            SunSkySettings {
+                turbidity: 1.0,
+                ..Default::default()
+            },
+            "turbidity",
+        ),
+        (
+            SunSkySettings {
+                turbidity: f32::NAN,
+                ..Default::default()
+            },
+            "turbidity",
+        ),
+        (
+            SunSkySettings {
+                sun_elevation: 91.0,
+                ..Default::default()
+            },
+            "sun_elevation",
+        ),
+        (
+            SunSkySettings {
+                sun_diameter: 0.0,
+                ..Default::default()
+            },
+            "sun_diameter",
+        ),
+        (
+            SunSkySettings {
+                intensity: -1.0,
+                ..Default::default()
+            },
+            "intensity",
+        ),
+        (
+            SunSkySettings {
+                up: Vec3::ZERO,
+                ..Default::default()
+            },
+            "up",
+        ),
+    ] {
+        let e = SunSky::new(&settings).unwrap_err();
+        assert!(e.starts_with(key), "{e}");
+    }
+}
+
+#[test]
+fn the_baked_sky_holds_the_light_of_the_analytic_one() {
+    let sky = sun_sky(30.0, 3.0, SunSkySampling::Contribution);
+    let (w, h) = (512usize, 256usize);
+    let image = sky.bake(w);
+    assert_eq!(image.len(), w * h);
+    // ∫ luminance dω of the texels (each its solid angle) against the light's.
+    let mut baked = 0.0f64;
+    for y in 0..h {
+        let t0 = std::f64::consts::PI * y as f64 / h as f64;
+        let t1 = std::f64::consts::PI * (y + 1) as f64 / h as f64;
+        let omega = (t0.cos() - t1.cos()) * 2.0 * std::f64::consts::PI / w as f64;
+        for x in 0..w {
+            baked += luminance(image[y * w + x]) as f64 * omega;
+        }
+    }
+    let exact = sky.power() as f64 / (std::f64::consts::PI * 9.0);
+    assert!((baked / exact - 1.0).abs() < 1e-2, "{baked} vs {exact}");
+    // Loaded as a map with the same up, it is the same light.
+    let texture = crate::texture::Texture::from_linear(w, h, image).unwrap();
+    let mut map = EnvironmentMap::new(
+        std::sync::Arc::new(texture),
+        1.0,
+        Vec3::new(0.1, 1.0, -0.2),
+        0.0,
+    )
+    .unwrap();
+    map.preprocess(SceneBounds {
+        centre: Vec3::ZERO,
+        radius: 3.0,
+    });
+    assert!((map.power() / sky.power() - 1.0).abs() < 1e-2);
+    let d = Vec3::new(0.3, 0.5, 0.8).normalize();
+    let (a, b) = (map.radiance_along(d), sky.radiance_along(d));
+    assert!(
+        (a - b).abs().max_element() < 0.02 * b.max_element(),
+        "{a} vs {b}"
+    );
 }

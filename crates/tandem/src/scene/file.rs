@@ -68,7 +68,16 @@ struct SceneFile {
     render: RenderEntry,
     environment: Option<EnvironmentEntry>,
     #[serde(default)]
+    portal: Vec<PortalEntry>,
+    #[serde(default)]
     materials: BTreeMap<String, MaterialOverride>,
+}
+
+/// `[[portal]]`: a parallelogram opening, its normal (by the corners' order) into the interior.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PortalEntry {
+    corners: [[f32; 3]; 4],
 }
 
 #[derive(Debug, Deserialize)]
@@ -135,6 +144,18 @@ struct EnvironmentEntry {
     up: Option<[f32; 3]>,
     /// `map`: turn about `up`, degrees.
     rotation: Option<f32>,
+    /// `sky`: atmospheric turbidity.
+    turbidity: Option<f32>,
+    /// `sky`: the sun's elevation above the horizon, degrees.
+    sun_elevation: Option<f32>,
+    /// `sky`: the sun's azimuth about `up`, degrees from −z towards +x.
+    sun_azimuth: Option<f32>,
+    /// `sky`: whether the sun's disk is there.
+    sun: Option<bool>,
+    /// `sky`: the sun's angular diameter, degrees.
+    sun_diameter: Option<f32>,
+    /// `sky`: how light samples choose between the sun and the sky.
+    sampling: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -408,12 +429,34 @@ pub fn load_scene_file(
         None => Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, Camera::AUTO_FOV_Y_DEGREES)
             .expect("a fixed valid camera"),
     };
+    let mut portals = Vec::new();
+    for (i, p) in file.portal.iter().enumerate() {
+        let corners = p.corners.map(Vec3::from_array);
+        let portal = crate::light::Portal::new(corners)
+            .map_err(|e| invalid(format!("portal[{i}].corners: {e}")))?;
+        if !portal.faces(camera.position) {
+            warnings.push(format!(
+                "{}: portal[{i}] faces away from the camera (its normal, by the corners' order, \
+                 points to the other side); points on the camera's side sample no light through \
+                 it",
+                path.display()
+            ));
+        }
+        portals.push(portal);
+    }
+    if !portals.is_empty() && environment.is_none() {
+        warnings.push(format!(
+            "{}: portals without an [environment]: they have no light to let in",
+            path.display()
+        ));
+    }
     let mut scene = Scene {
         source: path.to_path_buf(),
         mesh,
         materials,
         camera,
         environment,
+        portals,
         settings,
         warnings,
     };
@@ -543,6 +586,18 @@ fn environment(
             Ok(())
         }
     };
+    if kind != "sky" {
+        for (key, given) in [
+            ("turbidity", env.turbidity.is_some()),
+            ("sun_elevation", env.sun_elevation.is_some()),
+            ("sun_azimuth", env.sun_azimuth.is_some()),
+            ("sun", env.sun.is_some()),
+            ("sun_diameter", env.sun_diameter.is_some()),
+            ("sampling", env.sampling.is_some()),
+        ] {
+            only(key, given)?;
+        }
+    }
     match kind {
         "uniform" => {
             only("path", env.path.is_some())?;
@@ -617,8 +672,50 @@ fn environment(
                 rotation_degrees,
             })
         }
+        "sky" => {
+            only("radiance", env.radiance.is_some())?;
+            only("path", env.path.is_some())?;
+            only("rotation", env.rotation.is_some())?;
+            let defaults = crate::light::SunSkySettings::default();
+            let Some(sun_elevation) = env.sun_elevation else {
+                return Err(
+                    "environment.sun_elevation is required for type = \"sky\" (degrees above \
+                     the horizon)"
+                        .into(),
+                );
+            };
+            let sampling = match env.sampling.as_deref() {
+                None => defaults.sampling,
+                Some(name) => crate::light::SunSkySampling::from_name(name).ok_or_else(|| {
+                    format!(
+                        "environment.sampling = \"{name}\" is not supported (supported: \
+                         \"contribution\", \"power\")"
+                    )
+                })?,
+            };
+            let settings = crate::light::SunSkySettings {
+                turbidity: env.turbidity.unwrap_or(defaults.turbidity),
+                sun_elevation,
+                sun_azimuth: env.sun_azimuth.unwrap_or(defaults.sun_azimuth),
+                up: env.up.map_or(defaults.up, Vec3::from_array),
+                intensity: env.intensity.unwrap_or(defaults.intensity),
+                sun: env.sun.unwrap_or(defaults.sun),
+                sun_diameter: env.sun_diameter.unwrap_or(defaults.sun_diameter),
+                sampling,
+            };
+            // The model checks every value; its message names the key.
+            crate::light::SunSky::new(&settings).map_err(|e| format!("environment.{e}"))?;
+            if sun_elevation < 0.0 {
+                warnings.push(format!(
+                    "environment.sun_elevation = {sun_elevation}: the sun is below the horizon; \
+                     the sky is that of a sun on the horizon (the model's range)"
+                ));
+            }
+            Ok(Environment::Sky(settings))
+        }
         other => Err(format!(
-            "environment.type = \"{other}\" is not supported (supported: \"uniform\", \"map\")"
+            "environment.type = \"{other}\" is not supported (supported: \"uniform\", \"map\", \
+             \"sky\")"
         )),
     }
 }

@@ -88,6 +88,7 @@ fn load_obj_with(
         camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, Camera::AUTO_FOV_Y_DEGREES)
             .expect("a fixed valid camera"),
         environment: None,
+        portals: Vec::new(),
         settings,
         warnings: model.warnings,
     };
@@ -199,6 +200,8 @@ pub enum Environment {
         /// Turn of the map about `up`, degrees.
         rotation_degrees: f32,
     },
+    /// The Preetham sun and sky ([`crate::light::SunSky`]).
+    Sky(crate::light::SunSkySettings),
 }
 
 /// Which light-transport technique renders the scene.
@@ -399,6 +402,8 @@ pub struct Scene {
     pub camera: Camera,
     /// Light from infinity, if any.
     pub environment: Option<Environment>,
+    /// Openings through which light from infinity is sampled ([`crate::light::Portal`]).
+    pub portals: Vec<crate::light::Portal>,
     /// Image size, samples and integrator settings.
     pub settings: RenderSettings,
     /// Things the loader approximated, skipped or defaulted, for the user to read.

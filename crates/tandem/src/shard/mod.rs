@@ -112,7 +112,7 @@ pub fn render_id(scene: &Scene, shards: u32) -> Result<u128, SceneError> {
     let _ = write!(h, "{:?}{:?}", scene.materials, scene.camera);
     match &scene.environment {
         None => h.bytes(b"no environment"),
-        Some(e @ Environment::Uniform { .. }) => {
+        Some(e @ (Environment::Uniform { .. } | Environment::Sky(_))) => {
             let _ = write!(h, "{e:?}");
         }
         Some(Environment::Map {
@@ -125,7 +125,7 @@ pub fn render_id(scene: &Scene, shards: u32) -> Result<u128, SceneError> {
             let _ = write!(h, "map {image:?} {scale:?} {up:?} {rotation_degrees:?}");
         }
     }
-    let _ = write!(h, "{:?}", scene.settings);
+    let _ = write!(h, "{:?}{:?}", scene.portals, scene.settings);
     h.field("shards", &shards.to_le_bytes());
     Ok(h.finish())
 }
