@@ -65,6 +65,9 @@ fn integrator(k: IntegratorKind) -> &'static str {
         IntegratorKind::Bidirectional => {
             "bdpt: bidirectional path tracing (every (s, t) strategy, power heuristic)"
         }
+        IntegratorKind::Combinatorial => {
+            "cbdpt: combinatorial bidirectional path tracing (a pool of light subpaths per sample index, shared)"
+        }
         IntegratorKind::Auto => "auto: the technique the render plan picks",
     }
 }

@@ -457,10 +457,14 @@ pub struct Overrides {
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_DEPTH as i64))]
     pub rr_depth: Option<u32>,
     /// The light-transport technique: pt (path tracing), lt (light tracing), twoway (two-way path
-    /// tracing), bdpt (bidirectional path tracing) or auto (the render plan's pick); overrides the
-    /// scene file's render.integrator.
+    /// tracing), bdpt (bidirectional path tracing), cbdpt (combinatorial BDPT) or auto (the
+    /// render plan's pick); overrides the scene file's render.integrator.
     #[arg(long, value_parser = parse_integrator)]
     pub integrator: Option<tandem::scene::IntegratorKind>,
+    /// cbdpt: light subpaths of the pool joined to each eye vertex, 1 to 64 (overrides the
+    /// scene file's render.connections).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_CONNECTIONS as i64))]
+    pub connections: Option<u32>,
 }
 
 /// Parses a technique's name for `--integrator`.
@@ -502,6 +506,9 @@ pub fn load_scene(path: &Path, o: &Overrides) -> Result<tandem::scene::Scene> {
         }
         if let Some(v) = o.rr_depth {
             s.rr_depth = (v > 0).then_some(v);
+        }
+        if let Some(c) = o.connections {
+            s.connections = c;
         }
         if let Some(k) = o.integrator {
             s.integrator = k;
@@ -553,7 +560,9 @@ fn print_summary(
             "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
             t.splats, t.splats_outside, t.nonfinite_splats
         ),
-        tandem::scene::IntegratorKind::Bidirectional | tandem::scene::IntegratorKind::TwoWay => println!(
+        tandem::scene::IntegratorKind::Bidirectional
+        | tandem::scene::IntegratorKind::TwoWay
+        | tandem::scene::IntegratorKind::Combinatorial => println!(
             "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
             t.shadow_rays as f64 / t.samples.max(1) as f64,
             t.splats, t.splats_outside, t.nonfinite_splats

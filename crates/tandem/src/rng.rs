@@ -81,6 +81,20 @@ impl SampleKey {
 /// Mixed into the seed of the lens stream ([`SampleKey::lens`]).
 const LENS_STREAM: u64 = 0x6C65_6E73_7374_726D;
 
+impl SampleKey {
+    /// The key of combinatorial BDPT's choices of pooled light subpaths for the eye subpath of
+    /// sample `sample` of pixel `pixel` under `seed`: a stream of its own (dimension
+    /// `(depth − 1) · connections + c` picks the `c`-th light subpath joined to the vertex
+    /// ending segment `depth`), so the eye subpath's other dimensions are the path tracer's.
+    #[inline]
+    pub fn pool(seed: u64, pixel: u32, sample: u32) -> Self {
+        SampleKey::new(seed ^ POOL_STREAM, pixel, sample)
+    }
+}
+
+/// Mixed into the seed of the pool-choice stream ([`SampleKey::pool`]).
+const POOL_STREAM: u64 = 0x706F_6F6C_7069_636B;
+
 /// The layout of an eye subpath's random dimensions: the camera's first
 /// ([`EyeDims::PIXEL_JITTER`]), then one block of [`VertexDims::COUNT`] per vertex.
 pub struct EyeDims;

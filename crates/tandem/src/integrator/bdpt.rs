@@ -52,6 +52,8 @@
 // `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use glam::{Vec2, Vec3};
 
 use super::context::RenderContext;
@@ -190,7 +192,7 @@ impl Slot {
 
 /// A stored vertex of a light subpath (non-delta, at a surface).
 #[derive(Clone, Copy, Debug)]
-struct LightVertex {
+pub(super) struct LightVertex {
     sp: SurfacePoint,
     /// Unit direction towards the previous vertex of the light subpath.
     wo: Vec3,
@@ -216,6 +218,93 @@ struct Connection {
     slot: u32,
 }
 
+/// What a wave's slots do with their work items: every strategy of `bdpt` or `twoway`
+/// ([`Stage::Full`]), or one of the two stages of combinatorial BDPT.
+pub(super) enum Stage<'p> {
+    /// Each work item is a light subpath and an eye subpath joined to each other (`bdpt`,
+    /// `twoway`).
+    Full,
+    /// Each work item (pixel index = path index in the pool) is a light subpath of the pool:
+    /// its vertices go to the sink, its lens connections to the film.
+    PoolLight(PoolSink<'p>),
+    /// Each work item is an eye subpath joined to light subpaths of the pool.
+    PoolEye(&'p PoolView<'p>),
+}
+
+/// Where a worker writes the light subpaths of the pool it traces.
+pub(super) struct PoolSink<'p> {
+    /// The worker's own vertex buffer (emptied at the start of each pool).
+    pub buf: &'p mut Vec<LightVertex>,
+    /// Per path of the pool: where its vertices lie ([`pack_pool_entry`]).
+    pub index: &'p [AtomicU64],
+    /// The worker's number (its buffer's place among the pool's buffers).
+    pub worker: u32,
+}
+
+/// The light subpaths of a finished pool, read by every worker's eye subpaths.
+pub(super) struct PoolView<'p> {
+    /// Every worker's vertex buffer.
+    pub bufs: Vec<&'p [LightVertex]>,
+    /// Per path of the pool: where its vertices lie ([`pack_pool_entry`]).
+    pub index: &'p [AtomicU64],
+}
+
+/// The index entry of a pooled light subpath: `count` vertices from `offset` in worker
+/// `worker`'s buffer (10, 44 and 10 bits: at most 1024 workers, and `count` ≤ `max_depth − 1`
+/// ≤ 1023).
+fn pack_pool_entry(worker: u32, offset: usize, count: u32) -> u64 {
+    ((worker as u64) << 54) | ((offset as u64) << 10) | count as u64
+}
+
+impl PoolView<'_> {
+    /// The stored vertices of pool path `j`, in order of depth.
+    #[inline]
+    fn path(&self, j: usize) -> &[LightVertex] {
+        let e = self.index[j].load(Ordering::Relaxed);
+        let worker = (e >> 54) as usize;
+        let offset = ((e >> 10) & ((1 << 44) - 1)) as usize;
+        let count = (e & 1023) as usize;
+        &self.bufs[worker][offset..offset + count]
+    }
+}
+
+/// The sample counts of the strategy classes relative to the path tracer's (one per eye
+/// sample), as the MIS weights of combinatorial BDPT need them: `connections` for `s ≥ 2,
+/// t ≥ 2`, `lens` (light subpaths per eye sample of a pixel) for `t = 1`; both 1 for `bdpt`
+/// and `twoway`, where multiplying and dividing by them changes no bit.
+#[derive(Clone, Copy, Debug)]
+struct Counts {
+    connections: f32,
+    lens: f32,
+}
+
+impl Counts {
+    fn of(ctx: &RenderContext) -> Counts {
+        let s = ctx.settings;
+        if s.integrator == IntegratorKind::Combinatorial {
+            let pixels = s.width as u64 * s.height as u64;
+            Counts {
+                connections: s.connections as f32,
+                lens: (pool_paths(s.width, s.height) as f64 / pixels as f64) as f32,
+            }
+        } else {
+            Counts {
+                connections: 1.0,
+                lens: 1.0,
+            }
+        }
+    }
+}
+
+/// The most light subpaths in one pool of combinatorial BDPT (bounds the pool's memory).
+pub const MAX_POOL_PATHS: u32 = 1 << 16;
+
+/// The light subpaths in each pool of combinatorial BDPT for an image of `width × height`:
+/// one per pixel, at most [`MAX_POOL_PATHS`].
+pub fn pool_paths(width: u32, height: u32) -> u32 {
+    (width as u64 * height as u64).min(MAX_POOL_PATHS as u64) as u32
+}
+
 /// A wave of bidirectional samples.
 pub struct BdptWave {
     slots: Vec<Slot>,
@@ -232,7 +321,9 @@ pub struct BdptWave {
 }
 
 /// Where one step's results go.
-struct Out<'s, 'a, 'f> {
+struct Out<'s, 'a, 'f, 'p> {
+    stage: &'s mut Stage<'p>,
+    counts: Counts,
     source: &'s mut SampleSource<'a>,
     batch: &'s mut RayBatch,
     ray_slot: &'s mut Vec<u32>,
@@ -243,7 +334,7 @@ struct Out<'s, 'a, 'f> {
     finished: u64,
 }
 
-impl Out<'_, '_, '_> {
+impl Out<'_, '_, '_, '_> {
     #[inline]
     fn trace(&mut self, ray: Ray, slot: usize) {
         self.batch.closest.push(ray);
@@ -308,15 +399,19 @@ impl BdptWave {
     }
 
     /// Fills the wave and returns the first batch (empty when the source is exhausted).
-    pub fn start(
+    pub(super) fn start(
         &mut self,
         ctx: &RenderContext,
+        stage: &mut Stage,
         source: &mut SampleSource,
         film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
         let mut batch = self.begin_batch();
+        let cap = self.capacity;
         let mut out = Out {
+            stage,
+            counts: Counts::of(ctx),
             source,
             batch: &mut batch,
             ray_slot: &mut self.next_ray_slot,
@@ -327,7 +422,8 @@ impl BdptWave {
         };
         for slot in 0..self.slots.len() {
             self.slots[slot] = Slot::EMPTY;
-            start_sample(&mut self.slots[slot], slot, ctx, &mut out);
+            let store = &mut self.vertices[slot * cap..(slot + 1) * cap];
+            start_sample(&mut self.slots[slot], store, slot, ctx, &mut out);
         }
         out.commit();
         self.end_batch();
@@ -354,9 +450,10 @@ impl BdptWave {
 
     /// Applies the answered connections of the traced `batch`, shades its hits, ends and
     /// starts samples, and returns the next batch.
-    pub fn advance(
+    pub(super) fn advance(
         &mut self,
         ctx: &RenderContext,
+        stage: &mut Stage,
         batch: RayBatch,
         source: &mut SampleSource,
         film: &mut FilmWriter,
@@ -366,6 +463,8 @@ impl BdptWave {
         debug_assert_eq!(batch.closest.len(), self.ray_slot.len());
         let mut next = self.begin_batch();
         let mut out = Out {
+            stage,
+            counts: Counts::of(ctx),
             source,
             batch: &mut next,
             ray_slot: &mut self.next_ray_slot,
@@ -390,7 +489,8 @@ impl BdptWave {
             s.pending -= 1;
             if s.pending == 0 && s.phase == Phase::Draining {
                 finish_sample(s, &mut out);
-                start_sample(s, slot, ctx, &mut out);
+                let store = &mut self.vertices[slot * cap..(slot + 1) * cap];
+                start_sample(s, store, slot, ctx, &mut out);
             }
         }
         for (j, &slot) in self.ray_slot.iter().enumerate() {
@@ -401,8 +501,10 @@ impl BdptWave {
             let hit = &batch.hits[j];
             match s.phase {
                 Phase::Light => {
-                    if !light_vertex(s, store, slot, ray, hit, ctx, &mut out) {
-                        start_eye(s, slot, ctx, &mut out);
+                    if !light_vertex(s, store, slot, ray, hit, ctx, &mut out)
+                        && light_done(s, store, slot, ctx, &mut out)
+                    {
+                        start_sample(s, store, slot, ctx, &mut out);
                     }
                 }
                 Phase::Eye => {
@@ -411,7 +513,7 @@ impl BdptWave {
                             s.phase = Phase::Draining;
                         } else {
                             finish_sample(s, &mut out);
-                            start_sample(s, slot, ctx, &mut out);
+                            start_sample(s, store, slot, ctx, &mut out);
                         }
                     }
                 }
@@ -425,31 +527,79 @@ impl BdptWave {
     }
 }
 
-/// The pixel sample of slot `s` goes to the film; its light path is counted.
+/// The pixel sample of slot `s` goes to the film; its light path is counted (where the work
+/// item traced one: not for the eye subpaths of combinatorial BDPT, whose light subpaths are
+/// counted in the pool).
 fn finish_sample(s: &mut Slot, out: &mut Out) {
     record_sample(
         out.film, out.source, out.stats, s.pixel, s.sample, s.radiance,
     );
-    out.finished += 1;
+    if matches!(out.stage, Stage::Full) {
+        out.finished += 1;
+    }
     s.phase = Phase::Empty;
 }
 
 /// Starts the source's next sample in slot `s`: its light subpath, or at once its eye subpath
-/// where the emission fails. Leaves the slot empty when the source has run out.
-fn start_sample(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
-    let Some((pixel, sample)) = out.source.next_sample() else {
-        *s = Slot::EMPTY;
-        return;
-    };
-    *s = Slot {
-        phase: Phase::Light,
-        pixel,
-        sample,
-        ..Slot::EMPTY
-    };
-    if !emit(s, slot, ctx, out) {
-        start_eye(s, slot, ctx, out);
+/// where the emission fails (the eye subpath alone for [`Stage::PoolEye`]). Leaves the slot
+/// empty when the source has run out.
+fn start_sample(
+    s: &mut Slot,
+    store: &mut [LightVertex],
+    slot: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    loop {
+        let Some((pixel, sample)) = out.source.next_sample() else {
+            *s = Slot::EMPTY;
+            return;
+        };
+        *s = Slot {
+            phase: Phase::Light,
+            pixel,
+            sample,
+            ..Slot::EMPTY
+        };
+        if matches!(out.stage, Stage::PoolEye(_)) {
+            start_eye(s, slot, ctx, out);
+            return;
+        }
+        if emit(s, slot, ctx, out) {
+            return;
+        }
+        // A pool's light subpath that emitted nothing is stored empty and the slot takes the
+        // next (a loop, not a recursion, as a scene may emit nothing at all).
+        if !light_done(s, store, slot, ctx, out) {
+            return;
+        }
     }
+}
+
+/// The light subpath of slot `s` ended: its eye subpath starts, or for a pool's light subpath
+/// its vertices go to the pool and it is counted. Whether the slot is free for the next work
+/// item (only for a pool's light subpath; the caller then starts it).
+fn light_done(
+    s: &mut Slot,
+    store: &mut [LightVertex],
+    slot: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> bool {
+    let Stage::PoolLight(sink) = &mut *out.stage else {
+        start_eye(s, slot, ctx, out);
+        return false;
+    };
+    let count = s.vertices;
+    let offset = sink.buf.len();
+    sink.buf.extend_from_slice(&store[..count as usize]);
+    sink.index[s.pixel as usize].store(
+        pack_pool_entry(sink.worker, offset, count),
+        Ordering::Relaxed,
+    );
+    out.finished += 1;
+    s.phase = Phase::Empty;
+    true
 }
 
 /// Samples the emission of slot `s`'s light subpath and queues the emitted ray. Whether a ray
@@ -532,6 +682,7 @@ fn scatter(
     key: SampleKey,
     dims: crate::rng::VertexDims,
     mode: TransportMode,
+    connections: f32,
     ctx: &RenderContext,
 ) -> Option<Ray> {
     let (wi, w, bs) = sp.scatter.sample(
@@ -566,7 +717,9 @@ fn scatter(
         };
         let pdf_rev = sp.scatter.pdf(wi, wo, reverse);
         path.d_vc = mis(cos_out / bs.pdf) * (path.d_vc * mis(pdf_rev) + split_term(path, ctx));
-        path.d_vcm = mis(1.0 / bs.pdf);
+        // The strategy that splits the path at the next vertex joins two subpaths of at
+        // least two vertices each: `connections` samples of it per eye sample.
+        path.d_vcm = mis(connections / bs.pdf);
     }
     path.beta = beta;
     path.rr = rr;
@@ -626,6 +779,7 @@ fn light_vertex(
         key,
         dims,
         TransportMode::Importance,
+        out.counts.connections,
         ctx,
     ) {
         Some(r) => {
@@ -657,7 +811,11 @@ fn connect_to_lens(
     // The density with which the camera's ray would have reached this vertex, per unit area.
     let camera_pdf_a = cs.pdf_direction * cs.wi.dot(sp.ng).abs() / (cs.distance * cs.distance);
     let pdf_rev = sp.scatter.pdf(cs.wi, wo, TransportMode::Radiance);
-    let w = weight(mis(camera_pdf_a) * (split_term(path, ctx) + path.d_vc * mis(pdf_rev)));
+    // Relative to the other strategies, `lens` light subpaths per eye sample of a pixel.
+    let w = weight(
+        mis(camera_pdf_a) * (split_term(path, ctx) + path.d_vc * mis(pdf_rev))
+            / mis(out.counts.lens),
+    );
     let value = path.beta * f * (cs.importance / cs.pdf_solid_angle * w);
     if value == Vec3::ZERO {
         return;
@@ -689,9 +847,10 @@ fn start_eye(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
     s.path = Subpath {
         beta: Vec3::ONE,
         rr: Vec3::ONE,
-        // The light subpaths (one per eye sample) reach the first vertex through the lens
-        // with the camera's density; no light subpath reaches the lens itself.
-        d_vcm: mis(1.0 / pdf_dir),
+        // The light subpaths (`lens` per eye sample: one for bdpt) reach the first vertex
+        // through the lens with the camera's density; no light subpath reaches the lens
+        // itself.
+        d_vcm: mis(out.counts.lens / pdf_dir),
         d_vc: 0.0,
         depth: 1,
         from: origin,
@@ -717,7 +876,7 @@ fn eye_vertex(
     let lights = &scene.lights;
     let dir = Vec3::from(ray.dir);
     if !hit.is_hit() {
-        escaped(s, dir, ctx);
+        escaped(s, dir, out.counts, ctx);
         return false;
     }
     let sp = scene.surface(hit);
@@ -736,8 +895,10 @@ fn eye_vertex(
             match lights.area_light_of(hit.prim) {
                 Some((k, pick)) => {
                     let (pdf_pos, pdf_dir) = lights.lights()[k].pdf_le(wo);
+                    // (`d_vcm` counts the split strategy `connections` times; here it is
+                    // light sampling's, which has one sample.)
                     weight(
-                        mis(pick * pdf_pos) * path.d_vcm
+                        mis(pick * pdf_pos) * (path.d_vcm / mis(out.counts.connections))
                             + mis(pick * pdf_pos * pdf_dir) * path.d_vc,
                     )
                 }
@@ -790,21 +951,28 @@ fn eye_vertex(
                 }
             }
         }
-        // `s ≥ 2`: the stored light vertices, in order of depth.
-        for v in &store[..s.vertices as usize] {
-            if depth + v.depth + 1 > settings.max_depth {
-                break;
+        // `s ≥ 2`: the stored light vertices, in order of depth: the slot's own, or those of
+        // `connections` light subpaths of the pool, each chosen uniformly.
+        let counts = out.counts;
+        let pool = match &*out.stage {
+            Stage::PoolEye(pool) => Some(*pool),
+            _ => None,
+        };
+        match pool {
+            Some(pool) => {
+                let picks = SampleKey::pool(settings.seed, s.pixel, s.sample);
+                let n = settings.connections;
+                let paths = pool.index.len() as u64;
+                for c in 0..n {
+                    let bits = picks.bits((depth - 1) * n + c);
+                    let j = ((bits as u64 * paths) >> 32) as usize;
+                    let light = pool.path(j);
+                    connect_all(s, slot, &sp, wo, &path, light, counts, settings, out);
+                }
             }
-            if let Some(value) = connect_vertices(&sp, wo, &path, v) {
-                s.pending += 1;
-                out.connect(
-                    spawn_ray_to(sp.p, sp.p_error, sp.ng, v.sp.p, v.sp.p_error, v.sp.ng),
-                    Connection {
-                        value,
-                        raster: Vec2::ZERO,
-                        slot: slot as u32,
-                    },
-                );
+            None => {
+                let light = &store[..s.vertices as usize];
+                connect_all(s, slot, &sp, wo, &path, light, counts, settings, out);
             }
         }
     }
@@ -815,6 +983,7 @@ fn eye_vertex(
         key,
         dims,
         TransportMode::Radiance,
+        out.counts.connections,
         ctx,
     ) {
         Some(r) => {
@@ -825,10 +994,51 @@ fn eye_vertex(
     }
 }
 
-/// The contribution of joining eye vertex `sp` (reached along `-wo` by `eye`) to light vertex
-/// `v`, weighted, before its visibility is known; `None` where it is zero.
+/// Queues the connections of eye vertex `sp` of slot `s` (reached along `-wo` by `path`) to
+/// the vertices of the light subpath `light` that the depth limit allows.
+#[allow(clippy::too_many_arguments)]
 #[inline]
-fn connect_vertices(sp: &SurfacePoint, wo: Vec3, eye: &Subpath, v: &LightVertex) -> Option<Vec3> {
+fn connect_all(
+    s: &mut Slot,
+    slot: usize,
+    sp: &SurfacePoint,
+    wo: Vec3,
+    path: &Subpath,
+    light: &[LightVertex],
+    counts: Counts,
+    settings: &crate::scene::RenderSettings,
+    out: &mut Out,
+) {
+    for v in light {
+        if path.depth + v.depth + 1 > settings.max_depth {
+            break;
+        }
+        if let Some(value) = connect_vertices(sp, wo, path, v, counts) {
+            s.pending += 1;
+            out.connect(
+                spawn_ray_to(sp.p, sp.p_error, sp.ng, v.sp.p, v.sp.p_error, v.sp.ng),
+                Connection {
+                    value,
+                    raster: Vec2::ZERO,
+                    slot: slot as u32,
+                },
+            );
+        }
+    }
+}
+
+/// The contribution of joining eye vertex `sp` (reached along `-wo` by `eye`) to light vertex
+/// `v`, weighted, before its visibility is known; `None` where it is zero. With `counts`, the
+/// strategy has `connections` samples per eye sample: its weight's sum over the others is
+/// divided by their square, and each sample contributes its share.
+#[inline]
+fn connect_vertices(
+    sp: &SurfacePoint,
+    wo: Vec3,
+    eye: &Subpath,
+    v: &LightVertex,
+    counts: Counts,
+) -> Option<Vec3> {
     let d = v.sp.p - sp.p;
     let dist2 = d.length_squared();
     if !(dist2 > 0.0) {
@@ -852,13 +1062,15 @@ fn connect_vertices(sp: &SurfacePoint, wo: Vec3, eye: &Subpath, v: &LightVertex)
     let light_reaches_eye = pdf_light * w.dot(sp.ng).abs() / dist2;
     let w_light = mis(eye_reaches_light) * (v.d_vcm + v.d_vc * mis(pdf_light_rev));
     let w_eye = mis(light_reaches_eye) * (eye.d_vcm + eye.d_vc * mis(pdf_eye_rev));
-    let value = eye.beta * f_eye * f_light * v.beta * (weight(w_light + w_eye) / dist2);
+    let n = counts.connections;
+    let value =
+        eye.beta * f_eye * f_light * v.beta * (weight((w_light + w_eye) / mis(n)) / dist2 / n);
     (value != Vec3::ZERO).then_some(value)
 }
 
 /// The eye subpath of slot `s` escaped along `dir`: what each light at infinity sends back,
 /// weighted against light sampling and the light subpaths that start there.
-fn escaped(s: &mut Slot, dir: Vec3, ctx: &RenderContext) {
+fn escaped(s: &mut Slot, dir: Vec3, counts: Counts, ctx: &RenderContext) {
     let lights = &ctx.scene.lights;
     let path = s.path;
     for &k in lights.infinite_indices() {
@@ -871,7 +1083,10 @@ fn escaped(s: &mut Slot, dir: Vec3, ctx: &RenderContext) {
         } else {
             let pick = lights.pmf(k as usize);
             let (pdf_pos, pdf_dir) = light.pdf_le(-dir);
-            weight(mis(pick * pdf_li) * path.d_vcm + mis(pick * pdf_pos * pdf_dir) * path.d_vc)
+            weight(
+                mis(pick * pdf_li) * (path.d_vcm / mis(counts.connections))
+                    + mis(pick * pdf_pos * pdf_dir) * path.d_vc,
+            )
         };
         s.radiance += path.beta * le * w;
     }

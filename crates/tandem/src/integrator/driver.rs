@@ -6,10 +6,11 @@
 //! number is keyed by (seed, pixel, sample, dimension) and the film accumulates exactly, so the
 //! image does not depend on the thread count, the wave size, or which tracer answered.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Barrier, OnceLock, RwLock};
 use std::time::{Duration, Instant};
 
-use super::bdpt::BdptWave;
+use super::bdpt::{pool_paths, BdptWave, LightVertex, PoolSink, PoolView, Stage};
 use super::context::RenderContext;
 use super::light_tracing::LightWave;
 use super::path::{self, MaterialLanes, PathWave, Shading};
@@ -236,6 +237,40 @@ pub(super) fn record_sample(
     source.sample_done();
 }
 
+impl WorkQueue {
+    /// The items of a `size` = (width, height) image in tiles of `tile` pixels for `samples` =
+    /// (first index, count, stride), `per_pass` sample indices per pass.
+    fn new(
+        size: (u32, u32),
+        tile: u32,
+        samples: (u32, u32, u32),
+        per_pass: u32,
+        deadline: Option<Instant>,
+    ) -> WorkQueue {
+        let (width, height) = size;
+        let (first, spp, stride) = samples;
+        let tile = tile.max(1);
+        let tiles_x = width.div_ceil(tile);
+        let tiles = tiles_x as u64 * height.div_ceil(tile) as u64;
+        let per_pass = per_pass.max(1);
+        let passes = spp.div_ceil(per_pass) as u64;
+        WorkQueue {
+            next: AtomicU64::new(0),
+            tiles_x,
+            tiles,
+            items: tiles * passes,
+            tile,
+            first,
+            end: (first as u64 + spp as u64 * stride as u64).min(u32::MAX as u64) as u32,
+            stride,
+            per_pass,
+            width,
+            height,
+            deadline,
+        }
+    }
+}
+
 /// The work items of a render and the shared counter that hands them out.
 pub(super) struct WorkQueue {
     next: AtomicU64,
@@ -379,27 +414,15 @@ pub fn render(
     } else {
         settings
     };
-    let tile = options.tile_size.max(1);
-    let tiles_x = settings.width.div_ceil(tile);
-    let tiles = tiles_x as u64 * settings.height.div_ceil(tile) as u64;
-    let per_pass = options.samples_per_pass.max(1);
-    let passes = settings.spp.div_ceil(per_pass) as u64;
+    let deadline = options.time_limit.map(|t| start + t);
     let stride = options.sample_stride.max(1);
-    let queue = WorkQueue {
-        next: AtomicU64::new(0),
-        tiles_x,
-        tiles,
-        items: tiles * passes,
-        tile,
-        first: options.first_sample,
-        end: (options.first_sample as u64 + settings.spp as u64 * stride as u64)
-            .min(u32::MAX as u64) as u32,
-        stride,
-        per_pass,
-        width: settings.width,
-        height: settings.height,
-        deadline: options.time_limit.map(|t| start + t),
-    };
+    let queue = WorkQueue::new(
+        (settings.width, settings.height),
+        options.tile_size,
+        (options.first_sample, settings.spp, stride),
+        options.samples_per_pass,
+        deadline,
+    );
     let ctx = RenderContext::new(scene, settings, film);
     let threads = options.threads.clamp(1, MAX_THREADS);
     let waves = options.waves_per_worker.max(1);
@@ -415,6 +438,28 @@ pub fn render(
         own_film: FilmWriter::own_bytes(film) * threads as u64 <= OWN_FILM_BUDGET,
     };
     let mut totals = WorkerStats::default();
+    if settings.integrator == IntegratorKind::Combinatorial {
+        let threads = combinatorial(
+            &ctx,
+            tracer,
+            control,
+            (threads, waves, kind),
+            options,
+            deadline,
+            &mut totals,
+        );
+        return RenderStats {
+            wall: start.elapsed(),
+            threads,
+            tracer: tracer.name(),
+            stopped_early: totals.samples
+                < settings.width as u64 * settings.height as u64 * settings.spp as u64,
+            totals,
+            wide_shading: options.wide_shading,
+            lanes: path::lanes(options.isa),
+            integrator: settings.integrator,
+        };
+    }
     let threads = std::thread::scope(|s| {
         let run = || worker(&ctx, tracer, &queue, control, waves, kind);
         // A thread the system refuses (too many threads, too little memory) is not a failure:
@@ -507,32 +552,24 @@ fn worker(
                 Wave::Path(PathWave::new(kind.size, kind.isa))
             }
             IntegratorKind::LightTracing => Wave::Light(LightWave::new(kind.size)),
-            k @ (IntegratorKind::Bidirectional | IntegratorKind::TwoWay) => {
-                Wave::Bidirectional(BdptWave::new(
-                    kind.size,
-                    ctx.settings.max_depth,
-                    k == IntegratorKind::TwoWay,
-                ))
-            }
+            // (`render` runs combinatorial BDPT's stages itself; this is never reached for it.)
+            k @ (IntegratorKind::Bidirectional
+            | IntegratorKind::TwoWay
+            | IntegratorKind::Combinatorial) => Wave::Bidirectional(BdptWave::new(
+                kind.size,
+                ctx.settings.max_depth,
+                k == IntegratorKind::TwoWay,
+            )),
         })
         .collect();
-    let submit = |q: &mut dyn TraceQueue, tag: usize, batch: RayBatch, stats: &mut WorkerStats| {
-        if batch.is_empty() {
-            return;
-        }
-        stats.closest_rays += batch.closest.len() as u64;
-        stats.shadow_rays += batch.shadow.len() as u64;
-        stats.batches += 1;
-        let t = Instant::now();
-        q.submit(tag, batch);
-        stats.submit_time += t.elapsed();
-    };
     for (tag, w) in wave.iter_mut().enumerate() {
         let t = Instant::now();
         let b = match w {
             Wave::Path(w) => w.start(ctx, &mut source),
             Wave::Light(w) => w.start(ctx, &mut source, &mut film, &mut stats),
-            Wave::Bidirectional(w) => w.start(ctx, &mut source, &mut film, &mut stats),
+            Wave::Bidirectional(w) => {
+                w.start(ctx, &mut Stage::Full, &mut source, &mut film, &mut stats)
+            }
         };
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, b, &mut stats);
@@ -549,7 +586,14 @@ fn worker(
                 w.advance(ctx, kind.shading, batch, &mut source, &mut film, &mut stats)
             }
             Wave::Light(w) => w.advance(ctx, batch, &mut source, &mut film, &mut stats),
-            Wave::Bidirectional(w) => w.advance(ctx, batch, &mut source, &mut film, &mut stats),
+            Wave::Bidirectional(w) => w.advance(
+                ctx,
+                &mut Stage::Full,
+                batch,
+                &mut source,
+                &mut film,
+                &mut stats,
+            ),
         };
         stats.shade_time += t.elapsed();
         submit(&mut *q, tag, next, &mut stats);
@@ -557,6 +601,266 @@ fn worker(
     film.flush();
     source.flush();
     stats
+}
+
+/// Hands `batch` (unless empty) to the tracer's queue under `tag`, counting it.
+fn submit(q: &mut dyn TraceQueue, tag: usize, batch: RayBatch, stats: &mut WorkerStats) {
+    if batch.is_empty() {
+        return;
+    }
+    stats.closest_rays += batch.closest.len() as u64;
+    stats.shadow_rays += batch.shadow.len() as u64;
+    stats.batches += 1;
+    let t = Instant::now();
+    q.submit(tag, batch);
+    stats.submit_time += t.elapsed();
+}
+
+/// What the workers of a combinatorial BDPT render share.
+struct PoolShared<'a> {
+    /// Every worker meets every other between the stages (set once the threads have
+    /// started: the barrier counts those the system granted).
+    barrier: OnceLock<Barrier>,
+    /// Set (by the last worker at a barrier) when no further sample index is to be rendered.
+    stop: AtomicBool,
+    /// Sample indices finished or in progress.
+    round: AtomicU32,
+    /// The work of the current sample index: its pool's light subpaths (a "pixel" per path),
+    /// and its eye subpaths (every pixel).
+    queues: RwLock<(WorkQueue, WorkQueue)>,
+    /// Per path of the pool: where its vertices lie.
+    index: Vec<AtomicU64>,
+    /// Per worker: the pool vertices it traced.
+    bufs: Vec<RwLock<Vec<LightVertex>>>,
+    ctx: &'a RenderContext<'a>,
+    options: &'a RenderOptions,
+    deadline: Option<Instant>,
+    control: &'a RenderControl,
+}
+
+impl PoolShared<'_> {
+    /// The two queues of sample index `first_sample + round · stride`.
+    fn queues(&self, round: u32) -> (WorkQueue, WorkQueue) {
+        let s = self.ctx.settings;
+        let stride = self.options.sample_stride.max(1);
+        let index = (self.options.first_sample as u64 + round as u64 * stride as u64)
+            .min(u32::MAX as u64) as u32;
+        let paths = self.index.len() as u32;
+        (
+            WorkQueue::new((paths, 1), 1024, (index, 1, stride), 1, self.deadline),
+            WorkQueue::new(
+                (s.width, s.height),
+                self.options.tile_size,
+                (index, 1, stride),
+                1,
+                self.deadline,
+            ),
+        )
+    }
+}
+
+/// Runs a combinatorial BDPT render (`threads`, waves per worker, their kind), adding the
+/// workers' counts to `totals`; returns the threads that ran.
+///
+/// Sample index by sample index: first the pool of that index (light subpaths keyed by
+/// (path, sample index), traced by every worker, joined to the lens), then, after every worker
+/// has finished its part, the eye subpaths of every pixel for that index, joined to light
+/// subpaths chosen from the pool. The pool is a function of the sample index alone, so the
+/// image does not depend on tiles, threads, tracers, or the share of sample indices a shard
+/// renders.
+fn combinatorial(
+    ctx: &RenderContext,
+    tracer: &dyn Tracer,
+    control: &RenderControl,
+    (threads, waves, kind): (usize, usize, WaveKind),
+    options: &RenderOptions,
+    deadline: Option<Instant>,
+    totals: &mut WorkerStats,
+) -> usize {
+    let s = ctx.settings;
+    let paths = pool_paths(s.width, s.height) as usize;
+    let mut shared = PoolShared {
+        barrier: OnceLock::new(),
+        stop: AtomicBool::new(false),
+        round: AtomicU32::new(0),
+        queues: RwLock::new((
+            WorkQueue::new((1, 1), 1, (0, 1, 1), 1, None),
+            WorkQueue::new((1, 1), 1, (0, 1, 1), 1, None),
+        )),
+        index: (0..paths).map(|_| AtomicU64::new(0)).collect(),
+        bufs: (0..threads).map(|_| RwLock::new(Vec::new())).collect(),
+        ctx,
+        options,
+        deadline,
+        control,
+    };
+    *shared.queues.get_mut().unwrap_or_else(|e| e.into_inner()) = shared.queues(0);
+    let shared = &shared;
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..threads)
+            .map_while(|i| {
+                std::thread::Builder::new()
+                    .name(format!("tandem-worker-{i}"))
+                    .spawn_scoped(sc, move || pool_worker(shared, tracer, i, waves, kind))
+                    .ok()
+            })
+            .collect();
+        let n = handles.len().max(1);
+        let _ = shared.barrier.set(Barrier::new(n));
+        if handles.is_empty() {
+            totals.merge(&pool_worker(shared, tracer, 0, waves, kind));
+            return 1;
+        }
+        for h in &handles {
+            h.thread().unpark();
+        }
+        for h in handles {
+            match h.join() {
+                Ok(st) => totals.merge(&st),
+                Err(e) => std::panic::resume_unwind(e),
+            }
+        }
+        n
+    })
+}
+
+/// Worker `me` of a combinatorial BDPT render.
+fn pool_worker(
+    shared: &PoolShared,
+    tracer: &dyn Tracer,
+    me: usize,
+    waves: usize,
+    kind: WaveKind,
+) -> WorkerStats {
+    // Wait until every thread has started and the barrier knows how many did.
+    let barrier = loop {
+        if let Some(b) = shared.barrier.get() {
+            break b;
+        }
+        std::thread::park();
+    };
+    let ctx = shared.ctx;
+    let control = shared.control;
+    let mut stats = WorkerStats::default();
+    let mut film = if kind.own_film {
+        FilmWriter::own(ctx.film)
+    } else {
+        FilmWriter::Shared(ctx.film)
+    };
+    let mut q = tracer.queue();
+    let mut wave: Vec<BdptWave> = (0..waves)
+        .map(|_| BdptWave::new(kind.size, ctx.settings.max_depth, false))
+        .collect();
+    let wait = || barrier.wait().is_leader();
+    loop {
+        {
+            let queues = shared.queues.read().unwrap_or_else(|e| e.into_inner());
+            let mut buf = shared.bufs[me].write().unwrap_or_else(|e| e.into_inner());
+            buf.clear();
+            let mut stage = Stage::PoolLight(PoolSink {
+                buf: &mut buf,
+                index: &shared.index,
+                worker: me as u32,
+            });
+            let mut source = SampleSource::new(&queues.0, control);
+            run_stage(
+                ctx,
+                &mut wave,
+                &mut *q,
+                &mut stage,
+                &mut source,
+                &mut film,
+                &mut stats,
+            );
+            source.flush();
+        }
+        wait();
+        {
+            let queues = shared.queues.read().unwrap_or_else(|e| e.into_inner());
+            let guards: Vec<_> = shared
+                .bufs
+                .iter()
+                .map(|b| b.read().unwrap_or_else(|e| e.into_inner()))
+                .collect();
+            let view = PoolView {
+                bufs: guards.iter().map(|g| g.as_slice()).collect(),
+                index: &shared.index,
+            };
+            let mut stage = Stage::PoolEye(&view);
+            let mut source = SampleSource::new(&queues.1, control);
+            run_stage(
+                ctx,
+                &mut wave,
+                &mut *q,
+                &mut stage,
+                &mut source,
+                &mut film,
+                &mut stats,
+            );
+            source.flush();
+        }
+        if wait() {
+            // Every worker is between the stages: the last to arrive sets up the next index.
+            let round = shared.round.load(Ordering::Relaxed) + 1;
+            let stop = round >= ctx.settings.spp
+                || control.cancel.load(Ordering::Relaxed)
+                || shared.deadline.is_some_and(|d| Instant::now() >= d);
+            if stop {
+                shared.stop.store(true, Ordering::Relaxed);
+            } else {
+                shared.round.store(round, Ordering::Relaxed);
+                *shared.queues.write().unwrap_or_else(|e| e.into_inner()) = shared.queues(round);
+            }
+        }
+        wait();
+        if shared.stop.load(Ordering::Relaxed) {
+            break;
+        }
+    }
+    film.flush();
+    stats
+}
+
+/// Runs `waves` through one stage of combinatorial BDPT until `source` has no more work and
+/// every ray is answered.
+fn run_stage(
+    ctx: &RenderContext,
+    waves: &mut [BdptWave],
+    q: &mut dyn TraceQueue,
+    stage: &mut Stage,
+    source: &mut SampleSource,
+    film: &mut FilmWriter,
+    stats: &mut WorkerStats,
+) {
+    for (tag, w) in waves.iter_mut().enumerate() {
+        let t = Instant::now();
+        let b = w.start(ctx, stage, source, film, stats);
+        stats.shade_time += t.elapsed();
+        submit(q, tag, b, stats);
+    }
+    while let Some((tag, batch)) = {
+        let t = Instant::now();
+        let r = q.receive();
+        stats.wait_time += t.elapsed();
+        r
+    } {
+        let t = Instant::now();
+        let next = waves[tag].advance(ctx, stage, batch, source, film, stats);
+        stats.shade_time += t.elapsed();
+        submit(q, tag, next, stats);
+    }
+}
+
+impl<'a> SampleSource<'a> {
+    fn new(queue: &'a WorkQueue, control: &'a RenderControl) -> Self {
+        SampleSource {
+            queue,
+            single: None,
+            control,
+            item: None,
+            done_unreported: 0,
+        }
+    }
 }
 
 /// Renders one sample alone and returns its radiance (NaN and all), for replaying a sample that

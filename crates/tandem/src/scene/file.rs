@@ -118,6 +118,7 @@ struct RenderEntry {
     max_depth: Option<i64>,
     rr_depth: Option<RrDepth>,
     seed: Option<i64>,
+    connections: Option<i64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -515,6 +516,9 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
     if let Some(seed) = r.seed {
         s.seed = u64::try_from(seed)
             .map_err(|_| format!("render.seed = {seed} is invalid: must be non-negative"))?;
+    }
+    if let Some(c) = r.connections {
+        s.connections = to_u32("render.connections", c)?;
     }
     if let Some(name) = &r.integrator {
         s.integrator = IntegratorKind::from_name(name).ok_or_else(|| {

@@ -215,6 +215,10 @@ pub enum IntegratorKind {
     /// Bidirectional path tracing: every (s, t) strategy joining a light and an eye subpath,
     /// weighted by the power heuristic (`bdpt`).
     Bidirectional,
+    /// Combinatorial bidirectional path tracing (Pajot et al. 2011): a pool of light subpaths
+    /// per sample index shared by every pixel's eye subpath of that index, each eye vertex
+    /// joined to [`RenderSettings::connections`] light subpaths of the pool (`cbdpt`).
+    Combinatorial,
     /// The technique the render plan picks ([`crate::plan::RenderPlan::choose_integrator`]);
     /// resolved before the render starts (`auto`).
     Auto,
@@ -223,11 +227,12 @@ pub enum IntegratorKind {
 impl IntegratorKind {
     /// Every technique, in the order the documentation lists them ([`IntegratorKind::Auto`]
     /// picks one of these).
-    pub const ALL: [IntegratorKind; 4] = [
+    pub const ALL: [IntegratorKind; 5] = [
         IntegratorKind::Path,
         IntegratorKind::LightTracing,
         IntegratorKind::TwoWay,
         IntegratorKind::Bidirectional,
+        IntegratorKind::Combinatorial,
     ];
 
     /// The short name the scene file and the command line use.
@@ -237,17 +242,20 @@ impl IntegratorKind {
             IntegratorKind::LightTracing => "lt",
             IntegratorKind::TwoWay => "twoway",
             IntegratorKind::Bidirectional => "bdpt",
+            IntegratorKind::Combinatorial => "cbdpt",
             IntegratorKind::Auto => "auto",
         }
     }
 
-    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`, `auto`), or `None`.
+    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`,
+    /// `cbdpt`, `auto`), or `None`.
     pub fn from_name(name: &str) -> Option<IntegratorKind> {
         match name {
             "pt" | "path" => Some(IntegratorKind::Path),
             "lt" => Some(IntegratorKind::LightTracing),
             "twoway" => Some(IntegratorKind::TwoWay),
             "bdpt" => Some(IntegratorKind::Bidirectional),
+            "cbdpt" => Some(IntegratorKind::Combinatorial),
             "auto" => Some(IntegratorKind::Auto),
             _ => None,
         }
@@ -298,6 +306,9 @@ pub struct RenderSettings {
     pub integrator: IntegratorKind,
     /// Seed of the counter-based random numbers.
     pub seed: u64,
+    /// Combinatorial BDPT only: the light subpaths of the pool each eye vertex is joined to
+    /// (`render.connections`, 1 to [`RenderSettings::MAX_CONNECTIONS`]).
+    pub connections: u32,
 }
 
 /// A render setting out of its valid range.
@@ -321,6 +332,11 @@ impl RenderSettings {
     pub const MAX_SPP: u32 = 1 << 24;
     /// The largest `max_depth` (and Russian-roulette start depth).
     pub const MAX_DEPTH: u32 = 1024;
+    /// The most light subpaths combinatorial BDPT joins each eye vertex to.
+    pub const MAX_CONNECTIONS: u32 = 64;
+    /// The default of [`RenderSettings::connections`] (chosen by measurement,
+    /// `docs/performance.md`).
+    pub const DEFAULT_CONNECTIONS: u32 = 2;
 
     /// Checks every setting against its range (the same rules as the scene file, so that the
     /// command line can check its overrides with it).
@@ -359,6 +375,13 @@ impl RenderSettings {
                 format!("must be in 1..={}", Self::MAX_DEPTH),
             ));
         }
+        if !(1..=Self::MAX_CONNECTIONS).contains(&self.connections) {
+            return Err(bad(
+                "render.connections",
+                &self.connections,
+                format!("must be in 1..={}", Self::MAX_CONNECTIONS),
+            ));
+        }
         if let Some(rr) = self.rr_depth {
             if !(1..=Self::MAX_DEPTH).contains(&rr) {
                 return Err(bad(
@@ -382,6 +405,7 @@ impl Default for RenderSettings {
             rr_depth: Some(5),
             integrator: IntegratorKind::Path,
             seed: 0,
+            connections: Self::DEFAULT_CONNECTIONS,
         }
     }
 }
