@@ -1,7 +1,7 @@
 //! Every technique converges to the path tracer's image: light tracing (`lt`) and bidirectional
 //! path tracing (`bdpt`) against `pt` by per-block Welch tests over independent seeds,
-//! Šidák-corrected, on the shipped Cornell box, McGuire's CornellBox-Original (and, for `bdpt`,
-//! CornellBox-Sphere with its mirror and glass), through a thin lens, a scene whose interpolated
+//! Šidák-corrected, on the shipped Cornell box, McGuire's CornellBox-Original (and, for `twoway`,
+//! `bdpt` and `cbdpt`, CornellBox-Sphere with its mirror and glass), through a thin lens, a scene whose interpolated
 //! normals make Veach's adjoint correction matter, at depth limits 1 and 2 and under an
 //! environment map; analytic furnaces; the environment seen directly; hard cases without NaN.
 
@@ -24,10 +24,11 @@ fn options() -> RenderOptions {
 }
 
 /// The techniques checked against the path tracer.
-const OTHERS: [IntegratorKind; 3] = [
+const OTHERS: [IntegratorKind; 4] = [
     IntegratorKind::LightTracing,
     IntegratorKind::TwoWay,
     IntegratorKind::Bidirectional,
+    IntegratorKind::Combinatorial,
 ];
 
 fn with(scene: &Scene, integrator: IntegratorKind) -> Scene {
@@ -53,7 +54,9 @@ fn assert_others_agree_with_pt(
         // seen directly, which bdpt samples as pt does (the same eye subpaths) and light tracing
         // by splats, far less noisily: the bias bdpt's test can tell is twice as large.
         let detectable = match technique {
-            IntegratorKind::Bidirectional | IntegratorKind::TwoWay => 2.0 * detectable,
+            IntegratorKind::Bidirectional
+            | IntegratorKind::TwoWay
+            | IntegratorKind::Combinatorial => 2.0 * detectable,
             _ => detectable,
         };
         assert_agrees_with_pt_at(scene, technique, 8, seeds, block, detectable, label)
@@ -164,7 +167,11 @@ fn bidirectional_techniques_agree_with_pt_on_cornell_box_sphere() {
     scene.settings.height = 48;
     scene.settings.spp = 16;
     let label = "CornellBox-Sphere";
-    for technique in [IntegratorKind::TwoWay, IntegratorKind::Bidirectional] {
+    for technique in [
+        IntegratorKind::TwoWay,
+        IntegratorKind::Bidirectional,
+        IntegratorKind::Combinatorial,
+    ] {
         assert_agrees_with_pt_at(&scene, technique, 8, 12, 8, 0.04, label);
     }
 }
@@ -302,6 +309,7 @@ fn furnace_matches_the_analytic_answer() {
             rr_depth: rr,
             integrator: technique,
             seed: 0,
+            ..RenderSettings::default()
         };
         let camera = Camera::look_at(
             Vec3::new(0.1, -0.05, 0.02),
@@ -346,6 +354,7 @@ fn the_environment_is_seen_directly_and_a_diffuse_sphere_under_it_has_its_albedo
             rr_depth: Some(4),
             integrator: technique,
             seed: 0,
+            ..RenderSettings::default()
         };
         let scene = single_material_scene(
             icosphere(Vec3::ZERO, 1.0, 4, false),
@@ -450,6 +459,7 @@ fn hard_cases_scene(max_depth: u32, integrator: IntegratorKind) -> Scene {
             rr_depth: Some(3),
             integrator,
             seed: 0,
+            ..RenderSettings::default()
         },
         warnings: Vec::new(),
     }
@@ -581,6 +591,7 @@ fn a_constant_environment_map_renders_as_the_uniform_dome() {
             rr_depth: Some(4),
             integrator,
             seed: 0,
+            ..RenderSettings::default()
         };
         let scene = single_material_scene(
             icosphere(Vec3::ZERO, 1.0, 4, false),
@@ -642,4 +653,60 @@ fn auto_runs_the_technique_the_plan_picks() {
         Some(IntegratorKind::Auto)
     );
     assert!(IntegratorKind::names().contains("\"auto\""));
+}
+
+#[test]
+fn cbdpt_with_a_small_pool_and_three_connections_agrees_with_pt() {
+    // A pool of about a quarter of a light subpath per pixel (an odd size): the lens
+    // connections then have a quarter of the eye samples' count, which their weights must
+    // account for, and every light subpath is shared by many eye vertices.
+    let mut scene = shipped_cornell_box(48, 16, 8);
+    scene.settings.pool = 48 * 48 / 4 + 7;
+    scene.settings.connections = 3;
+    assert_agrees_with_pt_at(
+        &scene,
+        IntegratorKind::Combinatorial,
+        8,
+        12,
+        8,
+        0.04,
+        "scenes/cornell-box.toml, pool 583, 3 connections",
+    );
+}
+
+#[test]
+fn cbdpt_image_does_not_depend_on_threads_tiles_or_waves() {
+    // The pool is a function of the sample index, so the stages' split over workers, waves and
+    // tiles changes no bit.
+    let scene = with(
+        &shipped_cornell_box(24, 6, 6),
+        IntegratorKind::Combinatorial,
+    );
+    let (a, sa) = render_cpu(
+        &scene,
+        &RenderOptions {
+            threads: 1,
+            wave_size: 64,
+            tile_size: 5,
+            samples_per_pass: 1,
+            ..RenderOptions::default()
+        },
+    );
+    let (b, sb) = render_cpu(
+        &scene,
+        &RenderOptions {
+            threads: 3,
+            wave_size: 1000,
+            waves_per_worker: 3,
+            tile_size: 16,
+            samples_per_pass: 4,
+            ..RenderOptions::default()
+        },
+    );
+    assert_eq!(sa.totals.samples, 24 * 24 * 6);
+    assert_eq!(sa.totals.samples, sb.totals.samples);
+    assert!(sa.totals.splats > 0 && sa.totals.shadow_rays > 0);
+    assert!(a.iter().any(|p| p.max_element() > 0.0), "a black image");
+    let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+    assert_eq!(differing, 0, "{differing} pixels differ");
 }

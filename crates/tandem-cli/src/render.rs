@@ -465,6 +465,10 @@ pub struct Overrides {
     /// scene file's render.connections).
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_CONNECTIONS as i64))]
     pub connections: Option<u32>,
+    /// cbdpt: light subpaths in the pool of each sample index, 0 to 1048576; 0 (the default)
+    /// takes one per pixel, at most 65536 (overrides the scene file's render.pool).
+    #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_POOL as i64))]
+    pub pool: Option<u32>,
 }
 
 /// Parses a technique's name for `--integrator`.
@@ -509,6 +513,9 @@ pub fn load_scene(path: &Path, o: &Overrides) -> Result<tandem::scene::Scene> {
         }
         if let Some(c) = o.connections {
             s.connections = c;
+        }
+        if let Some(c) = o.pool {
+            s.pool = c;
         }
         if let Some(k) = o.integrator {
             s.integrator = k;

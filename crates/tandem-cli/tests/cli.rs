@@ -384,6 +384,7 @@ fn every_technique_renders_by_name_and_auto_says_what_it_ran() {
         ("lt", "by lt "),
         ("twoway", "by twoway "),
         ("bdpt", "by bdpt "),
+        ("cbdpt", "by cbdpt "),
         ("auto", "by pt (auto) "),
     ] {
         let out = dir.join(format!("{name}.exr"));
@@ -405,7 +406,7 @@ fn every_technique_renders_by_name_and_auto_says_what_it_ran() {
     let o = render_tiny(&["--integrator", "bidir"]);
     assert_eq!(o.status.code(), Some(2));
     let err = text(&o.stderr);
-    for name in ["pt", "lt", "twoway", "bdpt", "auto"] {
+    for name in ["pt", "lt", "twoway", "bdpt", "cbdpt", "auto"] {
         assert!(err.contains(name), "{name} missing from {err}");
     }
 }

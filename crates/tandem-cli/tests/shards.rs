@@ -103,7 +103,7 @@ fn same_bytes(a: &Path, b: &Path) -> bool {
 #[test]
 fn merged_shards_are_the_single_render_byte_for_byte() {
     let dir = scratch("identical");
-    for integrator in ["pt", "lt", "twoway", "bdpt"] {
+    for integrator in ["pt", "lt", "twoway", "bdpt", "cbdpt"] {
         let spp = 9;
         let single = dir.join(format!("{integrator}-single.exr"));
         ok(render(integrator, spp, &["--out", s(&single)]));

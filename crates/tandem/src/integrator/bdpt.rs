@@ -285,7 +285,7 @@ impl Counts {
             let pixels = s.width as u64 * s.height as u64;
             Counts {
                 connections: s.connections as f32,
-                lens: (pool_paths(s.width, s.height) as f64 / pixels as f64) as f32,
+                lens: (s.pool_paths() as f64 / pixels as f64) as f32,
             }
         } else {
             Counts {
@@ -294,15 +294,6 @@ impl Counts {
             }
         }
     }
-}
-
-/// The most light subpaths in one pool of combinatorial BDPT (bounds the pool's memory).
-pub const MAX_POOL_PATHS: u32 = 1 << 16;
-
-/// The light subpaths in each pool of combinatorial BDPT for an image of `width × height`:
-/// one per pixel, at most [`MAX_POOL_PATHS`].
-pub fn pool_paths(width: u32, height: u32) -> u32 {
-    (width as u64 * height as u64).min(MAX_POOL_PATHS as u64) as u32
 }
 
 /// A wave of bidirectional samples.

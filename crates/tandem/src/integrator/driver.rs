@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Barrier, OnceLock, RwLock};
 use std::time::{Duration, Instant};
 
-use super::bdpt::{pool_paths, BdptWave, LightVertex, PoolSink, PoolView, Stage};
+use super::bdpt::{BdptWave, LightVertex, PoolSink, PoolView, Stage};
 use super::context::RenderContext;
 use super::light_tracing::LightWave;
 use super::path::{self, MaterialLanes, PathWave, Shading};
@@ -678,7 +678,7 @@ fn combinatorial(
     totals: &mut WorkerStats,
 ) -> usize {
     let s = ctx.settings;
-    let paths = pool_paths(s.width, s.height) as usize;
+    let paths = s.pool_paths() as usize;
     let mut shared = PoolShared {
         barrier: OnceLock::new(),
         stop: AtomicBool::new(false),

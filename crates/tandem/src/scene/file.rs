@@ -119,6 +119,7 @@ struct RenderEntry {
     rr_depth: Option<RrDepth>,
     seed: Option<i64>,
     connections: Option<i64>,
+    pool: Option<i64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -519,6 +520,9 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
     }
     if let Some(c) = r.connections {
         s.connections = to_u32("render.connections", c)?;
+    }
+    if let Some(c) = r.pool {
+        s.pool = to_u32("render.pool", c)?;
     }
     if let Some(name) = &r.integrator {
         s.integrator = IntegratorKind::from_name(name).ok_or_else(|| {

@@ -309,6 +309,22 @@ pub struct RenderSettings {
     /// Combinatorial BDPT only: the light subpaths of the pool each eye vertex is joined to
     /// (`render.connections`, 1 to [`RenderSettings::MAX_CONNECTIONS`]).
     pub connections: u32,
+    /// Combinatorial BDPT only: the light subpaths in the pool of each sample index
+    /// (`render.pool`, at most [`RenderSettings::MAX_POOL`]); 0 takes one per pixel, at most
+    /// [`RenderSettings::DEFAULT_MAX_POOL`] ([`RenderSettings::pool_paths`]).
+    pub pool: u32,
+}
+
+impl RenderSettings {
+    /// The light subpaths in each pool of combinatorial BDPT: [`RenderSettings::pool`], or
+    /// where that is 0 one per pixel, at most [`RenderSettings::DEFAULT_MAX_POOL`].
+    pub fn pool_paths(&self) -> u32 {
+        if self.pool > 0 {
+            self.pool
+        } else {
+            (self.width as u64 * self.height as u64).min(Self::DEFAULT_MAX_POOL as u64) as u32
+        }
+    }
 }
 
 /// A render setting out of its valid range.
@@ -337,6 +353,10 @@ impl RenderSettings {
     /// The default of [`RenderSettings::connections`] (chosen by measurement,
     /// `docs/performance.md`).
     pub const DEFAULT_CONNECTIONS: u32 = 2;
+    /// The largest pool of combinatorial BDPT ([`RenderSettings::pool`]).
+    pub const MAX_POOL: u32 = 1 << 20;
+    /// The largest pool [`RenderSettings::pool`] = 0 takes (bounds the pool's memory).
+    pub const DEFAULT_MAX_POOL: u32 = 1 << 16;
 
     /// Checks every setting against its range (the same rules as the scene file, so that the
     /// command line can check its overrides with it).
@@ -382,6 +402,16 @@ impl RenderSettings {
                 format!("must be in 1..={}", Self::MAX_CONNECTIONS),
             ));
         }
+        if self.pool > Self::MAX_POOL {
+            return Err(bad(
+                "render.pool",
+                &self.pool,
+                format!(
+                    "must be in 0..={} (0: one light subpath per pixel)",
+                    Self::MAX_POOL
+                ),
+            ));
+        }
         if let Some(rr) = self.rr_depth {
             if !(1..=Self::MAX_DEPTH).contains(&rr) {
                 return Err(bad(
@@ -406,6 +436,7 @@ impl Default for RenderSettings {
             integrator: IntegratorKind::Path,
             seed: 0,
             connections: Self::DEFAULT_CONNECTIONS,
+            pool: 0,
         }
     }
 }
