@@ -461,12 +461,12 @@ pub struct Overrides {
     /// render plan's pick); overrides the scene file's render.integrator.
     #[arg(long, value_parser = parse_integrator)]
     pub integrator: Option<tandem::scene::IntegratorKind>,
-    /// cbdpt: light subpaths of the pool joined to each eye vertex, 1 to 64 (overrides the
-    /// scene file's render.connections).
+    /// cbdpt: light subpaths of the pool joined to each eye vertex, 1 to 64, default 1
+    /// (overrides the scene file's render.connections).
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_CONNECTIONS as i64))]
     pub connections: Option<u32>,
     /// cbdpt: light subpaths in the pool of each sample index, 0 to 1048576; 0 (the default)
-    /// takes one per pixel, at most 65536 (overrides the scene file's render.pool).
+    /// takes one per four pixels, at most 65536 (overrides the scene file's render.pool).
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_POOL as i64))]
     pub pool: Option<u32>,
 }

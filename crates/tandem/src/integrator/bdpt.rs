@@ -48,6 +48,17 @@
 //! one shadow batch. A contribution waits in the wave until its shadow ray is answered: to the
 //! film as a splat (`t = 1`) or to the slot's pixel sum; a slot whose eye subpath ended waits
 //! for its last answers before its sample goes to the film and the slot takes the next one.
+//!
+//! # Combinatorial BDPT
+//!
+//! The same wave runs the two stages of `cbdpt` ([`Stage`]; the driver sequences them per
+//! sample index): [`Stage::PoolLight`] traces the light subpaths of a sample index's pool
+//! (joined to the lens, stored in the worker's buffer), [`Stage::PoolEye`] the eye subpaths,
+//! joining each non-delta eye vertex to the vertices of `connections` light subpaths picked
+//! uniformly from the pool. The MIS weights count the strategies' samples per eye sample
+//! (`Counts`: `connections` for the vertex connections, pool size over pixel count for the
+//! lens connections), put into the recursive `dVCM` as VCM puts its merging factor there; the
+//! derivation is in `docs/design.md`.
 
 // `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

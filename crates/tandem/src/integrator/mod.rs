@@ -7,7 +7,8 @@
 //!   lane-wide kernels per BSDF kind.
 //! - [`light_tracing`]: light paths from the emitters, every vertex joined to the camera.
 //! - [`bdpt`]: bidirectional path tracing, every (s, t) strategy, Veach's power heuristic in
-//!   Georgiev's recursive form.
+//!   Georgiev's recursive form; two-way path tracing and combinatorial BDPT (a pool of light
+//!   subpaths per sample index shared by every pixel) on the same wave.
 //!
 //! Every random number is keyed by (seed, pixel, sample, dimension) and the film accumulates
 //! exactly, so the image does not depend on the thread count, the wave size, or which tracer

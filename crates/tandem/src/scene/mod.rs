@@ -310,19 +310,23 @@ pub struct RenderSettings {
     /// (`render.connections`, 1 to [`RenderSettings::MAX_CONNECTIONS`]).
     pub connections: u32,
     /// Combinatorial BDPT only: the light subpaths in the pool of each sample index
-    /// (`render.pool`, at most [`RenderSettings::MAX_POOL`]); 0 takes one per pixel, at most
-    /// [`RenderSettings::DEFAULT_MAX_POOL`] ([`RenderSettings::pool_paths`]).
+    /// (`render.pool`, at most [`RenderSettings::MAX_POOL`]); 0 takes one per four pixels, at
+    /// most [`RenderSettings::DEFAULT_MAX_POOL`] ([`RenderSettings::pool_paths`]).
     pub pool: u32,
 }
 
 impl RenderSettings {
     /// The light subpaths in each pool of combinatorial BDPT: [`RenderSettings::pool`], or
-    /// where that is 0 one per pixel, at most [`RenderSettings::DEFAULT_MAX_POOL`].
+    /// where that is 0 one per four pixels (at least one), at most
+    /// [`RenderSettings::DEFAULT_MAX_POOL`] (the default measured best,
+    /// `docs/performance.md`).
     pub fn pool_paths(&self) -> u32 {
         if self.pool > 0 {
             self.pool
         } else {
-            (self.width as u64 * self.height as u64).min(Self::DEFAULT_MAX_POOL as u64) as u32
+            (self.width as u64 * self.height as u64)
+                .div_ceil(4)
+                .min(Self::DEFAULT_MAX_POOL as u64) as u32
         }
     }
 }
@@ -352,7 +356,7 @@ impl RenderSettings {
     pub const MAX_CONNECTIONS: u32 = 64;
     /// The default of [`RenderSettings::connections`] (chosen by measurement,
     /// `docs/performance.md`).
-    pub const DEFAULT_CONNECTIONS: u32 = 2;
+    pub const DEFAULT_CONNECTIONS: u32 = 1;
     /// The largest pool of combinatorial BDPT ([`RenderSettings::pool`]).
     pub const MAX_POOL: u32 = 1 << 20;
     /// The largest pool [`RenderSettings::pool`] = 0 takes (bounds the pool's memory).
@@ -407,7 +411,7 @@ impl RenderSettings {
                 "render.pool",
                 &self.pool,
                 format!(
-                    "must be in 0..={} (0: one light subpath per pixel)",
+                    "must be in 0..={} (0: one light subpath per four pixels)",
                     Self::MAX_POOL
                 ),
             ));
