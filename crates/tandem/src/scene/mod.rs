@@ -218,6 +218,10 @@ pub enum IntegratorKind {
     /// Bidirectional path tracing: every (s, t) strategy joining a light and an eye subpath,
     /// weighted by the power heuristic (`bdpt`).
     Bidirectional,
+    /// Combinatorial bidirectional path tracing (Pajot et al. 2011): a pool of light subpaths
+    /// per sample index shared by every pixel's eye subpath of that index, each eye vertex
+    /// joined to [`RenderSettings::connections`] light subpaths of the pool (`cbdpt`).
+    Combinatorial,
     /// The technique the render plan picks ([`crate::plan::RenderPlan::choose_integrator`]);
     /// resolved before the render starts (`auto`).
     Auto,
@@ -226,11 +230,12 @@ pub enum IntegratorKind {
 impl IntegratorKind {
     /// Every technique, in the order the documentation lists them ([`IntegratorKind::Auto`]
     /// picks one of these).
-    pub const ALL: [IntegratorKind; 4] = [
+    pub const ALL: [IntegratorKind; 5] = [
         IntegratorKind::Path,
         IntegratorKind::LightTracing,
         IntegratorKind::TwoWay,
         IntegratorKind::Bidirectional,
+        IntegratorKind::Combinatorial,
     ];
 
     /// The short name the scene file and the command line use.
@@ -240,17 +245,20 @@ impl IntegratorKind {
             IntegratorKind::LightTracing => "lt",
             IntegratorKind::TwoWay => "twoway",
             IntegratorKind::Bidirectional => "bdpt",
+            IntegratorKind::Combinatorial => "cbdpt",
             IntegratorKind::Auto => "auto",
         }
     }
 
-    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`, `auto`), or `None`.
+    /// The technique named `name` (`pt` or its older name `path`, `lt`, `twoway`, `bdpt`,
+    /// `cbdpt`, `auto`), or `None`.
     pub fn from_name(name: &str) -> Option<IntegratorKind> {
         match name {
             "pt" | "path" => Some(IntegratorKind::Path),
             "lt" => Some(IntegratorKind::LightTracing),
             "twoway" => Some(IntegratorKind::TwoWay),
             "bdpt" => Some(IntegratorKind::Bidirectional),
+            "cbdpt" => Some(IntegratorKind::Combinatorial),
             "auto" => Some(IntegratorKind::Auto),
             _ => None,
         }
@@ -301,6 +309,29 @@ pub struct RenderSettings {
     pub integrator: IntegratorKind,
     /// Seed of the counter-based random numbers.
     pub seed: u64,
+    /// Combinatorial BDPT only: the light subpaths of the pool each eye vertex is joined to
+    /// (`render.connections`, 1 to [`RenderSettings::MAX_CONNECTIONS`]).
+    pub connections: u32,
+    /// Combinatorial BDPT only: the light subpaths in the pool of each sample index
+    /// (`render.pool`, at most [`RenderSettings::MAX_POOL`]); 0 takes one per four pixels, at
+    /// most [`RenderSettings::DEFAULT_MAX_POOL`] ([`RenderSettings::pool_paths`]).
+    pub pool: u32,
+}
+
+impl RenderSettings {
+    /// The light subpaths in each pool of combinatorial BDPT: [`RenderSettings::pool`], or
+    /// where that is 0 one per four pixels (at least one), at most
+    /// [`RenderSettings::DEFAULT_MAX_POOL`] (the default measured best,
+    /// `docs/performance.md`).
+    pub fn pool_paths(&self) -> u32 {
+        if self.pool > 0 {
+            self.pool
+        } else {
+            (self.width as u64 * self.height as u64)
+                .div_ceil(4)
+                .min(Self::DEFAULT_MAX_POOL as u64) as u32
+        }
+    }
 }
 
 /// A render setting out of its valid range.
@@ -324,6 +355,15 @@ impl RenderSettings {
     pub const MAX_SPP: u32 = 1 << 24;
     /// The largest `max_depth` (and Russian-roulette start depth).
     pub const MAX_DEPTH: u32 = 1024;
+    /// The most light subpaths combinatorial BDPT joins each eye vertex to.
+    pub const MAX_CONNECTIONS: u32 = 64;
+    /// The default of [`RenderSettings::connections`] (chosen by measurement,
+    /// `docs/performance.md`).
+    pub const DEFAULT_CONNECTIONS: u32 = 1;
+    /// The largest pool of combinatorial BDPT ([`RenderSettings::pool`]).
+    pub const MAX_POOL: u32 = 1 << 20;
+    /// The largest pool [`RenderSettings::pool`] = 0 takes (bounds the pool's memory).
+    pub const DEFAULT_MAX_POOL: u32 = 1 << 16;
 
     /// Checks every setting against its range (the same rules as the scene file, so that the
     /// command line can check its overrides with it).
@@ -362,6 +402,23 @@ impl RenderSettings {
                 format!("must be in 1..={}", Self::MAX_DEPTH),
             ));
         }
+        if !(1..=Self::MAX_CONNECTIONS).contains(&self.connections) {
+            return Err(bad(
+                "render.connections",
+                &self.connections,
+                format!("must be in 1..={}", Self::MAX_CONNECTIONS),
+            ));
+        }
+        if self.pool > Self::MAX_POOL {
+            return Err(bad(
+                "render.pool",
+                &self.pool,
+                format!(
+                    "must be in 0..={} (0: one light subpath per four pixels)",
+                    Self::MAX_POOL
+                ),
+            ));
+        }
         if let Some(rr) = self.rr_depth {
             if !(1..=Self::MAX_DEPTH).contains(&rr) {
                 return Err(bad(
@@ -385,6 +442,8 @@ impl Default for RenderSettings {
             rr_depth: Some(5),
             integrator: IntegratorKind::Path,
             seed: 0,
+            connections: Self::DEFAULT_CONNECTIONS,
+            pool: 0,
         }
     }
 }
