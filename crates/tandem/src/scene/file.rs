@@ -74,7 +74,16 @@ struct SceneFile {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ModelEntry {
-    path: String,
+    /// An OBJ file, relative to the scene file; or `generator` instead.
+    path: Option<String>,
+    /// A generated model (`super::generate`): `"city"`, `"courtyard"` or `"spheres"`.
+    generator: Option<String>,
+    /// `city`: the triangle count to approach.
+    triangles: Option<i64>,
+    /// `city`, `spheres`: the layout's seed.
+    seed: Option<i64>,
+    /// `courtyard`: arches per short side of the yard.
+    arches: Option<i64>,
     #[serde(default)]
     transform: Vec<TransformOp>,
     /// Mitsuba's OBJ option: ignore the file's vertex normals and shade with the geometric one.
@@ -187,7 +196,45 @@ pub fn load_scene_file(
     let mut mesh = Mesh::default();
     let mut materials = Vec::new();
     for (i, entry) in file.model.iter().enumerate() {
-        let model_path = dir.join(&entry.path);
+        let path_key = match (&entry.path, &entry.generator) {
+            (Some(p), None) => p,
+            (None, Some(_)) => {
+                let matrix = compose(&entry.transform)
+                    .map_err(|e| invalid(format!("model[{i}] (generator): {e}")))?;
+                let mut part = generated(entry, i).map_err(&invalid)?;
+                super::generate::transform_mesh(&mut part.mesh, matrix);
+                if entry.face_normals {
+                    part.mesh.normals.clear();
+                }
+                mesh.append(part.mesh, materials.len() as u32);
+                materials.extend(part.materials);
+                continue;
+            }
+            (Some(_), Some(_)) => {
+                return Err(invalid(format!(
+                    "model[{i}] has both path and generator: give one (an OBJ file, or a generated model)"
+                )))
+            }
+            (None, None) => {
+                return Err(invalid(format!(
+                    "model[{i}] needs path = \"....obj\" or generator = {}",
+                    super::generate::GeneratorParams::NAMES
+                )))
+            }
+        };
+        for (key, given) in [
+            ("triangles", entry.triangles.is_some()),
+            ("seed", entry.seed.is_some()),
+            ("arches", entry.arches.is_some()),
+        ] {
+            if given {
+                return Err(invalid(format!(
+                    "model[{i}].{key} only applies to a generated model (generator = ...), not to path = \"{path_key}\""
+                )));
+            }
+        }
+        let entry_path = path_key;
+        let model_path = dir.join(entry_path);
         let is_obj = model_path
             .extension()
             .and_then(|e| e.to_str())
@@ -195,11 +242,11 @@ pub fn load_scene_file(
         if !is_obj {
             return Err(invalid(format!(
                 "model[{i}].path = \"{}\": only .obj models are supported",
-                entry.path
+                entry_path
             )));
         }
         let matrix = compose(&entry.transform)
-            .map_err(|e| invalid(format!("model[{i}] (\"{}\"): {e}", entry.path)))?;
+            .map_err(|e| invalid(format!("model[{i}] (\"{}\"): {e}", entry_path)))?;
         let options = ObjOptions {
             face_normals: entry.face_normals,
         };
@@ -426,6 +473,71 @@ pub fn load_scene_file(
         scene.add_default_light_if_dark();
     }
     Ok(scene)
+}
+
+/// The model of a `[[model]]` table with `generator = ...`, its keys checked.
+fn generated(entry: &ModelEntry, i: usize) -> Result<super::generate::GeneratedModel, String> {
+    use super::generate::{city, courtyard, generate, GeneratorParams};
+    let name = entry.generator.as_deref().unwrap_or_default();
+    let not_for = |key: &str, given: bool| {
+        if given {
+            Err(format!(
+                "model[{i}].{key} does not apply to generator = \"{name}\""
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let seed = match entry.seed {
+        None => 1,
+        Some(s) => u64::try_from(s)
+            .map_err(|_| format!("model[{i}].seed = {s} is invalid: must be non-negative"))?,
+    };
+    let params = match name {
+        "city" => {
+            not_for("arches", entry.arches.is_some())?;
+            let n = entry.triangles.unwrap_or(100_000);
+            let triangles = u64::try_from(n)
+                .ok()
+                .filter(|n| (city::MIN_TRIANGLES..=city::MAX_TRIANGLES).contains(n))
+                .ok_or_else(|| {
+                    format!(
+                        "model[{i}].triangles = {n} is invalid: must be in {}..={}",
+                        city::MIN_TRIANGLES,
+                        city::MAX_TRIANGLES
+                    )
+                })?;
+            GeneratorParams::City { triangles, seed }
+        }
+        "courtyard" => {
+            not_for("triangles", entry.triangles.is_some())?;
+            not_for("seed", entry.seed.is_some())?;
+            let n = entry.arches.unwrap_or(5);
+            let arches = u32::try_from(n)
+                .ok()
+                .filter(|n| (courtyard::MIN_ARCHES..=courtyard::MAX_ARCHES).contains(n))
+                .ok_or_else(|| {
+                    format!(
+                        "model[{i}].arches = {n} is invalid: must be in {}..={}",
+                        courtyard::MIN_ARCHES,
+                        courtyard::MAX_ARCHES
+                    )
+                })?;
+            GeneratorParams::Courtyard { arches }
+        }
+        "spheres" => {
+            not_for("triangles", entry.triangles.is_some())?;
+            not_for("arches", entry.arches.is_some())?;
+            GeneratorParams::Spheres { seed }
+        }
+        other => {
+            return Err(format!(
+                "model[{i}].generator = \"{other}\" is unknown (generators: {})",
+                GeneratorParams::NAMES
+            ))
+        }
+    };
+    generate(&params).map_err(|e| format!("model[{i}].{e}"))
 }
 
 /// The line of the key that an error message starts with (`image.width = 0 ...`,

@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod error;
 pub mod file;
+pub mod generate;
 pub mod material;
 mod mtl;
 pub mod obj;
