@@ -2,7 +2,7 @@
 """Trace a Tandem ray file with Embree 4 (through the `embreex` bindings) and report rays/s.
 
     pip install embreex numpy
-    python3 scripts/embree_bench.py MESH.obj RAYS.bin [--threads 2] [--repeat 5] [--hits OUT.bin]
+    python3 scripts/embree_bench.py MESH.obj RAYS.bin [MORE.bin ...] [--threads 2] [--repeat 5] [--hits OUT.bin]
 
 Reads the same inputs as `tandem trace`: an OBJ mesh (positions only; polygons fan-triangulated
 in file order, like tobj's `triangulate`, so triangle indices match) and a ray file of 8
@@ -62,6 +62,16 @@ def load_obj(path):
     return v[t]
 
 
+def resident_mib():
+    """(VmRSS, VmHWM) of this process in MiB from /proc/self/status, or (None, None)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            fields = dict(line.split(":", 1) for line in f if ":" in line)
+        return tuple(int(fields[k].split()[0]) / 1024 for k in ("VmRSS", "VmHWM"))
+    except (OSError, KeyError, ValueError):
+        return (None, None)
+
+
 def load_rays(path):
     raw = np.fromfile(path, dtype="<f4")
     if raw.size % 8:
@@ -70,32 +80,20 @@ def load_rays(path):
     return rays
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("mesh")
-    ap.add_argument("rays")
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--hits", help="write hits in Tandem's hit format")
-    args = ap.parse_args()
-
-    tris = load_obj(args.mesh)
-    rays = load_rays(args.rays)
+def prepare(path):
+    """Origins, directions and tmax of a ray file, as embreex wants them."""
+    rays = load_rays(path)
     if np.any(rays[:, 6] != 0.0):
-        sys.exit(f"{args.rays}: embreex cannot set tmin; every tmin must be 0")
+        sys.exit(f"{path}: embreex cannot set tmin; every tmin must be 0")
     origins = np.ascontiguousarray(rays[:, 0:3])
     dirs = np.ascontiguousarray(rays[:, 3:6])
     tmax = np.ascontiguousarray(np.minimum(rays[:, 7], np.float32(1e37)))
+    return origins, dirs, tmax
 
-    start = time.perf_counter()
-    scene = rtcore_scene.EmbreeScene(robust=True)
-    TriangleMesh(scene, tris)
-    # embreex commits lazily on the first run; trace one ray to time the build.
-    scene.run(origins[:1], dirs[:1], dists=tmax[:1].copy(), query="INTERSECT")
-    build = time.perf_counter() - start
-    print(f"mesh {args.mesh}: {len(tris)} triangles; Embree build (robust) {build * 1e3:.1f} ms")
 
-    n = len(rays)
+def trace(scene, path, origins, dirs, tmax, args, hits_path):
+    """Traces one ray file `args.repeat` times in `args.threads` threads; prints the rates."""
+    n = len(origins)
     bounds = np.linspace(0, n, args.threads + 1).astype(int)
     prim = np.empty(n, dtype=np.int32)
     tfar = np.empty(n, dtype=np.float32)
@@ -126,7 +124,7 @@ def main():
             tfar[lo:hi] = r["tfar"]
     hit = prim >= 0
     print(
-        f"rays {args.rays}: {n} rays, {int(hit.sum())} hit ({100.0 * hit.mean():.1f} %), "
+        f"rays {path}: {n} rays, {int(hit.sum())} hit ({100.0 * hit.mean():.1f} %), "
         f"{args.threads} threads, closest hit"
     )
     print(
@@ -137,12 +135,48 @@ def main():
         f"median {statistics.median(cpu_rates) / 1e6:.2f} Mrays per CPU-second "
         "(all threads' CPU time; less sensitive to a busy machine)"
     )
-    if args.hits:
+    if hits_path:
         out = np.empty(n, dtype=[("prim", "<i4"), ("t", "<f4")])
         out["prim"] = np.where(hit, prim, -1)
         out["t"] = np.where(hit, tfar, np.float32(np.inf))
-        out.tofile(args.hits)
-        print(f"hits written to {args.hits}")
+        out.tofile(hits_path)
+        print(f"hits written to {hits_path}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("mesh")
+    ap.add_argument("rays", nargs="+", help="one or more ray files, traced after one build")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--hits", help="write hits in Tandem's hit format (of the first ray file)")
+    args = ap.parse_args()
+
+    t0 = time.perf_counter()
+    tris = load_obj(args.mesh)
+    load = time.perf_counter() - t0
+    files = [(path, prepare(path)) for path in args.rays]
+    first = files[0][1]
+
+    rss_before, _ = resident_mib()
+    start = time.perf_counter()
+    scene = rtcore_scene.EmbreeScene(robust=True)
+    TriangleMesh(scene, tris)
+    # embreex commits lazily on the first run; trace one ray to time the build.
+    scene.run(first[0][:1], first[1][:1], dists=first[2][:1].copy(), query="INTERSECT")
+    build = time.perf_counter() - start
+    print(f"mesh {args.mesh}: {len(tris)} triangles; Embree build (robust) {build * 1e3:.1f} ms")
+    print(f"OBJ read by this script in {load:.1f} s (pure Python, not Embree's time)")
+    rss_after, hwm = resident_mib()
+    if rss_before is not None:
+        print(
+            f"resident set {rss_after:.1f} MiB after the build, {rss_after - rss_before:.1f} MiB "
+            f"more than before it ({(rss_after - rss_before) * 2**20 / max(len(tris), 1):.1f} B "
+            f"per triangle: what Embree allocated, its BVH and any copy of the vertices); "
+            f"peak {hwm:.1f} MiB"
+        )
+    for k, (path, (origins, dirs, tmax)) in enumerate(files):
+        trace(scene, path, origins, dirs, tmax, args, args.hits if k == 0 else None)
 
 
 if __name__ == "__main__":

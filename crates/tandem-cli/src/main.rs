@@ -1,4 +1,4 @@
-//! `tandem`: render scenes (whole or in shards, merged exactly), inspect them, compare modes, and trace ray files.
+//! `tandem`: render scenes (whole or in shards, merged exactly), inspect them, compare modes, trace ray files, and generate scenes.
 //!
 //! Exit status: 0 on success, 1 on an error (printed once, on one `error:` line), 2 for a
 //! command line that does not parse (clap's usage error), 130 when Ctrl-C stopped a render (the
@@ -7,6 +7,7 @@
 mod bench;
 mod compare;
 mod cpu_time;
+mod generate;
 mod info;
 mod merge;
 mod mode;
@@ -45,6 +46,9 @@ enum Command {
     Rays(trace::RaysArgs),
     /// Measure images against a reference: relative MSE, MSE, mean ratio.
     Compare(compare::CompareArgs),
+    /// Write a generated scene (city, courtyard, spheres) as OBJ + MTL + scene file, or the
+    /// spheres scene's sky map as an EXR.
+    Generate(generate::GenerateArgs),
 }
 
 /// The exit status of a render that Ctrl-C stopped (128 + SIGINT, the shell's convention).
@@ -63,6 +67,7 @@ fn main() -> ExitCode {
         Command::Trace(a) => trace::run_trace(&a).map(|()| ExitCode::SUCCESS),
         Command::Rays(a) => trace::run_rays(&a).map(|()| ExitCode::SUCCESS),
         Command::Compare(a) => compare::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Generate(a) => generate::run(&a).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

@@ -70,14 +70,20 @@ pub enum RayKind {
     Coherent,
     /// Random origins inside the mesh bounds, uniformly random directions.
     Incoherent,
+    /// The closest-hit rays the path tracer traces (camera rays and the extension rays of every
+    /// bounce) while rendering MESH, which may also be a scene file: its camera, image size
+    /// and lights. Recorded as the workers submit them, so with several threads their order
+    /// varies from run to run.
+    Path,
 }
 
 /// Arguments of `tandem rays`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct RaysArgs {
-    /// OBJ mesh whose bounds the rays are made for.
+    /// OBJ mesh whose bounds the rays are made for (with `--kind path`, an OBJ or a scene
+    /// file to render).
     pub mesh: PathBuf,
-    /// coherent (camera) or incoherent (random) rays.
+    /// coherent (camera), incoherent (random) or path (the path tracer's) rays.
     #[arg(long)]
     pub kind: RayKind,
     /// Number of rays.
@@ -96,8 +102,12 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
     if args.threads == 0 || args.repeat == 0 {
         bail!("--threads and --repeat must be at least 1");
     }
+    let load_start = Instant::now();
     let tris = rayfile::read_obj_triangles(&args.mesh)?;
+    let load = load_start.elapsed();
+    let rss_loaded = resident_mib();
     let rays = rayfile::read_rays(&args.rays)?;
+    let rss_rays = resident_mib();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build()
@@ -118,6 +128,19 @@ pub fn run_trace(args: &TraceArgs) -> Result<()> {
         bvh.layout_node_count(),
         bvh.layout_bytes() as f64 / (1 << 20) as f64
     );
+    println!("OBJ read in {:.2} s", load.as_secs_f64());
+    if let (Some((loaded, _)), Some((with_rays, _)), Some((built, peak))) =
+        (rss_loaded, rss_rays, resident_mib())
+    {
+        let n = tris.len().max(1) as f64;
+        let bvh_mib = built - with_rays;
+        println!(
+            "resident set {built:.1} MiB after the build ({:.1} B per triangle; the triangles as read {loaded:.1} MiB), \
+             the build added {bvh_mib:.1} MiB ({:.1} B per triangle: the BVH with its own copy of the triangles); peak {peak:.1} MiB",
+            built * 1048576.0 / n,
+            bvh_mib * 1048576.0 / n,
+        );
+    }
     let (tracer, note) = make_tracer(args.mode, &args.gpu, Arc::clone(&bvh))?;
     println!("{note}");
     let mut hits = vec![Hit::MISS; rays.len()];
@@ -284,6 +307,18 @@ fn trace_queued(
     }
 }
 
+/// `(VmRSS, VmHWM)` of this process in MiB, from `/proc/self/status` (Linux); `None`
+/// elsewhere.
+fn resident_mib() -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let field = |name: &str| -> Option<f64> {
+        let line = status.lines().find(|l| l.starts_with(name))?;
+        let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kib / 1024.0)
+    };
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
 /// SplitMix64, for reproducible benchmark rays.
 struct Rng(u64);
 
@@ -328,7 +363,8 @@ pub fn make_rays(kind: RayKind, lo: Vec3, hi: Vec3, count: usize, seed: u64) -> 
                 })
                 .collect()
         }
-        RayKind::Incoherent => {
+        // Path rays come from a render (`path_rays`); asked for here, they are the random ones.
+        RayKind::Incoherent | RayKind::Path => {
             let mut rng = Rng(seed);
             (0..count)
                 .map(|_| {
@@ -349,8 +385,67 @@ pub fn make_rays(kind: RayKind, lo: Vec3, hi: Vec3, count: usize, seed: u64) -> 
     }
 }
 
+/// A CPU tracer that keeps a copy of the first `cap` closest-hit rays it is asked to trace.
+struct Recorder {
+    inner: tandem::tracer::CpuTracer,
+    cap: usize,
+    rays: Arc<std::sync::Mutex<Vec<Ray>>>,
+}
+
+impl Tracer for Recorder {
+    fn name(&self) -> String {
+        "cpu (recording rays)".into()
+    }
+
+    fn trace(&self, batch: &mut RayBatch) {
+        {
+            let mut rays = self.rays.lock().unwrap_or_else(|e| e.into_inner());
+            let room = self.cap.saturating_sub(rays.len()).min(batch.closest.len());
+            rays.extend_from_slice(&batch.closest[..room]);
+        }
+        self.inner.trace(batch);
+    }
+}
+
+/// The path tracer's closest-hit rays while rendering `scene_path`, one sample per pixel at a
+/// time until `count` are recorded (at most 4096 samples per pixel).
+fn path_rays(scene_path: &std::path::Path, count: usize, seed: u64) -> Result<Vec<Ray>> {
+    let scene = tandem::scene::load(scene_path)?;
+    let bvh = Bvh::build(&scene.mesh.positions, BvhKind::Wide8);
+    let rays = Arc::new(std::sync::Mutex::new(Vec::with_capacity(count)));
+    let recorder = Recorder {
+        inner: tandem::tracer::CpuTracer::new(bvh),
+        cap: count,
+        rays: Arc::clone(&rays),
+    };
+    let mut renderer = tandem::Renderer::new(scene)
+        .tracer(recorder)
+        .seed(seed)
+        .spp(1);
+    let recorded = || rays.lock().map(|r| r.len()).unwrap_or(count);
+    let mut image = renderer.render()?;
+    let mut spp = 1;
+    while recorded() < count && spp < 4096 {
+        renderer.resume(&mut image, 1)?;
+        spp += 1;
+    }
+    let out = std::mem::take(&mut *rays.lock().unwrap_or_else(|e| e.into_inner()));
+    Ok(out)
+}
+
 /// Runs `tandem rays`.
 pub fn run_rays(args: &RaysArgs) -> Result<()> {
+    if args.kind == RayKind::Path {
+        let rays = path_rays(&args.mesh, args.count, args.seed)?;
+        rayfile::write_rays(&args.out, &rays)?;
+        println!(
+            "{} path-tracer rays for {} written to {}",
+            rays.len(),
+            args.mesh.display(),
+            args.out.display()
+        );
+        return Ok(());
+    }
     let tris = rayfile::read_obj_triangles(&args.mesh)?;
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     for p in tris.iter().flatten().filter(|p| p.is_finite()) {

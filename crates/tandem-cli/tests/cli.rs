@@ -475,3 +475,72 @@ fn compare_measures_against_the_mean_of_references() {
         text(&o.stderr)
     );
 }
+
+#[test]
+fn generate_writes_a_scene_that_renders_and_path_rays_that_trace() {
+    let dir = scratch("generate");
+    let o = tandem()
+        .args([
+            "generate",
+            "city",
+            "--triangles",
+            "12000",
+            "--seed",
+            "3",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_no_panic(&o);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("city: "), "{}", text(&o.stdout));
+    for f in ["city.obj", "city.mtl", "city.toml"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let image = dir.join("city.png");
+    let o = tandem()
+        .args(["render", "--spp", "1", "--threads", "2", "--out"])
+        .arg(&image)
+        .arg(dir.join("city.toml"))
+        .args(["--width", "16", "--height", "12"])
+        .output()
+        .unwrap();
+    assert_no_panic(&o);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(image.is_file());
+    // The path tracer's rays, recorded, then traced against the OBJ.
+    let rays = dir.join("path.bin");
+    let o = tandem()
+        .arg("rays")
+        .arg(dir.join("city.toml"))
+        .args(["--kind", "path", "--count", "5000", "--out"])
+        .arg(&rays)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(std::fs::metadata(&rays).unwrap().len(), 5000 * 32);
+    let o = tandem()
+        .arg("trace")
+        .arg(dir.join("city.obj"))
+        .arg(&rays)
+        .args(["--repeat", "1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("5000 rays"), "{}", text(&o.stdout));
+    // Out-of-range sizes are errors naming the key, not panics.
+    let o = tandem()
+        .args(["generate", "city", "--triangles", "5", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_no_panic(&o);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("triangles = 5"),
+        "{}",
+        text(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

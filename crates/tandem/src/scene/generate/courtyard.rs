@@ -366,10 +366,11 @@ pub fn generate(arches: u32) -> Result<GeneratedModel, GenerateError> {
     Ok(GeneratedModel {
         mesh: mb.mesh,
         materials,
-        view: (
-            Vec3::new(x0 + 0.4 * (x1 - x0), 1.7, 1.5),
-            Vec3::new(x0 + 0.6 * (x1 - x0), 4.5, z1),
-        ),
+        // In the south gallery between two columns, looking north across the yard.
+        view: {
+            let x = x0 + ((arches / 2) as f32 + 0.5) * BAY;
+            (Vec3::new(x, 1.7, 1.5), Vec3::new(x, 4.2, z1))
+        },
     })
 }
 

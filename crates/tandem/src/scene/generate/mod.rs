@@ -426,6 +426,124 @@ pub(crate) mod tests {
         assert!(counter.mesh.is_empty());
     }
 
+    /// A scratch folder of this test process.
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("tandem-gen-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// `text` with its `[environment]` table replaced by a uniform one and its `[[portal]]`
+    /// tables left out.
+    fn uniformly_lit(text: &str) -> String {
+        let mut out = String::new();
+        let mut skipping = false;
+        for line in text.lines() {
+            let t = line.trim_start();
+            if t.starts_with('[') {
+                skipping = t.starts_with("[environment]") || t.starts_with("[[portal]]");
+                if t.starts_with("[environment]") {
+                    out.push_str("[environment]\ntype = \"uniform\"\nradiance = 1\n");
+                }
+            }
+            if !skipping {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_shipped_scenes_render_without_nan_at_a_tiny_size() {
+        let scenes = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes");
+        let dir = scratch("shipped");
+        std::fs::copy(scenes.join("spheres-sky.exr"), dir.join("spheres-sky.exr")).unwrap();
+        for name in ["city", "courtyard", "courtyard-portal", "spheres-map"] {
+            let text = std::fs::read_to_string(scenes.join(format!("{name}.toml"))).unwrap();
+            assert!(text.contains("generator = "), "{name}");
+            // The city at a test's size; the lighting as written where this build knows it
+            // (the sun and sky and portals come with issue 13's lights), else a uniform dome.
+            let small = text.replace("triangles = 1000000", "triangles = 20000");
+            let path = dir.join(format!("{name}.toml"));
+            std::fs::write(&path, &small).unwrap();
+            if let Err(e) = crate::scene::load(&path) {
+                let e = e.to_string();
+                assert!(
+                    e.contains("sky") || e.contains("sun_") || e.contains("portal"),
+                    "{name}: {e}"
+                );
+                std::fs::write(&path, uniformly_lit(&small)).unwrap();
+            }
+            let mut r = crate::Renderer::from_path(&path)
+                .unwrap()
+                .size(24, 16)
+                .spp(2)
+                .threads(2);
+            let image = r.render().unwrap();
+            for s in image.stats() {
+                assert_eq!(s.totals.nonfinite, 0, "{name}");
+                assert_eq!(s.totals.nonfinite_splats, 0, "{name}");
+            }
+            let pixels = image.pixels();
+            assert!(pixels.iter().all(|p| p.is_finite()), "{name}");
+            let lit = pixels.iter().filter(|p| p.max_element() > 0.0).count();
+            assert!(lit > pixels.len() / 2, "{name}: only {lit} pixels lit");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn scene_file_generator_keys_are_checked_and_named() {
+        let dir = scratch("keys");
+        let cases = [
+            (
+                "generator = \"city\"\ntriangles = 5",
+                "model[0].triangles = 5",
+            ),
+            ("generator = \"town\"", "model[0].generator = \"town\""),
+            (
+                "generator = \"courtyard\"\ntriangles = 20000",
+                "model[0].triangles does not apply",
+            ),
+            (
+                "generator = \"courtyard\"\narches = 1",
+                "model[0].arches = 1",
+            ),
+            ("generator = \"spheres\"\nseed = -1", "model[0].seed = -1"),
+            (
+                "generator = \"city\"\npath = \"a.obj\"",
+                "both path and generator",
+            ),
+            ("path = \"a.obj\"\nseed = 2", "model[0].seed only applies"),
+            ("face_normals = true", "needs path"),
+            ("generator = \"city\"\nsize = 3", "unknown field `size`"),
+        ];
+        for (model, want) in cases {
+            let path = dir.join("s.toml");
+            std::fs::write(&path, format!("[[model]]\n{model}\n")).unwrap();
+            let e = crate::scene::load(&path).unwrap_err().to_string();
+            assert!(e.contains(want), "{model}: {e}");
+            assert!(e.contains("s.toml"), "{model}: {e}");
+        }
+        // A generated model takes a transform like an OBJ model, and loads with the auto camera.
+        let path = dir.join("t.toml");
+        std::fs::write(
+            &path,
+            "[[model]]\ngenerator = \"courtyard\"\narches = 2\ntransform = [{ translate = [1, 2, 3] }]\n",
+        )
+        .unwrap();
+        let scene = crate::scene::load(&path).unwrap();
+        let plain = generate(&GeneratorParams::Courtyard { arches: 2 }).unwrap();
+        assert_eq!(scene.mesh.len(), plain.mesh.len());
+        assert_eq!(
+            scene.mesh.positions[0][0],
+            plain.mesh.positions[0][0] + Vec3::new(1.0, 2.0, 3.0)
+        );
+        assert_eq!(scene.materials.len(), plain.materials.len());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn a_mirroring_transform_keeps_the_normals_side() {
         let mut b = MeshBuilder::new(true);
