@@ -115,6 +115,7 @@ fn scene(environment: Environment, portals: Vec<Portal>, integrator: IntegratorK
         rr_depth: None,
         integrator,
         seed: 0,
+        ..RenderSettings::default()
     };
     let mut s = single_material_scene(
         tris,

@@ -433,27 +433,6 @@ pub(crate) mod tests {
         dir
     }
 
-    /// `text` with its `[environment]` table replaced by a uniform one and its `[[portal]]`
-    /// tables left out.
-    fn uniformly_lit(text: &str) -> String {
-        let mut out = String::new();
-        let mut skipping = false;
-        for line in text.lines() {
-            let t = line.trim_start();
-            if t.starts_with('[') {
-                skipping = t.starts_with("[environment]") || t.starts_with("[[portal]]");
-                if t.starts_with("[environment]") {
-                    out.push_str("[environment]\ntype = \"uniform\"\nradiance = 1\n");
-                }
-            }
-            if !skipping {
-                out.push_str(line);
-                out.push('\n');
-            }
-        }
-        out
-    }
-
     #[test]
     fn the_shipped_scenes_render_without_nan_at_a_tiny_size() {
         let scenes = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes");
@@ -462,19 +441,10 @@ pub(crate) mod tests {
         for name in ["city", "courtyard", "courtyard-portal", "spheres-map"] {
             let text = std::fs::read_to_string(scenes.join(format!("{name}.toml"))).unwrap();
             assert!(text.contains("generator = "), "{name}");
-            // The city at a test's size; the lighting as written where this build knows it
-            // (the sun and sky and portals come with issue 13's lights), else a uniform dome.
+            // The city at a test's size, everything else as shipped (sun and sky, portals).
             let small = text.replace("triangles = 1000000", "triangles = 20000");
             let path = dir.join(format!("{name}.toml"));
             std::fs::write(&path, &small).unwrap();
-            if let Err(e) = crate::scene::load(&path) {
-                let e = e.to_string();
-                assert!(
-                    e.contains("sky") || e.contains("sun_") || e.contains("portal"),
-                    "{name}: {e}"
-                );
-                std::fs::write(&path, uniformly_lit(&small)).unwrap();
-            }
             let mut r = crate::Renderer::from_path(&path)
                 .unwrap()
                 .size(24, 16)
