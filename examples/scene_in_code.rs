@@ -107,7 +107,7 @@ fn scene(width: u32, height: u32) -> Scene {
             Material::lambertian("light", Vec3::ZERO).with_emission(Vec3::splat(20.0)),
         ],
         camera,
-        environment: None,
+        environments: Vec::new(),
         portals: Vec::new(),
         settings,
         warnings: Vec::new(),

@@ -65,7 +65,7 @@ fn cornell_box_agrees_with_mitsuba() {
     scene.settings.max_depth = 8;
     scene.settings.rr_depth = None;
     scene.settings.spp = 8;
-    scene.environment = None;
+    scene.environments.clear();
 
     let shading = ShadingScene::new(&scene);
     let tracer = CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));

@@ -1,8 +1,8 @@
 //! Portals change the noise, never the image: a closed room with one opening in its roof, lit
 //! by a uniform dome or by the sun and sky, renders the same with and without a portal over the
 //! opening (per-block Welch tests over independent seeds, Šidák-corrected), by pt and by bdpt;
-//! a portal that faces away changes nothing either. The noise each one leaves at equal samples
-//! is printed.
+//! a portal that faces away changes nothing either, and two lights at infinity add up, with or
+//! without a portal. The noise each one leaves at equal samples is printed.
 
 mod common;
 
@@ -266,4 +266,37 @@ fn two_portals_and_a_portal_facing_away_change_nothing_either() {
         &options(),
     );
     assert_same_image(&base, &facing_away, 0.05, "a portal facing away");
+}
+
+#[test]
+fn two_lights_at_infinity_add_up_with_and_without_a_portal() {
+    // A dome and the sun and sky together render as the sum of their images alone (the sum of
+    // independent replicas of each is a replica of the sum), by pt and bdpt, whose light
+    // subpaths choose between the two by power.
+    let (_, portal) = room(0.3);
+    for technique in [IntegratorKind::Path, IntegratorKind::Bidirectional] {
+        for portals in [vec![], vec![portal]] {
+            let lit = |environments: Vec<Environment>, seeds: std::ops::Range<u64>| {
+                let mut s = scene(dome(), portals.clone(), technique);
+                s.environments = environments;
+                render_replicas(&s, seeds, &options())
+            };
+            let half_dome = Environment::Uniform {
+                radiance: Vec3::new(0.5, 0.4, 0.3),
+            };
+            let dome_alone = lit(vec![half_dome.clone()], 600..612);
+            let sky_alone = lit(vec![sky()], 700..712);
+            let both = lit(vec![half_dome, sky()], 800..812);
+            let sum: Vec<Vec<Vec3>> = dome_alone
+                .iter()
+                .zip(&sky_alone)
+                .map(|(a, b)| a.iter().zip(b).map(|(x, y)| *x + *y).collect())
+                .collect();
+            for im in &both {
+                assert!(im.iter().all(|p| p.is_finite()), "NaN or infinity");
+            }
+            let label = format!("dome + sun and sky, {technique}, {} portals", portals.len());
+            assert_same_image(&sum, &both, 0.1, &label);
+        }
+    }
 }

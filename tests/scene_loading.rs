@@ -120,7 +120,7 @@ fn shared_cornell_box_loads_unchanged() {
         assert!((n - Vec3::NEG_Y).length() < 1e-5, "light normal {n}");
     }
     // The box has an emitter, so no default light; the automatic camera sees it from +z.
-    assert!(scene.environment.is_none());
+    assert!(scene.environments.is_empty());
     assert_eq!(scene.camera.forward, Vec3::NEG_Z);
     let (lo, hi) = scene.bounds().unwrap();
     assert!(scene.camera.position.z > hi.z && lo.y == 0.0);
@@ -137,10 +137,10 @@ fn bare_obj_without_emitters_gets_the_default_light() {
     let scene = scene::load(&dir.join("tri.obj")).unwrap();
     assert_eq!(scene.mesh.len(), 1);
     assert_eq!(
-        scene.environment,
-        Some(Environment::Uniform {
+        scene.environments,
+        vec![Environment::Uniform {
             radiance: Vec3::ONE
-        })
+        }]
     );
     assert!(scene
         .warnings
@@ -193,7 +193,7 @@ fn shipped_cornell_box_loads() {
     assert_eq!(scene.settings.width, 256);
     assert_eq!(scene.settings.height, 256);
     assert_eq!(scene.settings.spp, 64);
-    assert!(scene.environment.is_none());
+    assert!(scene.environments.is_empty());
     assert_eq!(scene.camera.position, Vec3::new(278.0, 273.0, -800.0));
     assert_eq!(scene.camera.forward, Vec3::Z);
     assert_eq!(scene.camera.right, Vec3::NEG_X);
@@ -304,7 +304,7 @@ fn bunny_loads_without_normals() {
     // The README counts 69,451 triangles: none is degenerate.
     assert_eq!(scene.mesh.len(), 69_451);
     assert!(scene.mesh.normals.is_empty() && scene.mesh.uvs.is_empty());
-    assert!(scene.environment.is_some());
+    assert!(!scene.environments.is_empty());
     let (lo, hi) = scene.bounds().unwrap();
     let c = 0.5 * (lo + hi);
     assert!(scene.camera.position.z > hi.z);
@@ -643,8 +643,8 @@ fn scene_file_errors_name_the_file_and_the_key() {
         ),
         (
             "env",
-            "[environment]\ntype = \"sky\"\nradiance = 1\n",
-            &["environment.type", "uniform"],
+            "[environment]\ntype = \"cloud\"\nradiance = 1\n",
+            &["environment.type = \"cloud\"", "\"uniform\", \"map\", \"sky\""],
         ),
         (
             "env-negative",
@@ -705,7 +705,7 @@ fn scene_file_settings_overrides_and_transforms_apply() {
     );
     assert_eq!(m.emission, Vec3::splat(2.0));
     // An emitter now exists: no default light.
-    assert!(scene.environment.is_none());
+    assert!(scene.environments.is_empty());
 
     // Two instances of the model: one moved, one mirrored. The mirror keeps the emitting side.
     let toml = "[[model]]\npath = \"tri.obj\"\ntransform = [{ rotate_z = 90 }, { translate = [10, 0, 0] }]\n\
@@ -722,10 +722,10 @@ fn scene_file_settings_overrides_and_transforms_apply() {
     assert!((scene.mesh.geometric_normal(0) - Vec3::Z).length() < 1e-6);
     assert!((scene.mesh.geometric_normal(1) - Vec3::Z).length() < 1e-6);
     assert_eq!(
-        scene.environment,
-        Some(Environment::Uniform {
+        scene.environments,
+        vec![Environment::Uniform {
             radiance: Vec3::splat(0.5)
-        })
+        }]
     );
     // No camera given: the automatic one, from +z.
     assert_eq!(scene.camera.forward, Vec3::NEG_Z);
@@ -779,7 +779,7 @@ fn crlf_line_endings_and_trailing_comments_are_read() {
         }
     );
     // An emitter: no default light.
-    assert!(scene.environment.is_none());
+    assert!(scene.environments.is_empty());
 }
 
 #[test]
@@ -1017,14 +1017,14 @@ fn environment_maps_load_from_the_scene_file() {
         "{:?}",
         scene.warnings
     );
-    match &scene.environment {
-        Some(scene::Environment::Map {
+    match scene.environments.as_slice() {
+        [scene::Environment::Map {
             image,
             scale,
             up,
             rotation_degrees,
             path,
-        }) => {
+        }] => {
             assert_eq!((image.width(), image.height()), (8, 4));
             assert_eq!(
                 image.texel(5, 2),
@@ -1040,8 +1040,8 @@ fn environment_maps_load_from_the_scene_file() {
     }
     let shading = tandem::interaction::ShadingScene::new(&scene);
     assert_eq!(
-        shading.plan.environment,
-        Some(tandem::plan::EnvironmentKind::Map)
+        shading.plan.environments,
+        vec![tandem::plan::EnvironmentKind::Map]
     );
     assert_eq!(shading.lights.infinite_lights().count(), 1);
 
@@ -1093,7 +1093,27 @@ fn environment_maps_load_from_the_scene_file() {
         (
             "unknown-type",
             "[environment]\ntype = \"sky\"\n",
-            &["environment.type = \"sky\"", "\"uniform\", \"map\""],
+            &["environment.sun_elevation is required", "type = \"sky\""],
+        ),
+        (
+            "sky-radiance",
+            "[environment]\ntype = \"sky\"\nsun_elevation = 30\nradiance = 1\n",
+            &["environment.radiance does not apply to type = \"sky\""],
+        ),
+        (
+            "second-of-several",
+            "[[environment]]\nradiance = 0.5\n\n[[environment]]\ntype = \"sky\"\nsun_elevation = 30\nturbidity = 20\n",
+            &["environment[1].turbidity = 20", ":9:"],
+        ),
+        (
+            "unknown-key-of-several",
+            "[[environment]]\nradiance = 0.5\ncolour = 1\n",
+            &["environment[0]", "unknown field `colour`"],
+        ),
+        (
+            "not-a-table",
+            "environment = 3\n",
+            &["environment must be a table", "integer"],
         ),
     ];
     for (tag, body, needles) in cases {
@@ -1101,4 +1121,41 @@ fn environment_maps_load_from_the_scene_file() {
         std::fs::write(dir.0.join(&name), format!("{model}{body}")).unwrap();
         expect_error(&dir.0, &name, needles);
     }
+}
+
+#[test]
+fn several_lights_at_infinity_load_as_an_array_of_tables() {
+    let dir = write_files("envs", &[("t.obj", TRIANGLE)]);
+    let model = "[[model]]\npath = \"t.obj\"\n";
+    let two = "[[environment]]\nradiance = [0.5, 0.4, 0.3]\n\n[[environment]]\ntype = \"sky\"\nsun_elevation = 30\nsun = false\n";
+    std::fs::write(dir.0.join("two.toml"), format!("{model}{two}")).unwrap();
+    let scene = scene::load(&dir.0.join("two.toml")).unwrap();
+    assert_eq!(scene.environments.len(), 2);
+    assert_eq!(
+        scene.environments[0],
+        Environment::Uniform {
+            radiance: Vec3::new(0.5, 0.4, 0.3)
+        }
+    );
+    assert!(matches!(&scene.environments[1], Environment::Sky(s) if !s.sun && s.sun_elevation == 30.0));
+    let shading = tandem::interaction::ShadingScene::new(&scene);
+    assert_eq!(
+        shading.plan.environments,
+        vec![
+            tandem::plan::EnvironmentKind::Uniform,
+            tandem::plan::EnvironmentKind::Sky
+        ]
+    );
+    assert_eq!(shading.lights.infinite_lights().count(), 2);
+    // A black dome among them is no light; black domes alone are "no environment", and no
+    // default light either.
+    let dark = "[[environment]]\nradiance = 0\n\n[[environment]]\ntype = \"sky\"\nsun_elevation = 30\n";
+    std::fs::write(dir.0.join("dark.toml"), format!("{model}{dark}")).unwrap();
+    let scene = scene::load(&dir.0.join("dark.toml")).unwrap();
+    assert!(matches!(scene.environments.as_slice(), [Environment::Sky(_)]));
+    let black = "[[environment]]\nradiance = 0\n\n[[environment]]\nradiance = 0\n";
+    std::fs::write(dir.0.join("black.toml"), format!("{model}{black}")).unwrap();
+    let scene = scene::load(&dir.0.join("black.toml")).unwrap();
+    assert!(scene.environments.is_empty());
+    assert!(!scene.warnings.iter().any(|w| w.contains("added a uniform")));
 }

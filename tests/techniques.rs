@@ -259,7 +259,7 @@ fn tilted_normals_floor() -> Scene {
             Material::lambertian("light", Vec3::ZERO).with_emission(Vec3::splat(5.0)),
         ],
         camera,
-        environment: None,
+        environments: Vec::new(),
         portals: Vec::new(),
         settings: RenderSettings {
             width: 32,
@@ -452,7 +452,7 @@ fn hard_cases_scene(max_depth: u32, integrator: IntegratorKind) -> Scene {
             Material::lambertian("light", Vec3::ZERO).with_emission(Vec3::splat(50.0)),
         ],
         camera,
-        environment: None,
+        environments: Vec::new(),
         portals: Vec::new(),
         settings: RenderSettings {
             width: 24,
@@ -546,7 +546,7 @@ fn outdoor_scene(environment: Environment) -> Scene {
             40.0,
         )
         .unwrap(),
-        environment: Some(environment),
+        environments: vec![environment],
         portals: Vec::new(),
         settings: RenderSettings {
             width: 32,

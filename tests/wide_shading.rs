@@ -181,7 +181,7 @@ fn procedural_room(settings: RenderSettings) -> Scene {
             Material::lambertian("lamp", Vec3::splat(0.2)).with_emission(Vec3::new(1.0, 3.0, 6.0)),
         ],
         camera: Camera::look_at(v(0.0, 1.0, 3.5), v(0.0, 1.0, 0.0), Vec3::Y, 40.0).unwrap(),
-        environment: None,
+        environments: Vec::new(),
         portals: Vec::new(),
         settings,
         warnings: Vec::new(),
@@ -305,24 +305,24 @@ fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
         }
     }
     let mut dome = base.clone();
-    dome.environment = Some(Environment::Uniform {
+    dome.environments = vec![Environment::Uniform {
         radiance: Vec3::new(0.5, 0.6, 0.9),
-    });
+    }];
     let mut map = base.clone();
     let texels = (0..32 * 16)
         .map(|i| Vec3::new((i % 32) as f32 / 8.0, 0.5, (i / 32) as f32 / 4.0))
         .collect();
-    map.environment = Some(Environment::Map {
+    map.environments = vec![Environment::Map {
         path: "<gradient>".into(),
         image: std::sync::Arc::new(tandem::texture::Texture::from_linear(32, 16, texels).unwrap()),
         scale: 1.5,
         up: Vec3::Y,
         rotation_degrees: 20.0,
-    });
+    }];
     let mut normals = base.clone();
     normals.mesh.normals = tilted_normals(&normals.mesh.positions);
     let mut everything = glass.clone();
-    everything.environment = dome.environment.clone();
+    everything.environments = dome.environments.clone();
     everything.mesh.normals = tilted_normals(&everything.mesh.positions);
     for (name, scene, generic) in [
         ("mirror", mirror, true),

@@ -146,7 +146,7 @@ pub fn single_material_scene(
         },
         materials: vec![material],
         camera,
-        environment,
+        environments: environment.into_iter().collect(),
         portals: Vec::new(),
         settings,
         warnings: Vec::new(),

@@ -170,14 +170,35 @@ pub fn run(args: InfoArgs) -> Result<()> {
         .map(|l| luminance(l.radiance) * l.area * std::f32::consts::PI)
         .sum();
     println!(
-        "  lights             {} emissive triangles, total power {} (luminance · area · π){}",
+        "  lights             {} emissive triangles, total power {} (luminance · area · π)",
         lights.area_lights().len(),
         num(power),
-        match lights.environment() {
-            Some(e) => format!(", uniform environment {}", vec3(e.radiance)),
-            None => String::new(),
-        }
     );
+    for e in &scene.environments {
+        let what = match e {
+            tandem::scene::Environment::Uniform { radiance } => {
+                format!("uniform dome of radiance {}", vec3(*radiance))
+            }
+            tandem::scene::Environment::Map {
+                path, image, scale, ..
+            } => format!(
+                "map {} ({}×{}), intensity {}",
+                path.display(),
+                image.width(),
+                image.height(),
+                num(*scale)
+            ),
+            tandem::scene::Environment::Sky(s) => format!(
+                "Preetham sky, turbidity {}, sun at {}° elevation and {}° azimuth{}, intensity {}",
+                num(s.turbidity),
+                num(s.sun_elevation),
+                num(s.sun_azimuth),
+                if s.sun { "" } else { " (no disk)" },
+                num(s.intensity)
+            ),
+        };
+        println!("    at infinity      {what}");
+    }
     let c = &scene.camera;
     println!(
         "  camera             at {} looking {} up {} ({})",

@@ -23,12 +23,30 @@ pub struct SkyArgs {
     /// Atmospheric turbidity, 1.7 (very clear) to 10 (hazy).
     #[arg(long, default_value_t = 3.0)]
     pub turbidity: f32,
-    /// The sun's elevation above the horizon, degrees.
-    #[arg(long, allow_hyphen_values = true)]
-    pub sun_elevation: f32,
+    /// The sun's elevation above the horizon, degrees (or --date, --time and --latitude).
+    #[arg(long, allow_hyphen_values = true, required_unless_present = "date", conflicts_with = "date")]
+    pub sun_elevation: Option<f32>,
     /// The sun's azimuth, degrees from −z towards +x (for --out).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    pub sun_azimuth: f32,
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "date")]
+    pub sun_azimuth: Option<f32>,
+    /// Place the sun by date instead (YYYY-MM-DD), with --time and --latitude.
+    #[arg(long, requires_all = ["time", "latitude"])]
+    pub date: Option<String>,
+    /// Local clock time, HH:MM or HH:MM:SS (with --date).
+    #[arg(long, requires = "date")]
+    pub time: Option<String>,
+    /// Latitude, degrees, north positive (with --date).
+    #[arg(long, allow_hyphen_values = true, requires = "date")]
+    pub latitude: Option<f64>,
+    /// Longitude, degrees, east positive (with --date).
+    #[arg(long, allow_hyphen_values = true, requires = "date", default_value_t = 0.0)]
+    pub longitude: f64,
+    /// Hours the clock is ahead of UTC (with --date).
+    #[arg(long, allow_hyphen_values = true, requires = "date", default_value_t = 0.0)]
+    pub timezone: f64,
+    /// Where geographic north lies, degrees about up from −z towards +x (with --date).
+    #[arg(long, allow_hyphen_values = true, requires = "date", default_value_t = 0.0)]
+    pub north: f64,
     /// Multiplier on the model's units (cd/m²).
     #[arg(long, default_value_t = 1.0)]
     pub intensity: f32,
@@ -51,10 +69,37 @@ pub struct SkyArgs {
 
 /// Runs `tandem sky`.
 pub fn run(args: SkyArgs) -> Result<()> {
+    let (sun_elevation, sun_azimuth) = match (&args.date, &args.time, args.latitude) {
+        (Some(date), Some(time), Some(latitude)) => {
+            use tandem::light::solar;
+            let date = solar::CivilDate::parse(date).map_err(|e| anyhow::anyhow!("--date {e}"))?;
+            let hours = solar::parse_time(time).map_err(|e| anyhow::anyhow!("--time {e}"))?;
+            if !(-90.0..=90.0).contains(&latitude) {
+                bail!("--latitude {latitude} must be between -90 and 90 degrees");
+            }
+            if !(-180.0..=180.0).contains(&args.longitude) {
+                bail!("--longitude {} must be between -180 and 180 degrees", args.longitude);
+            }
+            if !(-12.0..=14.0).contains(&args.timezone) {
+                bail!("--timezone {} must be between -12 and 14 hours", args.timezone);
+            }
+            let p = solar::sun_position(date, hours, args.timezone, latitude, args.longitude);
+            let azimuth = (args.north + p.azimuth).rem_euclid(360.0);
+            eprintln!(
+                "the sun at {:.3}° elevation, {:.3}° azimuth from north ({azimuth:.3}° from −z towards +x)",
+                p.elevation, p.azimuth
+            );
+            (p.elevation as f32, azimuth as f32)
+        }
+        _ => (
+            args.sun_elevation.unwrap_or_default(),
+            args.sun_azimuth.unwrap_or(0.0),
+        ),
+    };
     let settings = SunSkySettings {
         turbidity: args.turbidity,
-        sun_elevation: args.sun_elevation,
-        sun_azimuth: args.sun_azimuth,
+        sun_elevation,
+        sun_azimuth,
         intensity: args.intensity,
         sun: !args.no_sun,
         sun_diameter: args.sun_diameter,
@@ -75,8 +120,8 @@ pub fn run(args: SkyArgs) -> Result<()> {
                 "wrote {} ({}×{h}, latitude-longitude, up = +y, sun at elevation {}°, azimuth {}°)",
                 out.display(),
                 args.width,
-                args.sun_elevation,
-                args.sun_azimuth
+                sun_elevation,
+                sun_azimuth
             );
             Ok(())
         }

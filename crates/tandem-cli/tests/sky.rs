@@ -144,7 +144,7 @@ fn the_baked_sky_is_an_environment_map_and_bad_input_is_one_clear_error() {
             "--sun-elevation",
             "20",
             "--sun-azimuth",
-            "90",
+            "92.8125",
             "--width",
             "64",
             "--out",
@@ -159,8 +159,8 @@ fn the_baked_sky_is_an_environment_map_and_bad_input_is_one_clear_error() {
     );
     let map = tandem::texture::Texture::load(&out, tandem::texture::ColorSpace::Linear).unwrap();
     assert_eq!((map.width(), map.height()), (64, 32));
-    // The top half holds the sky, the bottom half nothing; the sun (azimuth 90°: +x, u = 0.75)
-    // is the brightest texel, in the row of elevation 20°.
+    // The top half holds the sky, the bottom half nothing; the sun (azimuth 92.8125°: the centre
+    // of column 48, u = 48.5 / 64) is the brightest texel, in the row of elevation 20°.
     let (mut best, mut at) = (0.0f32, (0, 0));
     for y in 0..32 {
         for x in 0..64 {
@@ -230,4 +230,78 @@ fn the_baked_sky_is_an_environment_map_and_bad_input_is_one_clear_error() {
         .unwrap();
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success() && err.contains("bad.txt:2"), "{err}");
+}
+
+#[test]
+fn the_sun_can_be_placed_by_date_time_and_place() {
+    // Paris, 2026-06-21 12:00 CEST-1 (UTC+1): NREL's SPA puts the sun at 62.558° elevation,
+    // 153.177° azimuth from north; the same sky as the equivalent elevation and azimuth.
+    let dir = scratch("date");
+    let dirs = dir.join("dirs.txt");
+    std::fs::write(&dirs, "30 0\n60 90\n10 180\n").unwrap();
+    let by_date = tandem()
+        .args([
+            "sky",
+            "--date",
+            "2026-06-21",
+            "--time",
+            "12:00",
+            "--timezone",
+            "1",
+            "--latitude",
+            "48.8566",
+            "--longitude",
+            "2.3522",
+            "--query",
+        ])
+        .arg(&dirs)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&by_date.stderr);
+    assert!(by_date.status.success(), "{err}");
+    assert!(err.contains("62.55") && err.contains("153.17"), "{err}");
+    let by_angle = tandem()
+        .args(["sky", "--sun-elevation", "62.5557", "--query"])
+        .arg(&dirs)
+        .output()
+        .unwrap();
+    assert!(by_angle.status.success());
+    let rows = |out: &[u8]| -> Vec<Vec<f64>> {
+        String::from_utf8_lossy(out)
+            .lines()
+            .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let (a, b) = (rows(&by_date.stdout), rows(&by_angle.stdout));
+    assert_eq!(a.len(), 3);
+    for (ra, rb) in a.iter().zip(&b) {
+        assert!((ra[2] - rb[2]).abs() <= 1e-3 * rb[2], "{ra:?} vs {rb:?}");
+    }
+    for (args, says) in [
+        (vec!["--date", "2026-06-21", "--time", "12:00"], "--latitude"),
+        (
+            vec!["--date", "2026-02-30", "--time", "12:00", "--latitude", "10", "--out", "x.exr"],
+            "28 days",
+        ),
+        (
+            vec!["--date", "2026-06-21", "--time", "25:00", "--latitude", "10", "--out", "x.exr"],
+            "--time",
+        ),
+        (
+            vec![
+                "--date", "2026-06-21", "--time", "12:00", "--latitude", "10", "--sun-elevation", "3",
+                "--out", "x.exr",
+            ],
+            "--sun-elevation",
+        ),
+    ] {
+        let run = tandem()
+            .arg("sky")
+            .args(&args)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success() && err.contains(says), "{args:?}: {err}");
+    }
 }

@@ -643,7 +643,7 @@ pub fn peak_radiance(scene: &Scene) -> f32 {
         .zip(&used)
         .filter(|(_, &u)| u)
         .map(|(m, _)| m.emission.max_element());
-    let environment = scene.environment.iter().map(|e| match e {
+    let environment = scene.environments.iter().map(|e| match e {
         Environment::Uniform { radiance } => radiance.max_element(),
         Environment::Map { image, scale, .. } => {
             let mut m = 0.0f32;

@@ -26,8 +26,8 @@ pub struct RenderPlan {
     /// Number of emissive triangles that are lights: those of non-zero, finite area
     /// ([`triangle_area`]), as the light set counts them.
     pub area_lights: usize,
-    /// The environment, if any.
-    pub environment: Option<EnvironmentKind>,
+    /// The lights at infinity, in the scene's order.
+    pub environments: Vec<EnvironmentKind>,
     /// Portals the lights at infinity are sampled through.
     pub portals: usize,
     /// Whether any surface is diffuse.
@@ -79,16 +79,20 @@ impl RenderPlan {
             .count();
         RenderPlan {
             area_lights,
-            portals: if scene.environment.is_some() {
+            portals: if !scene.environments.is_empty() {
                 scene.portals.len()
             } else {
                 0
             },
-            environment: scene.environment.as_ref().map(|e| match e {
-                Environment::Uniform { .. } => EnvironmentKind::Uniform,
-                Environment::Map { .. } => EnvironmentKind::Map,
-                Environment::Sky(_) => EnvironmentKind::Sky,
-            }),
+            environments: scene
+                .environments
+                .iter()
+                .map(|e| match e {
+                    Environment::Uniform { .. } => EnvironmentKind::Uniform,
+                    Environment::Map { .. } => EnvironmentKind::Map,
+                    Environment::Sky(_) => EnvironmentKind::Sky,
+                })
+                .collect(),
             diffuse: used_materials().any(|m| {
                 matches!(
                     m.surface,
@@ -123,7 +127,7 @@ impl RenderPlan {
 
     /// Whether there is any light source at all.
     pub fn has_lights(&self) -> bool {
-        self.area_lights > 0 || self.environment.is_some()
+        self.area_lights > 0 || !self.environments.is_empty()
     }
 
     /// The technique `render.integrator = "auto"` runs for this plan, and why.
@@ -159,20 +163,28 @@ impl fmt::Display for RenderPlan {
             "  area lights        {} emissive triangles",
             self.area_lights
         )?;
-        match self.environment {
-            Some(EnvironmentKind::Uniform) => writeln!(f, "  environment        uniform dome")?,
-            Some(EnvironmentKind::Map) => writeln!(
-                f,
-                "  environment        latitude-longitude map, sampled by luminance x sin(theta)"
-            )?,
-            Some(EnvironmentKind::Sky) => writeln!(
-                f,
-                "  environment        Preetham sun and sky, sampled together (sun disk and sky grid)"
-            )?,
-            None => writeln!(
+        if self.environments.is_empty() {
+            writeln!(
                 f,
                 "  environment        none (escaped rays end without lookup)"
-            )?,
+            )?;
+        }
+        for kind in &self.environments {
+            let what = match kind {
+                EnvironmentKind::Uniform => "uniform dome",
+                EnvironmentKind::Map => "latitude-longitude map, sampled by luminance x sin(theta)",
+                EnvironmentKind::Sky => {
+                    "Preetham sun and sky, sampled together (sun disk and sky grid)"
+                }
+            };
+            writeln!(f, "  environment        {what}")?;
+        }
+        if self.environments.len() > 1 {
+            writeln!(
+                f,
+                "                     ({} lights at infinity, summed; chosen by power)",
+                self.environments.len()
+            )?;
         }
         if self.portals > 0 {
             writeln!(
@@ -243,7 +255,7 @@ mod tests {
             },
             materials,
             camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 40.0).unwrap(),
-            environment: None,
+            environments: Vec::new(),
             portals: Vec::new(),
             settings: RenderSettings::default(),
             warnings: Vec::new(),

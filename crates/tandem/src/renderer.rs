@@ -391,7 +391,7 @@ mod tests {
                 Material::lambertian("light", Vec3::ZERO).with_emission(Vec3::splat(4.0)),
             ],
             camera: Camera::look_at(Vec3::new(0.0, 1.0, 4.0), Vec3::ZERO, Vec3::Y, 45.0).unwrap(),
-            environment: None,
+            environments: Vec::new(),
             portals: Vec::new(),
             settings: RenderSettings {
                 width: 16,

@@ -448,7 +448,7 @@ fn shade_hits<const N: usize>(
     let mut ending = live & !hit;
 
     // Stage 2, escaped rays: the environment (lane by lane: a lookup per direction).
-    if scene.plan.environment.is_some() {
+    if !scene.plan.environments.is_empty() {
         for l in (ending & has_ray).bits() {
             let unweighted = g.depth[l] == 1 || g.prev_delta.get(l);
             let mut r = g.radiance.get(l);

@@ -25,6 +25,7 @@ mod envmap;
 mod orientation;
 mod portal;
 pub mod preetham;
+pub mod solar;
 mod sunsky;
 
 use glam::{Vec2, Vec3};
@@ -332,7 +333,7 @@ impl LightSet {
                 lights.push(Light::Area(l));
             }
         }
-        if let Some(e) = &scene.environment {
+        for e in &scene.environments {
             match e {
                 Environment::Uniform { radiance } => {
                     lights.push(Light::Uniform(UniformEnvironment::new(*radiance)))

@@ -66,7 +66,9 @@ struct SceneFile {
     image: ImageEntry,
     #[serde(default)]
     render: RenderEntry,
-    environment: Option<EnvironmentEntry>,
+    /// `[environment]` (one table) or `[[environment]]` (several, summed); read by
+    /// [`environment_entries`] so that errors name the entry.
+    environment: Option<toml::Value>,
     #[serde(default)]
     portal: Vec<PortalEntry>,
     #[serde(default)]
@@ -167,6 +169,18 @@ struct EnvironmentEntry {
     sun_diameter: Option<f32>,
     /// `sky`: how light samples choose between the sun and the sky.
     sampling: Option<String>,
+    /// `sky`: the date (`YYYY-MM-DD`) that places the sun, with `time` and `latitude`.
+    date: Option<String>,
+    /// `sky`: local clock time, `HH:MM` or `HH:MM:SS`.
+    time: Option<String>,
+    /// `sky`: degrees, north positive.
+    latitude: Option<f64>,
+    /// `sky`: degrees, east positive.
+    longitude: Option<f64>,
+    /// `sky`: hours ahead of UTC of the clock `time` reads.
+    timezone: Option<f64>,
+    /// `sky`: where geographic north lies, degrees about `up` from −z towards +x.
+    north: Option<f32>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -464,14 +478,19 @@ pub fn load_scene_file(
         }
     }
 
-    let environment = match &file.environment {
-        None => None,
-        Some(env) => Some(environment(env, dir, &mut warnings).map_err(&invalid)?),
-    };
-    // An explicit black environment means "no environment", and no default light either.
-    let explicit_dark =
-        matches!(environment, Some(Environment::Uniform { radiance }) if radiance == Vec3::ZERO);
-    let environment = environment.filter(|_| !explicit_dark);
+    let mut environments = Vec::new();
+    let mut explicit_dark = false;
+    for (key, entry) in environment_entries(file.environment.as_ref()).map_err(&invalid)? {
+        let env = environment(&key, &entry, dir, &mut warnings).map_err(&invalid)?;
+        // An explicit black dome means "no light from it"; where every entry is one, "no
+        // environment, and no default light either".
+        if matches!(env, Environment::Uniform { radiance } if radiance == Vec3::ZERO) {
+            explicit_dark = true;
+        } else {
+            environments.push(env);
+        }
+    }
+    let explicit_dark = explicit_dark && environments.is_empty();
 
     let camera = match &file.camera {
         Some(c) => camera(c).map_err(&invalid)?,
@@ -493,7 +512,7 @@ pub fn load_scene_file(
         }
         portals.push(portal);
     }
-    if !portals.is_empty() && environment.is_none() {
+    if !portals.is_empty() && environments.is_empty() {
         warnings.push(format!(
             "{}: portals without an [environment]: they have no light to let in",
             path.display()
@@ -504,7 +523,7 @@ pub fn load_scene_file(
         mesh,
         materials,
         camera,
-        environment,
+        environments,
         portals,
         settings,
         warnings,
@@ -600,17 +619,41 @@ fn line_of_message_key(text: &str, message: &str) -> Option<usize> {
         let inner = inner.or_else(|| t.strip_prefix('[').and_then(|r| r.strip_suffix(']')));
         inner.map(|s| s.split('.').map(str::trim).collect::<Vec<_>>().join("."))
     };
-    if let Some(index) = key
-        .strip_prefix("model[")
-        .and_then(|r| r.split(']').next())
-        .and_then(|n| n.parse::<usize>().ok())
-    {
-        return text
-            .lines()
+    // `model[i]...` and `environment[i].name`: the i-th `[[table]]`, then the key in it.
+    for table in ["model", "environment"] {
+        let Some((index, rest)) = key
+            .strip_prefix(table)
+            .and_then(|r| r.strip_prefix('['))
+            .and_then(|r| r.split_once(']'))
+        else {
+            continue;
+        };
+        let Ok(index) = index.parse::<usize>() else {
+            continue;
+        };
+        let lines: Vec<&str> = text.lines().collect();
+        let start = lines
+            .iter()
             .enumerate()
-            .filter(|(_, l)| header(l).as_deref() == Some("model") && l.contains("[["))
+            .filter(|(_, l)| header(l).as_deref() == Some(table) && l.contains("[["))
             .nth(index)
-            .map(|(i, _)| i + 1);
+            .map(|(i, _)| i)?;
+        let name = rest.strip_prefix('.').unwrap_or("");
+        let name = name.split(|c: char| c == '.' || c == '[').next().unwrap_or("");
+        if table == "environment" && !name.is_empty() {
+            let found = lines[start + 1..]
+                .iter()
+                .take_while(|l| header(l).is_none())
+                .position(|l| {
+                    l.trim_start()
+                        .strip_prefix(name)
+                        .is_some_and(|r| r.trim_start().starts_with('='))
+                });
+            if let Some(offset) = found {
+                return Some(start + 2 + offset);
+            }
+        }
+        return Some(start + 1);
     }
     let key = key.trim_end_matches('.');
     let find_in = |table: &str, name: &str| -> Option<usize> {
@@ -690,32 +733,73 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
     Ok(s)
 }
 
-/// The `[environment]` table, with the map's file resolved against `dir`.
+/// The `[environment]` table, or the entries of `[[environment]]` (`environment[0]`, ...), each
+/// with its key for messages.
+fn environment_entries(
+    value: Option<&toml::Value>,
+) -> Result<Vec<(String, EnvironmentEntry)>, String> {
+    let entry = |key: String, v: &toml::Value| {
+        v.clone()
+            .try_into::<EnvironmentEntry>()
+            .map(|e| (key.clone(), e))
+            .map_err(|e| format!("{key}: {}", e.to_string().trim_end()))
+    };
+    match value {
+        None => Ok(Vec::new()),
+        Some(v @ toml::Value::Table(_)) => Ok(vec![entry("environment".into(), v)?]),
+        Some(toml::Value::Array(items)) => items
+            .iter()
+            .enumerate()
+            .map(|(i, v)| match v {
+                toml::Value::Table(_) => entry(format!("environment[{i}]"), v),
+                other => Err(format!(
+                    "environment[{i}] must be a table, not {}",
+                    other.type_str()
+                )),
+            })
+            .collect(),
+        Some(other) => Err(format!(
+            "environment must be a table ([environment]) or an array of tables \
+             ([[environment]]), not {}",
+            other.type_str()
+        )),
+    }
+}
+
+/// One environment table (`key` is `environment` or `environment[i]`), with the map's file
+/// resolved against `dir`.
 fn environment(
+    key: &str,
     env: &EnvironmentEntry,
     dir: &Path,
     warnings: &mut Vec<String>,
 ) -> Result<Environment, String> {
     let kind = env.kind.as_deref().unwrap_or("uniform");
-    let only = |key: &str, given: bool| {
+    let only = |name: &str, given: bool| {
         if given {
             Err(format!(
-                "environment.{key} does not apply to type = \"{kind}\""
+                "{key}.{name} does not apply to type = \"{kind}\""
             ))
         } else {
             Ok(())
         }
     };
     if kind != "sky" {
-        for (key, given) in [
+        for (name, given) in [
             ("turbidity", env.turbidity.is_some()),
             ("sun_elevation", env.sun_elevation.is_some()),
             ("sun_azimuth", env.sun_azimuth.is_some()),
             ("sun", env.sun.is_some()),
             ("sun_diameter", env.sun_diameter.is_some()),
             ("sampling", env.sampling.is_some()),
+            ("date", env.date.is_some()),
+            ("time", env.time.is_some()),
+            ("latitude", env.latitude.is_some()),
+            ("longitude", env.longitude.is_some()),
+            ("timezone", env.timezone.is_some()),
+            ("north", env.north.is_some()),
         ] {
-            only(key, given)?;
+            only(name, given)?;
         }
     }
     match kind {
@@ -725,12 +809,12 @@ fn environment(
             only("up", env.up.is_some())?;
             only("rotation", env.rotation.is_some())?;
             let Some(radiance) = env.radiance else {
-                return Err("environment.radiance is required for type = \"uniform\"".into());
+                return Err(format!("{key}.radiance is required for type = \"uniform\""));
             };
             let radiance = radiance.to_vec3();
             if !(radiance.is_finite() && radiance.cmpge(Vec3::ZERO).all()) {
                 return Err(format!(
-                    "environment.radiance = {:?} must be finite and non-negative",
+                    "{key}.radiance = {:?} must be finite and non-negative",
                     radiance.to_array()
                 ));
             }
@@ -739,31 +823,30 @@ fn environment(
         "map" => {
             only("radiance", env.radiance.is_some())?;
             let Some(rel) = &env.path else {
-                return Err(
-                    "environment.path is required for type = \"map\" (an EXR, PNG or JPEG file)"
-                        .into(),
-                );
+                return Err(format!(
+                    "{key}.path is required for type = \"map\" (an EXR, PNG or JPEG file)"
+                ));
             };
             let path = dir.join(rel);
             let image = crate::texture::Texture::load(&path, crate::texture::ColorSpace::Srgb)
-                .map_err(|e| format!("environment.path = \"{rel}\": {e}"))?;
+                .map_err(|e| format!("{key}.path = \"{rel}\": {e}"))?;
             let scale = env.intensity.unwrap_or(1.0);
             if !(scale >= 0.0 && scale.is_finite()) {
                 return Err(format!(
-                    "environment.intensity = {scale} must be finite and non-negative"
+                    "{key}.intensity = {scale} must be finite and non-negative"
                 ));
             }
             let up = Vec3::from_array(env.up.unwrap_or([0.0, 1.0, 0.0]));
             if !(up.is_finite() && up.length_squared() > 0.0) {
                 return Err(format!(
-                    "environment.up = {:?} must be a finite non-zero vector",
+                    "{key}.up = {:?} must be a finite non-zero vector",
                     up.to_array()
                 ));
             }
             let rotation_degrees = env.rotation.unwrap_or(0.0);
             if !rotation_degrees.is_finite() {
                 return Err(format!(
-                    "environment.rotation = {rotation_degrees} must be finite (degrees)"
+                    "{key}.rotation = {rotation_degrees} must be finite (degrees)"
                 ));
             }
             for y in 0..image.height() {
@@ -771,7 +854,7 @@ fn environment(
                     let t = image.texel(x, y);
                     if !(t.is_finite() && t.cmpge(Vec3::ZERO).all()) {
                         return Err(format!(
-                            "environment.path = \"{rel}\": texel ({x}, {y}) = {:?} is negative or not finite",
+                            "{key}.path = \"{rel}\": texel ({x}, {y}) = {:?} is negative or not finite",
                             t.to_array()
                         ));
                     }
@@ -781,7 +864,7 @@ fn environment(
                 .all(|y| (0..image.width()).all(|x| image.texel(x, y) == Vec3::ZERO));
             if dark || scale == 0.0 {
                 warnings.push(format!(
-                    "environment.path = \"{rel}\": the map is black (or intensity = 0): no light from it"
+                    "{key}.path = \"{rel}\": the map is black (or intensity = 0): no light from it"
                 ));
             }
             Ok(Environment::Map {
@@ -797,18 +880,12 @@ fn environment(
             only("path", env.path.is_some())?;
             only("rotation", env.rotation.is_some())?;
             let defaults = crate::light::SunSkySettings::default();
-            let Some(sun_elevation) = env.sun_elevation else {
-                return Err(
-                    "environment.sun_elevation is required for type = \"sky\" (degrees above \
-                     the horizon)"
-                        .into(),
-                );
-            };
+            let (sun_elevation, sun_azimuth) = sun_direction(key, env)?;
             let sampling = match env.sampling.as_deref() {
                 None => defaults.sampling,
                 Some(name) => crate::light::SunSkySampling::from_name(name).ok_or_else(|| {
                     format!(
-                        "environment.sampling = \"{name}\" is not supported (supported: \
+                        "{key}.sampling = \"{name}\" is not supported (supported: \
                          \"contribution\", \"power\")"
                     )
                 })?,
@@ -816,7 +893,7 @@ fn environment(
             let settings = crate::light::SunSkySettings {
                 turbidity: env.turbidity.unwrap_or(defaults.turbidity),
                 sun_elevation,
-                sun_azimuth: env.sun_azimuth.unwrap_or(defaults.sun_azimuth),
+                sun_azimuth: sun_azimuth.unwrap_or(defaults.sun_azimuth),
                 up: env.up.map_or(defaults.up, Vec3::from_array),
                 intensity: env.intensity.unwrap_or(defaults.intensity),
                 sun: env.sun.unwrap_or(defaults.sun),
@@ -824,20 +901,90 @@ fn environment(
                 sampling,
             };
             // The model checks every value; its message names the key.
-            crate::light::SunSky::new(&settings).map_err(|e| format!("environment.{e}"))?;
+            crate::light::SunSky::new(&settings).map_err(|e| format!("{key}.{e}"))?;
             if sun_elevation < 0.0 {
                 warnings.push(format!(
-                    "environment.sun_elevation = {sun_elevation}: the sun is below the horizon; \
+                    "{key}.sun_elevation = {sun_elevation}: the sun is below the horizon; \
                      the sky is that of a sun on the horizon (the model's range)"
                 ));
             }
             Ok(Environment::Sky(settings))
         }
         other => Err(format!(
-            "environment.type = \"{other}\" is not supported (supported: \"uniform\", \"map\", \
+            "{key}.type = \"{other}\" is not supported (supported: \"uniform\", \"map\", \
              \"sky\")"
         )),
     }
+}
+
+/// The sun's elevation and azimuth (degrees, the scene's convention) of a `sky` table: given as
+/// `sun_elevation` and `sun_azimuth`, or placed by `date`, `time` and `latitude` (with
+/// `longitude`, `timezone` and `north`; [`crate::light::solar`]).
+fn sun_direction(key: &str, env: &EnvironmentEntry) -> Result<(f32, Option<f32>), String> {
+    let by_date = env.date.is_some()
+        || env.time.is_some()
+        || env.latitude.is_some()
+        || env.longitude.is_some()
+        || env.timezone.is_some()
+        || env.north.is_some();
+    if !by_date {
+        let Some(elevation) = env.sun_elevation else {
+            return Err(format!(
+                "{key}.sun_elevation is required for type = \"sky\" (degrees above the \
+                 horizon), or date, time and latitude"
+            ));
+        };
+        return Ok((elevation, env.sun_azimuth));
+    }
+    for (name, given) in [
+        ("sun_elevation", env.sun_elevation.is_some()),
+        ("sun_azimuth", env.sun_azimuth.is_some()),
+    ] {
+        if given {
+            return Err(format!(
+                "{key}.{name} cannot be given with date, time and latitude (they place the sun)"
+            ));
+        }
+    }
+    let (Some(date), Some(time), Some(latitude)) = (&env.date, &env.time, env.latitude) else {
+        let missing: Vec<&str> = [
+            ("date", env.date.is_none()),
+            ("time", env.time.is_none()),
+            ("latitude", env.latitude.is_none()),
+        ]
+        .into_iter()
+        .filter_map(|(n, m)| m.then_some(n))
+        .collect();
+        return Err(format!(
+            "{key}.{} is required to place the sun by date (date, time and latitude go together)",
+            missing.join(", ")
+        ));
+    };
+    let date = crate::light::solar::CivilDate::parse(date).map_err(|e| format!("{key}.date = {e}"))?;
+    let hours = crate::light::solar::parse_time(time).map_err(|e| format!("{key}.time = {e}"))?;
+    if !(-90.0..=90.0).contains(&latitude) {
+        return Err(format!(
+            "{key}.latitude = {latitude} must be between -90 and 90 degrees (north positive)"
+        ));
+    }
+    let longitude = env.longitude.unwrap_or(0.0);
+    if !(-180.0..=180.0).contains(&longitude) {
+        return Err(format!(
+            "{key}.longitude = {longitude} must be between -180 and 180 degrees (east positive)"
+        ));
+    }
+    let timezone = env.timezone.unwrap_or(0.0);
+    if !(-12.0..=14.0).contains(&timezone) {
+        return Err(format!(
+            "{key}.timezone = {timezone} must be between -12 and 14 hours ahead of UTC"
+        ));
+    }
+    let north = env.north.unwrap_or(0.0);
+    if !north.is_finite() {
+        return Err(format!("{key}.north = {north} must be finite (degrees)"));
+    }
+    let p = crate::light::solar::sun_position(date, hours, timezone, latitude, longitude);
+    Ok((p.elevation as f32, Some((f64::from(north) + p.azimuth).rem_euclid(360.0) as f32)))
 }
 
 fn camera(c: &CameraEntry) -> Result<Camera, String> {

@@ -88,7 +88,7 @@ fn load_obj_with(
         materials: model.materials,
         camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, Camera::AUTO_FOV_Y_DEGREES)
             .expect("a fixed valid camera"),
-        environment: None,
+        environments: Vec::new(),
         portals: Vec::new(),
         settings,
         warnings: model.warnings,
@@ -460,8 +460,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     /// The camera.
     pub camera: Camera,
-    /// Light from infinity, if any.
-    pub environment: Option<Environment>,
+    /// Lights at infinity (none, one, or several whose radiance adds up).
+    pub environments: Vec<Environment>,
     /// Openings through which light from infinity is sampled ([`crate::light::Portal`]).
     pub portals: Vec<crate::light::Portal>,
     /// Image size, samples and integrator settings.
@@ -494,8 +494,8 @@ impl Scene {
     /// Gives a scene with neither emitters nor an environment the default light,
     /// `Environment::Uniform { radiance: 1 }`, and says so in the warnings.
     pub fn add_default_light_if_dark(&mut self) {
-        if self.environment.is_none() && !self.has_emitters() {
-            self.environment = Some(Environment::Uniform {
+        if self.environments.is_empty() && !self.has_emitters() {
+            self.environments.push(Environment::Uniform {
                 radiance: Vec3::ONE,
             });
             self.warnings.push(format!(

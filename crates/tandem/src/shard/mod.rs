@@ -110,19 +110,23 @@ pub fn render_id(scene: &Scene, shards: u32) -> Result<u128, SceneError> {
     // The rest by its Debug form (exact for floats: Rust prints the shortest string that reads
     // back as the same value).
     let _ = write!(h, "{:?}{:?}", scene.materials, scene.camera);
-    match &scene.environment {
-        None => h.bytes(b"no environment"),
-        Some(e @ (Environment::Uniform { .. } | Environment::Sky(_))) => {
-            let _ = write!(h, "{e:?}");
-        }
-        Some(Environment::Map {
-            image,
-            scale,
-            up,
-            rotation_degrees,
-            ..
-        }) => {
-            let _ = write!(h, "map {image:?} {scale:?} {up:?} {rotation_degrees:?}");
+    if scene.environments.is_empty() {
+        h.bytes(b"no environment");
+    }
+    for e in &scene.environments {
+        match e {
+            Environment::Uniform { .. } | Environment::Sky(_) => {
+                let _ = write!(h, "{e:?}");
+            }
+            Environment::Map {
+                image,
+                scale,
+                up,
+                rotation_degrees,
+                ..
+            } => {
+                let _ = write!(h, "map {image:?} {scale:?} {up:?} {rotation_degrees:?}");
+            }
         }
     }
     let _ = write!(h, "{:?}{:?}", scene.portals, scene.settings);
