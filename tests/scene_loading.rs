@@ -644,7 +644,10 @@ fn scene_file_errors_name_the_file_and_the_key() {
         (
             "env",
             "[environment]\ntype = \"cloud\"\nradiance = 1\n",
-            &["environment.type = \"cloud\"", "\"uniform\", \"map\", \"sky\""],
+            &[
+                "environment.type = \"cloud\"",
+                "\"uniform\", \"map\", \"sky\"",
+            ],
         ),
         (
             "env-negative",
@@ -1137,7 +1140,9 @@ fn several_lights_at_infinity_load_as_an_array_of_tables() {
             radiance: Vec3::new(0.5, 0.4, 0.3)
         }
     );
-    assert!(matches!(&scene.environments[1], Environment::Sky(s) if !s.sun && s.sun_elevation == 30.0));
+    assert!(
+        matches!(&scene.environments[1], Environment::Sky(s) if !s.sun && s.sun_elevation == 30.0)
+    );
     let shading = tandem::interaction::ShadingScene::new(&scene);
     assert_eq!(
         shading.plan.environments,
@@ -1149,10 +1154,14 @@ fn several_lights_at_infinity_load_as_an_array_of_tables() {
     assert_eq!(shading.lights.infinite_lights().count(), 2);
     // A black dome among them is no light; black domes alone are "no environment", and no
     // default light either.
-    let dark = "[[environment]]\nradiance = 0\n\n[[environment]]\ntype = \"sky\"\nsun_elevation = 30\n";
+    let dark =
+        "[[environment]]\nradiance = 0\n\n[[environment]]\ntype = \"sky\"\nsun_elevation = 30\n";
     std::fs::write(dir.0.join("dark.toml"), format!("{model}{dark}")).unwrap();
     let scene = scene::load(&dir.0.join("dark.toml")).unwrap();
-    assert!(matches!(scene.environments.as_slice(), [Environment::Sky(_)]));
+    assert!(matches!(
+        scene.environments.as_slice(),
+        [Environment::Sky(_)]
+    ));
     let black = "[[environment]]\nradiance = 0\n\n[[environment]]\nradiance = 0\n";
     std::fs::write(dir.0.join("black.toml"), format!("{model}{black}")).unwrap();
     let scene = scene::load(&dir.0.join("black.toml")).unwrap();

@@ -24,7 +24,12 @@ pub struct SkyArgs {
     #[arg(long, default_value_t = 3.0)]
     pub turbidity: f32,
     /// The sun's elevation above the horizon, degrees (or --date, --time and --latitude).
-    #[arg(long, allow_hyphen_values = true, required_unless_present = "date", conflicts_with = "date")]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        required_unless_present = "date",
+        conflicts_with = "date"
+    )]
     pub sun_elevation: Option<f32>,
     /// The sun's azimuth, degrees from −z towards +x (for --out).
     #[arg(long, allow_hyphen_values = true, conflicts_with = "date")]
@@ -39,13 +44,28 @@ pub struct SkyArgs {
     #[arg(long, allow_hyphen_values = true, requires = "date")]
     pub latitude: Option<f64>,
     /// Longitude, degrees, east positive (with --date).
-    #[arg(long, allow_hyphen_values = true, requires = "date", default_value_t = 0.0)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        requires = "date",
+        default_value_t = 0.0
+    )]
     pub longitude: f64,
     /// Hours the clock is ahead of UTC (with --date).
-    #[arg(long, allow_hyphen_values = true, requires = "date", default_value_t = 0.0)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        requires = "date",
+        default_value_t = 0.0
+    )]
     pub timezone: f64,
     /// Where geographic north lies, degrees about up from −z towards +x (with --date).
-    #[arg(long, allow_hyphen_values = true, requires = "date", default_value_t = 0.0)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        requires = "date",
+        default_value_t = 0.0
+    )]
     pub north: f64,
     /// Multiplier on the model's units (cd/m²).
     #[arg(long, default_value_t = 1.0)]
@@ -78,10 +98,16 @@ pub fn run(args: SkyArgs) -> Result<()> {
                 bail!("--latitude {latitude} must be between -90 and 90 degrees");
             }
             if !(-180.0..=180.0).contains(&args.longitude) {
-                bail!("--longitude {} must be between -180 and 180 degrees", args.longitude);
+                bail!(
+                    "--longitude {} must be between -180 and 180 degrees",
+                    args.longitude
+                );
             }
             if !(-12.0..=14.0).contains(&args.timezone) {
-                bail!("--timezone {} must be between -12 and 14 hours", args.timezone);
+                bail!(
+                    "--timezone {} must be between -12 and 14 hours",
+                    args.timezone
+                );
             }
             let p = solar::sun_position(date, hours, args.timezone, latitude, args.longitude);
             let azimuth = (args.north + p.azimuth).rem_euclid(360.0);

@@ -278,19 +278,48 @@ fn the_sun_can_be_placed_by_date_time_and_place() {
         assert!((ra[2] - rb[2]).abs() <= 1e-3 * rb[2], "{ra:?} vs {rb:?}");
     }
     for (args, says) in [
-        (vec!["--date", "2026-06-21", "--time", "12:00"], "--latitude"),
         (
-            vec!["--date", "2026-02-30", "--time", "12:00", "--latitude", "10", "--out", "x.exr"],
+            vec!["--date", "2026-06-21", "--time", "12:00"],
+            "--latitude",
+        ),
+        (
+            vec![
+                "--date",
+                "2026-02-30",
+                "--time",
+                "12:00",
+                "--latitude",
+                "10",
+                "--out",
+                "x.exr",
+            ],
             "28 days",
         ),
         (
-            vec!["--date", "2026-06-21", "--time", "25:00", "--latitude", "10", "--out", "x.exr"],
+            vec![
+                "--date",
+                "2026-06-21",
+                "--time",
+                "25:00",
+                "--latitude",
+                "10",
+                "--out",
+                "x.exr",
+            ],
             "--time",
         ),
         (
             vec![
-                "--date", "2026-06-21", "--time", "12:00", "--latitude", "10", "--sun-elevation", "3",
-                "--out", "x.exr",
+                "--date",
+                "2026-06-21",
+                "--time",
+                "12:00",
+                "--latitude",
+                "10",
+                "--sun-elevation",
+                "3",
+                "--out",
+                "x.exr",
             ],
             "--sun-elevation",
         ),
@@ -302,6 +331,9 @@ fn the_sun_can_be_placed_by_date_time_and_place() {
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&run.stderr);
-        assert!(!run.status.success() && err.contains(says), "{args:?}: {err}");
+        assert!(
+            !run.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
     }
 }

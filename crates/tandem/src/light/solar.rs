@@ -110,8 +110,7 @@ pub fn sun_position(
     let lmst = gmst + longitude / 15.0;
     let hour_angle = rad(lmst * 15.0) - right_ascension;
     let phi = rad(latitude);
-    let sin_el =
-        declination.sin() * phi.sin() + declination.cos() * phi.cos() * hour_angle.cos();
+    let sin_el = declination.sin() * phi.sin() + declination.cos() * phi.cos() * hour_angle.cos();
     let elevation = sin_el.clamp(-1.0, 1.0).asin();
     let azimuth = (-declination.cos() * hour_angle.sin())
         .atan2(declination.sin() * phi.cos() - declination.cos() * phi.sin() * hour_angle.cos());
@@ -130,12 +129,52 @@ mod tests {
         // (date, local time, UTC offset, latitude, longitude) → SPA's geometric elevation and
         // azimuth (pvlib 0.16.1 `spa_python`, delta_t = 69 s).
         let cases = [
-            ("2026-06-21", "12:00", 1.0, 48.8566, 2.3522, 62.5579, 153.1765),
+            (
+                "2026-06-21",
+                "12:00",
+                1.0,
+                48.8566,
+                2.3522,
+                62.5579,
+                153.1765,
+            ),
             ("2026-03-20", "09:30", 0.0, 45.0, 0.0, 33.0633, 130.8122),
-            ("2026-12-21", "15:00", 10.0, -33.8688, 151.2093, 48.0574, 271.7361),
-            ("2026-09-01", "07:15", 0.0, 64.1466, -21.9426, 6.0120, 83.5127),
-            ("2026-06-21", "00:00", 1.0, 78.2232, 15.6267, 11.6584, 0.1892),
-            ("2026-01-15", "17:45", -5.0, 40.7128, -74.0060, -9.7986, 250.6786),
+            (
+                "2026-12-21",
+                "15:00",
+                10.0,
+                -33.8688,
+                151.2093,
+                48.0574,
+                271.7361,
+            ),
+            (
+                "2026-09-01",
+                "07:15",
+                0.0,
+                64.1466,
+                -21.9426,
+                6.0120,
+                83.5127,
+            ),
+            (
+                "2026-06-21",
+                "00:00",
+                1.0,
+                78.2232,
+                15.6267,
+                11.6584,
+                0.1892,
+            ),
+            (
+                "2026-01-15",
+                "17:45",
+                -5.0,
+                40.7128,
+                -74.0060,
+                -9.7986,
+                250.6786,
+            ),
             ("2026-07-04", "12:00", 0.0, 0.0, 0.0, 67.1267, 2.6361),
         ];
         for (date, time, tz, lat, lon, el, az) in cases {
@@ -167,7 +206,9 @@ mod tests {
                 day: 29
             })
         );
-        assert!(CivilDate::parse("2026-02-29").unwrap_err().contains("28 days"));
+        assert!(CivilDate::parse("2026-02-29")
+            .unwrap_err()
+            .contains("28 days"));
         for bad in ["2026-13-01", "26-01-01", "2026/01/01", "2026-01", "x"] {
             assert!(CivilDate::parse(bad).is_err(), "{bad}");
         }

@@ -639,7 +639,10 @@ fn line_of_message_key(text: &str, message: &str) -> Option<usize> {
             .nth(index)
             .map(|(i, _)| i)?;
         let name = rest.strip_prefix('.').unwrap_or("");
-        let name = name.split(|c: char| c == '.' || c == '[').next().unwrap_or("");
+        let name = name
+            .split(|c: char| c == '.' || c == '[')
+            .next()
+            .unwrap_or("");
         if table == "environment" && !name.is_empty() {
             let found = lines[start + 1..]
                 .iter()
@@ -777,9 +780,7 @@ fn environment(
     let kind = env.kind.as_deref().unwrap_or("uniform");
     let only = |name: &str, given: bool| {
         if given {
-            Err(format!(
-                "{key}.{name} does not apply to type = \"{kind}\""
-            ))
+            Err(format!("{key}.{name} does not apply to type = \"{kind}\""))
         } else {
             Ok(())
         }
@@ -960,7 +961,8 @@ fn sun_direction(key: &str, env: &EnvironmentEntry) -> Result<(f32, Option<f32>)
             missing.join(", ")
         ));
     };
-    let date = crate::light::solar::CivilDate::parse(date).map_err(|e| format!("{key}.date = {e}"))?;
+    let date =
+        crate::light::solar::CivilDate::parse(date).map_err(|e| format!("{key}.date = {e}"))?;
     let hours = crate::light::solar::parse_time(time).map_err(|e| format!("{key}.time = {e}"))?;
     if !(-90.0..=90.0).contains(&latitude) {
         return Err(format!(
@@ -984,7 +986,10 @@ fn sun_direction(key: &str, env: &EnvironmentEntry) -> Result<(f32, Option<f32>)
         return Err(format!("{key}.north = {north} must be finite (degrees)"));
     }
     let p = crate::light::solar::sun_position(date, hours, timezone, latitude, longitude);
-    Ok((p.elevation as f32, Some((f64::from(north) + p.azimuth).rem_euclid(360.0) as f32)))
+    Ok((
+        p.elevation as f32,
+        Some((f64::from(north) + p.azimuth).rem_euclid(360.0) as f32),
+    ))
 }
 
 fn camera(c: &CameraEntry) -> Result<Camera, String> {
