@@ -1113,11 +1113,6 @@ fn environment_maps_load_from_the_scene_file() {
             "[[environment]]\nradiance = 0.5\ncolour = 1\n",
             &["environment[0]", "unknown field `colour`"],
         ),
-        (
-            "not-a-table",
-            "environment = 3\n",
-            &["environment must be a table", "integer"],
-        ),
     ];
     for (tag, body, needles) in cases {
         let name = format!("{tag}.toml");
@@ -1167,4 +1162,15 @@ fn several_lights_at_infinity_load_as_an_array_of_tables() {
     let scene = scene::load(&dir.0.join("black.toml")).unwrap();
     assert!(scene.environments.is_empty());
     assert!(!scene.warnings.iter().any(|w| w.contains("added a uniform")));
+    // Neither a table nor an array of tables.
+    std::fs::write(
+        dir.0.join("number.toml"),
+        format!("environment = 3\n{model}"),
+    )
+    .unwrap();
+    expect_error(
+        &dir.0,
+        "number.toml",
+        &["environment must be a table", "integer"],
+    );
 }

@@ -1,8 +1,9 @@
 //! The Preetham, Shirley and Smits (1999) daylight model, "A Practical Analytic Model for
 //! Daylight": the sky's luminance and chromaticity from the Perez distribution with the paper's
 //! turbidity-dependent coefficients and zenith formulas (Appendix A.2), and the sun's disk
-//! attenuated by the atmosphere (Appendix A.? "sunlight": Rayleigh scattering and Ångström's
-//! aerosol turbidity formula along the relative optical mass of Kasten and Young).
+//! attenuated by the atmosphere as the paper's appendix on sunlight does (Rayleigh scattering
+//! and Ångström's aerosol turbidity formula), along the relative optical mass of Kasten and
+//! Young.
 //!
 //! Everything here is in double precision and in the paper's units: luminance `Y` in cd/m²
 //! (the zenith formula gives kcd/m², times 1000), chromaticity `x, y` of CIE 1931. Colours are
