@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The equal-time studies of issue 13 (results: docs/performance.md, "External lights"):
-#   courtyard  the courtyard lit through its open roof, with and without the portal over it
+#   courtyard  the courtyard lit through its open roof, with and without the portal over it, by
+#              the sun and sky and by the sky alone
 #   city       the city under the sun and sky, the sun's share chosen by power or by contribution
 # Each case renders a converged reference (the mean of several seeds) and then every variant at
 # the same samples per pixel with other seeds, one after another, and prints relMSE, the render
@@ -14,7 +15,7 @@ DIR=${DIR:-/tmp/sky-study}
 THREADS=${THREADS:-2}
 REF_SPP=${REF_SPP:-1024}
 REF_SEEDS=${REF_SEEDS:-4}
-SPP=${SPP:-16}
+SPP=${SPP:-64}
 RUNS=${RUNS:-3}
 mkdir -p "$DIR"
 
@@ -61,6 +62,12 @@ for case in "$@"; do
   courtyard)
     study courtyard 128 96 "$here/scenes/courtyard-portal.toml" \
       "$here/scenes/courtyard.toml" "$here/scenes/courtyard-portal.toml"
+    # The sky alone (no sun's disk): the light the portal samples.
+    for v in courtyard courtyard-portal; do
+      sed 's/^\(type = "sky".*\)/\1\nsun = false/' "$here/scenes/$v.toml" >"$DIR/$v-sky-only.toml"
+    done
+    study courtyard-sky-only 128 96 "$DIR/courtyard-portal-sky-only.toml" \
+      "$DIR/courtyard-sky-only.toml" "$DIR/courtyard-portal-sky-only.toml"
     ;;
   city)
     sed 's/^sampling = .*//; s/^\(type = "sky".*\)/\1\nsampling = "power"/' "$here/scenes/city.toml" \
