@@ -640,7 +640,7 @@ fn line_of_message_key(text: &str, message: &str) -> Option<usize> {
             .map(|(i, _)| i)?;
         let name = rest.strip_prefix('.').unwrap_or("");
         let name = name
-            .split(|c: char| c == '.' || c == '[')
+            .split(['.', '['])
             .next()
             .unwrap_or("");
         if table == "environment" && !name.is_empty() {
