@@ -639,10 +639,7 @@ fn line_of_message_key(text: &str, message: &str) -> Option<usize> {
             .nth(index)
             .map(|(i, _)| i)?;
         let name = rest.strip_prefix('.').unwrap_or("");
-        let name = name
-            .split(['.', '['])
-            .next()
-            .unwrap_or("");
+        let name = name.split(['.', '[']).next().unwrap_or("");
         if table == "environment" && !name.is_empty() {
             let found = lines[start + 1..]
                 .iter()
