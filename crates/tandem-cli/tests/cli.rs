@@ -353,7 +353,7 @@ fn help_lists_every_subcommand_truthfully() {
         .collect();
     assert_eq!(
         commands,
-        ["render", "merge", "info", "bench", "trace", "rays", "compare"]
+        ["render", "merge", "info", "bench", "trace", "rays", "compare", "sky", "generate"]
     );
     for c in commands {
         assert!(about.contains(c), "{c} missing from {about:?}");
