@@ -1174,3 +1174,87 @@ fn several_lights_at_infinity_load_as_an_array_of_tables() {
         &["environment must be a table", "integer"],
     );
 }
+
+#[test]
+fn a_portal_can_be_an_obj_group_that_leaves_the_scene() {
+    // A floor, and the quad of a skylight above it in group `Skylight` (wound counter-clockwise
+    // seen from below, so its front faces down, into the room), in two materials' worth of
+    // triangles elsewhere.
+    let obj = "\
+mtllib room.mtl
+o Floor
+usemtl grey
+v -1 0 -1
+v 1 0 -1
+v 1 0 1
+v -1 0 1
+f 1 4 3
+f 1 3 2
+g Skylight
+v -0.3 2 -0.3
+v 0.3 2 -0.3
+v 0.3 2 0.3
+v -0.3 2 0.3
+f 5 6 7
+f 5 7 8
+g Bent
+v 0 3 0
+v 1 3 0
+v 1 4 0
+v 0 4 1
+f 9 10 11
+f 9 11 12
+g Lone
+f 9 10 12
+";
+    let dir = write_files(
+        "portal-group",
+        &[
+            ("room.obj", obj),
+            ("room.mtl", "newmtl grey\nKd 0.5 0.5 0.5\n"),
+        ],
+    );
+    let head = "[[model]]\npath = \"room.obj\"\n\n[environment]\nradiance = 1\n\n[camera]\nposition = [0, 1, 0.5]\nlook_at = [0, 0, 0]\n\n";
+    std::fs::write(
+        dir.0.join("ok.toml"),
+        format!("{head}[[portal]]\ngroup = \"Skylight\"\n"),
+    )
+    .unwrap();
+    let scene = scene::load(&dir.0.join("ok.toml")).unwrap();
+    assert_eq!(scene.portals.len(), 1);
+    let p = scene.portals[0];
+    assert!(p.n.y < -0.999, "normal {:?} should point down", p.n);
+    assert!(p.faces(Vec3::new(0.0, 1.0, 0.0)) && !p.faces(Vec3::new(0.0, 3.0, 0.0)));
+    assert!((p.e1.cross(p.e2).length() - 0.36).abs() < 1e-5, "area");
+    // The skylight's two triangles are gone; the floor and the other groups stay.
+    assert_eq!(scene.mesh.len(), 2 + 2 + 1);
+    assert!(scene
+        .mesh
+        .positions
+        .iter()
+        .all(|t| t.iter().all(|v| v.y != 2.0)));
+
+    for (tag, portal, needles) in [
+        (
+            "unknown",
+            "group = \"Window\"",
+            &["portal[0].group = \"Window\"", "Skylight", "Floor"][..],
+        ),
+        (
+            "one",
+            "group = \"Lone\"",
+            &["1 triangles", "two triangles"][..],
+        ),
+        ("bent", "group = \"Bent\"", &["parallelogram"][..]),
+        (
+            "both",
+            "group = \"Skylight\"\ncorners = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]",
+            &["portal[0] has both corners and group"][..],
+        ),
+        ("neither", "", &["portal[0] needs corners", "group"][..]),
+    ] {
+        let name = format!("{tag}.toml");
+        std::fs::write(dir.0.join(&name), format!("{head}[[portal]]\n{portal}\n")).unwrap();
+        expect_error(&dir.0, &name, needles);
+    }
+}

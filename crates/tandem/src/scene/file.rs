@@ -75,11 +75,13 @@ struct SceneFile {
     materials: BTreeMap<String, MaterialOverride>,
 }
 
-/// `[[portal]]`: a parallelogram opening, its normal (by the corners' order) into the interior.
+/// `[[portal]]`: a parallelogram opening, its normal (by the corners' order) into the interior:
+/// its corners, or a group of a model's OBJ file (two triangles, taken out of the scene).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PortalEntry {
-    corners: [[f32; 3]; 4],
+    corners: Option<[[f32; 3]; 4]>,
+    group: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -232,6 +234,8 @@ pub fn load_scene_file(
     let dir = path.parent().unwrap_or(Path::new(""));
     let mut mesh = Mesh::default();
     let mut materials = Vec::new();
+    // The OBJ files' groups: (model, name, triangles of `mesh`).
+    let mut groups: Vec<(usize, String, std::ops::Range<usize>)> = Vec::new();
     for (i, entry) in file.model.iter().enumerate() {
         let path_key = match (&entry.path, &entry.generator) {
             (Some(p), None) => p,
@@ -299,6 +303,12 @@ pub fn load_scene_file(
             },
             other => other,
         })?;
+        let offset = mesh.len();
+        groups.extend(
+            part.groups
+                .into_iter()
+                .map(|(name, r)| (i, name, r.start + offset..r.end + offset)),
+        );
         mesh.append(part.mesh, materials.len() as u32);
         materials.extend(part.materials);
         warnings.extend(part.warnings);
@@ -498,10 +508,31 @@ pub fn load_scene_file(
             .expect("a fixed valid camera"),
     };
     let mut portals = Vec::new();
+    let mut portal_triangles = Vec::new();
     for (i, p) in file.portal.iter().enumerate() {
-        let corners = p.corners.map(Vec3::from_array);
-        let portal = crate::light::Portal::new(corners)
-            .map_err(|e| invalid(format!("portal[{i}].corners: {e}")))?;
+        let portal = match (&p.corners, &p.group) {
+            (Some(corners), None) => {
+                crate::light::Portal::new(corners.map(Vec3::from_array))
+                    .map_err(|e| invalid(format!("portal[{i}].corners: {e}")))?
+            }
+            (None, Some(name)) => {
+                let (portal, triangles) = portal_from_group(&mesh, &groups, name)
+                    .map_err(|e| invalid(format!("portal[{i}].group = \"{name}\": {e}")))?;
+                portal_triangles.extend(triangles);
+                portal
+            }
+            (Some(_), Some(_)) => {
+                return Err(invalid(format!(
+                    "portal[{i}] has both corners and group: give one"
+                )))
+            }
+            (None, None) => {
+                return Err(invalid(format!(
+                    "portal[{i}] needs corners = [[x, y, z], ...] (four, in order) or group = \"NAME\" \
+                     (a group of a model's OBJ file)"
+                )))
+            }
+        };
         if !portal.faces(camera.position) {
             warnings.push(format!(
                 "{}: portal[{i}] faces away from the camera (its normal, by the corners' order, \
@@ -511,6 +542,18 @@ pub fn load_scene_file(
             ));
         }
         portals.push(portal);
+    }
+    // A portal from a group is an opening, not a surface: its triangles leave the scene.
+    if !portal_triangles.is_empty() {
+        portal_triangles.sort_unstable();
+        portal_triangles.dedup();
+        mesh.retain(|t| portal_triangles.binary_search(&t).is_err());
+        if mesh.is_empty() {
+            return Err(invalid(
+                "the portals' groups were the scene's only triangles: nothing is left to render"
+                    .into(),
+            ));
+        }
     }
     if !portals.is_empty() && environments.is_empty() {
         warnings.push(format!(
@@ -731,6 +774,70 @@ fn settings(file: &SceneFile) -> Result<RenderSettings, String> {
         })?;
     }
     Ok(s)
+}
+
+/// The portal a group of the OBJ files makes (all its triangles, in every model that has it):
+/// two triangles of a parallelogram, whose front side (counter-clockwise winding) faces the
+/// interior; and those triangles.
+fn portal_from_group(
+    mesh: &Mesh,
+    groups: &[(usize, String, std::ops::Range<usize>)],
+    name: &str,
+) -> Result<(crate::light::Portal, Vec<usize>), String> {
+    let triangles: Vec<usize> = groups
+        .iter()
+        .filter(|(_, n, _)| n == name)
+        .flat_map(|(_, _, r)| r.clone())
+        .collect();
+    if triangles.is_empty() {
+        let mut names: Vec<&str> = groups.iter().map(|(_, n, _)| n.as_str()).collect();
+        names.sort_unstable();
+        names.dedup();
+        let shown = names
+            .iter()
+            .take(12)
+            .copied()
+            .collect::<Vec<_>>()
+            .join(", ");
+        let more = if names.len() > 12 { ", ..." } else { "" };
+        return Err(format!(
+            "no OBJ group or object of that name has triangles (the models have: {shown}{more})"
+        ));
+    }
+    let &[t0, t1] = triangles.as_slice() else {
+        return Err(format!(
+            "{} triangles; a portal's group is one parallelogram: two triangles (one quad)",
+            triangles.len()
+        ));
+    };
+    let [a, b, c] = mesh.positions[t0];
+    let other = mesh.positions[t1];
+    let size = (b - a).length().max((c - a).length()).max((c - b).length());
+    let near = |p: Vec3, q: Vec3| (p - q).length() <= 1e-4 * size;
+    // The second triangle's corner that the first does not have.
+    let fresh: Vec<Vec3> = other
+        .into_iter()
+        .filter(|&p| !(near(p, a) || near(p, b) || near(p, c)))
+        .collect();
+    let &[d] = fresh.as_slice() else {
+        return Err("its two triangles do not share an edge (a portal's group is one quad)".into());
+    };
+    // `d` is opposite the first triangle's corner `v` (d = u + w − v); order the corners v, u, d,
+    // w with (v, u, w) in the first triangle's winding, so that (u − v) × (w − v) is its normal.
+    let corners = [(a, b, c), (b, c, a), (c, a, b)]
+        .into_iter()
+        .find(|&(v, u, w)| near(d, u + w - v))
+        .map(|(v, u, w)| [v, u, d, w])
+        .ok_or("its two triangles do not make a parallelogram")?;
+    let portal = crate::light::Portal::new(corners)?;
+    if portal.n.dot(mesh.geometric_normal(t1)) < 0.0 {
+        return Err(
+            "its two triangles face opposite ways (wind both counter-clockwise seen from the \
+             interior)"
+                .into(),
+        );
+    }
+    Ok((portal, triangles))
 }
 
 /// The `[environment]` table, or the entries of `[[environment]]` (`environment[0]`, ...), each

@@ -143,6 +143,25 @@ impl Mesh {
         (p1 - p0).cross(p2 - p0).normalize_or_zero()
     }
 
+    /// Keeps the triangles `i` with `keep(i)`, in order (with their normals, coordinates and
+    /// materials).
+    pub fn retain(&mut self, keep: impl Fn(usize) -> bool) {
+        fn filter<T: Copy>(v: &mut Vec<T>, keep: &impl Fn(usize) -> bool) {
+            if v.is_empty() {
+                return;
+            }
+            let mut i = 0;
+            v.retain(|_| {
+                i += 1;
+                keep(i - 1)
+            });
+        }
+        filter(&mut self.positions, &keep);
+        filter(&mut self.normals, &keep);
+        filter(&mut self.uvs, &keep);
+        filter(&mut self.material, &keep);
+    }
+
     /// Appends `other`, whose material indices are shifted by `material_offset`.
     pub fn append(&mut self, other: Mesh, material_offset: u32) {
         let (n_self, n_other) = (self.len(), other.len());

@@ -39,6 +39,9 @@ pub struct ObjModel {
     pub materials: Vec<Material>,
     /// What was approximated, skipped or defaulted, each naming the file (and line).
     pub warnings: Vec<String>,
+    /// The file's groups and objects (`g`, `o`; split further by `usemtl`), in file order:
+    /// each name with the range of `mesh` triangles it gave.
+    pub groups: Vec<(String, std::ops::Range<usize>)>,
 }
 
 /// How to read an OBJ file, beyond its transform: the options of a scene file's `[[model]]`.
@@ -118,11 +121,12 @@ pub fn read_obj(path: &Path, transform: Mat4, options: ObjOptions) -> Result<Obj
     }
 
     let build = Builder::new(path, &text, &scan, transform, options);
-    let mesh = build.run(&models, &mut materials, &mut warnings)?;
+    let (mesh, groups) = build.run(&models, &mut materials, &mut warnings)?;
     Ok(ObjModel {
         mesh,
         materials,
         warnings,
+        groups,
     })
 }
 
@@ -556,8 +560,9 @@ impl<'a> Builder<'a> {
         models: &[tobj::Model],
         materials: &mut Vec<Material>,
         warnings: &mut Vec<String>,
-    ) -> Result<Mesh, SceneError> {
+    ) -> Result<(Mesh, Vec<(String, std::ops::Range<usize>)>), SceneError> {
         let total: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+        let mut groups = Vec::with_capacity(models.len());
         // The scan mirrors tobj's triangulation; if they ever disagree, trust tobj and give up
         // line numbers rather than misplace them.
         let scan_ok = self.scan.tris.len() == total;
@@ -599,6 +604,7 @@ impl<'a> Builder<'a> {
         let mut k = 0usize;
 
         for model in models {
+            let first = mesh.positions.len();
             let m = &model.mesh;
             let has_n =
                 any_normals && !m.normals.is_empty() && m.normal_indices.len() == m.indices.len();
@@ -711,6 +717,7 @@ impl<'a> Builder<'a> {
                     mesh.uvs.push(uv);
                 }
             }
+            groups.push((model.name.clone(), first..mesh.positions.len()));
         }
 
         let at = |l: Option<u32>| l.map(|l| format!(":{l}")).unwrap_or_default();
@@ -761,7 +768,7 @@ impl<'a> Builder<'a> {
                 message,
             });
         }
-        Ok(mesh)
+        Ok((mesh, groups))
     }
 }
 
