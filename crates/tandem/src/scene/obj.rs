@@ -39,10 +39,12 @@ pub struct ObjModel {
     pub materials: Vec<Material>,
     /// What was approximated, skipped or defaulted, each naming the file (and line).
     pub warnings: Vec<String>,
-    /// The file's groups and objects (`g`, `o`; split further by `usemtl`), in file order:
-    /// each name with the range of `mesh` triangles it gave.
-    pub groups: Vec<(String, std::ops::Range<usize>)>,
+    /// The file's groups and objects (`g`, `o`; split further by `usemtl`), in file order.
+    pub groups: Vec<ObjGroup>,
 }
+
+/// A group or object of an OBJ file: its name and the range of the model's triangles it gave.
+pub type ObjGroup = (String, std::ops::Range<usize>);
 
 /// How to read an OBJ file, beyond its transform: the options of a scene file's `[[model]]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -560,7 +562,7 @@ impl<'a> Builder<'a> {
         models: &[tobj::Model],
         materials: &mut Vec<Material>,
         warnings: &mut Vec<String>,
-    ) -> Result<(Mesh, Vec<(String, std::ops::Range<usize>)>), SceneError> {
+    ) -> Result<(Mesh, Vec<ObjGroup>), SceneError> {
         let total: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
         let mut groups = Vec::with_capacity(models.len());
         // The scan mirrors tobj's triangulation; if they ever disagree, trust tobj and give up
