@@ -94,12 +94,7 @@ impl EnvironmentMap {
     /// World direction of `(u, v)`, and `sin θ`.
     #[inline]
     fn direction(&self, uv: Vec2) -> (Vec3, f32) {
-        let theta = uv.y * PI;
-        let phi = (uv.x - 0.5) * 2.0 * PI;
-        let (sin_t, cos_t) = theta.sin_cos();
-        let (sin_p, cos_p) = phi.sin_cos();
-        let local = Vec3::new(sin_t * sin_p, cos_t, -sin_t * cos_p);
-        (self.frame.world(local).normalize(), sin_t)
+        self.frame.polar(uv.y * PI, (uv.x - 0.5) * 2.0 * PI)
     }
 
     /// The texel at `uv` (nearest, wrapping in `u`), times the scale.

@@ -279,12 +279,33 @@ impl Light {
     /// there, the density is then that of emitted rays).
     #[inline]
     pub fn escaped(&self, from: Option<&LightContext>, dir: Vec3) -> Option<(Vec3, f32)> {
+        self.is_infinite()
+            .then(|| (self.radiance_along(dir), self.pdf_along(from, dir)))
+    }
+
+    /// Radiance arriving looking along `dir` from this light if it lies at infinity (zero for
+    /// an area light).
+    #[inline]
+    pub fn radiance_along(&self, dir: Vec3) -> Vec3 {
         match self {
-            Light::Area(_) => None,
-            Light::Uniform(e) => Some((e.radiance_along(dir), e.pdf_li(dir))),
-            Light::Map(e) => Some((e.radiance_along(dir), e.pdf_li(dir))),
-            Light::Sky(e) => Some((e.radiance_along(dir), e.pdf_li(from, dir))),
-            Light::Portal(p) => Some((p.radiance_along(dir), p.pdf_li(from, dir))),
+            Light::Area(_) => Vec3::ZERO,
+            Light::Uniform(e) => e.radiance_along(dir),
+            Light::Map(e) => e.radiance_along(dir),
+            Light::Sky(e) => e.radiance_along(dir),
+            Light::Portal(p) => p.radiance_along(dir),
+        }
+    }
+
+    /// The density of [`Light::escaped`] alone: with which [`Light::sample_li`] chooses `dir`
+    /// at the receiver `from` (zero for an area light).
+    #[inline]
+    pub fn pdf_along(&self, from: Option<&LightContext>, dir: Vec3) -> f32 {
+        match self {
+            Light::Area(_) => 0.0,
+            Light::Uniform(e) => e.pdf_li(dir),
+            Light::Map(e) => e.pdf_li(dir),
+            Light::Sky(e) => e.pdf_li(from, dir),
+            Light::Portal(p) => p.pdf_li(from, dir),
         }
     }
 

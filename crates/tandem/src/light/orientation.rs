@@ -44,6 +44,17 @@ impl SkyFrame {
         self.to_world * local
     }
 
+    /// The unit direction at polar angle `theta` from `up` and azimuth `phi` (radians; 0 along
+    /// local `−z`, π/2 along local `+x`), with `sin θ`: the latitude–longitude parametrisation of
+    /// maps and of the sky's grid.
+    #[inline]
+    pub fn polar(&self, theta: f32, phi: f32) -> (Vec3, f32) {
+        let (sin_t, cos_t) = theta.sin_cos();
+        let (sin_p, cos_p) = phi.sin_cos();
+        let local = Vec3::new(sin_t * sin_p, cos_t, -sin_t * cos_p);
+        (self.world(local).normalize(), sin_t)
+    }
+
     /// The unit direction of elevation `elevation` and azimuth `azimuth` (radians) in this
     /// frame: azimuth 0 along local `−z`, π/2 along local `+x`.
     pub fn direction(&self, elevation: f32, azimuth: f32) -> Vec3 {

@@ -224,7 +224,7 @@ impl PortalLight {
     fn own_pdf(&self, ctx: &LightContext, d: Vec3) -> f32 {
         match &self.light {
             Light::Sky(s) => s.pdf_sun(d),
-            l => l.escaped(Some(ctx), d).map_or(0.0, |(_, pdf)| pdf),
+            l => l.pdf_along(Some(ctx), d),
         }
     }
 
@@ -232,14 +232,15 @@ impl PortalLight {
     /// receiver of `from` (the light's own without a receiver or outside the portals).
     #[inline]
     pub fn pdf_li(&self, from: Option<&LightContext>, d: Vec3) -> f32 {
-        let inner = || self.light.escaped(from, d).map_or(0.0, |(_, pdf)| pdf);
-        let Some(ctx) = from else {
-            return inner();
-        };
-        if !self.portals.inside(ctx.p) {
-            return inner();
+        match from {
+            Some(ctx) if self.portals.inside(ctx.p) => self.pdf_inside(ctx, self.own_share(ctx), d),
+            _ => self.light.pdf_along(from, d),
         }
-        let q = self.own_share(ctx);
+    }
+
+    /// [`PortalLight::pdf_li`] at a receiver inside, the light's own share `q` known.
+    #[inline]
+    fn pdf_inside(&self, ctx: &LightContext, q: f32, d: Vec3) -> f32 {
         let own = if q > 0.0 {
             q * self.own_pdf(ctx, d)
         } else {
@@ -251,7 +252,7 @@ impl PortalLight {
     /// Radiance arriving looking along `d`.
     #[inline]
     pub fn radiance_along(&self, d: Vec3) -> Vec3 {
-        self.light.escaped(None, d).map_or(Vec3::ZERO, |(l, _)| l)
+        self.light.radiance_along(d)
     }
 
     /// A direction towards the light through the portals the receiver faces, or by the light's
@@ -272,7 +273,7 @@ impl PortalLight {
             let ux = ((u.x - q) / (1.0 - q)).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
             self.portals.sample(ctx.p, Vec2::new(ux, u.y))?.0
         };
-        let pdf = self.pdf_li(Some(ctx), wi);
+        let pdf = self.pdf_inside(ctx, q, wi);
         let radiance = self.radiance_along(wi);
         (pdf > 0.0 && pdf.is_finite() && radiance != Vec3::ZERO).then_some(LightSample {
             wi,

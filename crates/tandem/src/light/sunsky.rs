@@ -372,12 +372,7 @@ impl SunSky {
     /// Direction of the grid point `uv`, and `sin θ`.
     #[inline]
     fn grid_direction(&self, uv: Vec2) -> (Vec3, f32) {
-        let theta = uv.y * 0.5 * PI;
-        let phi = (uv.x - 0.5) * 2.0 * PI;
-        let (sin_t, cos_t) = theta.sin_cos();
-        let (sin_p, cos_p) = phi.sin_cos();
-        let local = Vec3::new(sin_t * sin_p, cos_t, -sin_t * cos_p);
-        (self.frame.world(local).normalize(), sin_t)
+        self.frame.polar(uv.y * 0.5 * PI, (uv.x - 0.5) * 2.0 * PI)
     }
 
     /// Density per unit solid angle of the sky's sampling grid at `dir`.
@@ -530,11 +525,7 @@ impl SunSky {
         let (w, h) = (width.max(2), (width / 2).max(1));
         let texel = |x: f32, y: f32| -> Vec3 {
             let (theta, phi) = (y / h as f32 * PI, (x / w as f32 - 0.5) * 2.0 * PI);
-            let (st, ct) = theta.sin_cos();
-            let (sp, cp) = phi.sin_cos();
-            self.frame
-                .world(Vec3::new(st * sp, ct, -st * cp))
-                .normalize()
+            self.frame.polar(theta, phi).0
         };
         // A texel's angular size bounds how far from the sun its points can lie.
         let reach = self.sun.map(|s| {
