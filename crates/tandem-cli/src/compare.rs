@@ -24,7 +24,7 @@ pub struct CompareArgs {
 }
 
 /// The pixels of image `path` and its size.
-fn read(path: &Path) -> Result<(Vec<Vec3>, usize, usize)> {
+pub(crate) fn read(path: &Path) -> Result<(Vec<Vec3>, usize, usize)> {
     let t = Texture::load(path, ColorSpace::Linear)
         .with_context(|| format!("reading image {}", path.display()))?;
     let (w, h) = (t.width(), t.height());

@@ -6,12 +6,14 @@
 
 mod bench;
 mod compare;
+mod converge;
 mod cpu_time;
 mod generate;
 mod info;
 mod merge;
 mod mode;
 mod output;
+mod plot;
 mod render;
 mod shard;
 mod sky;
@@ -47,6 +49,9 @@ enum Command {
     Rays(trace::RaysArgs),
     /// Measure images against a reference: relative MSE, MSE, mean ratio.
     Compare(compare::CompareArgs),
+    /// Measure error against time and samples while rendering progressively, for each
+    /// technique, mode and setting given; write a CSV and an SVG plot.
+    Converge(converge::ConvergeArgs),
     /// Bake the Preetham sun and sky to a latitude–longitude EXR, or print the sky's colour in
     /// given directions (`--query`).
     Sky(sky::SkyArgs),
@@ -71,6 +76,7 @@ fn main() -> ExitCode {
         Command::Trace(a) => trace::run_trace(&a).map(|()| ExitCode::SUCCESS),
         Command::Rays(a) => trace::run_rays(&a).map(|()| ExitCode::SUCCESS),
         Command::Compare(a) => compare::run(a).map(|()| ExitCode::SUCCESS),
+        Command::Converge(a) => converge::run(a).map(|()| ExitCode::SUCCESS),
         Command::Sky(a) => sky::run(a).map(|()| ExitCode::SUCCESS),
         Command::Generate(a) => generate::run(&a).map(|()| ExitCode::SUCCESS),
     };

@@ -11,6 +11,9 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tandem::accel::{Bvh, BvhKind};
 use tandem::film::{peak_radiance, Film};
+use tandem::integrator::progressive::{
+    render_to_error, ErrorTarget, Progressive, TargetOutcome, TargetStop,
+};
 use tandem::integrator::{
     render, RenderControl, RenderOptions, RenderStats, WorkerStats, MAX_THREADS,
 };
@@ -64,7 +67,16 @@ pub struct RenderArgs {
     /// default out/SCENE-K-of-N.shard) that `tandem merge` adds to the others.
     #[arg(long, value_name = "K/N", value_parser = ShardSpec::parse)]
     pub shard: Option<ShardSpec>,
+    /// Stop when the image's relative MSE, estimated from two halves of its samples (no
+    /// reference needed), falls to this (1e-3 is about 3 % RMS error), or at --time or --spp,
+    /// whichever comes first. The image is the one a render of as many samples gives.
+    #[arg(long, value_name = "RELMSE")]
+    pub target_error: Option<f64>,
 }
+
+/// Samples per pixel a render to a target error takes at least before its estimate may stop
+/// it: fewer see too little of the scene's rare paths for the estimate to mean much.
+const MIN_TARGET_SPP: u32 = 8;
 
 /// Where a render goes: an image, or a shard file.
 enum Target {
@@ -124,6 +136,17 @@ pub fn shading_note(lanes: usize, lane_kernels: bool, totals: Option<&WorkerStat
 
 /// Runs `tandem render`.
 pub fn run(args: RenderArgs) -> Result<Finished> {
+    if let Some(e) = args.target_error {
+        if !(e > 0.0 && e.is_finite()) {
+            bail!("--target-error must be a positive relative MSE (such as 1e-3), got {e}");
+        }
+        if args.shard.is_some() {
+            bail!(
+                "--target-error cannot be combined with --shard: a shard cannot know the error \
+                 of the merged image"
+            );
+        }
+    }
     let target = match args.shard {
         Some(spec) => {
             let path = args
@@ -206,10 +229,14 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
         .context("cannot install the Ctrl-C handler")?;
     }
 
-    let spp_given = args.settings.spp.is_some() || time_limit.is_none();
+    // With a target error only --spp on the command line caps the samples, not the scene file.
+    let spp_given =
+        args.settings.spp.is_some() || (time_limit.is_none() && args.target_error.is_none());
     let total = settings.width as u64 * settings.height as u64 * settings.spp as u64;
     let bar = if args.quiet {
         ProgressBar::hidden()
+    } else if !spp_given && time_limit.is_none() {
+        ProgressBar::new_spinner()
     } else if spp_given {
         ProgressBar::new(total)
     } else {
@@ -222,8 +249,9 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
             .progress_chars("=> "),
     );
     let done = std::sync::atomic::AtomicBool::new(false);
+    let estimate = std::sync::atomic::AtomicU64::new(f64::NAN.to_bits());
     let started = Instant::now();
-    let stats = std::thread::scope(|sc| {
+    let (stats, reached) = std::thread::scope(|sc| {
         let watcher = sc.spawn(|| {
             while !done.load(Ordering::Relaxed) {
                 let samples = control.samples_done.load(Ordering::Relaxed);
@@ -233,27 +261,63 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
                 } else {
                     elapsed.as_millis() as u64
                 });
-                bar.set_message(progress_note(
-                    samples,
-                    spp_given.then_some(total),
-                    elapsed,
-                    time_limit,
-                ));
+                let mut note =
+                    progress_note(samples, spp_given.then_some(total), elapsed, time_limit);
+                if let Some(target) = args.target_error {
+                    let e = f64::from_bits(estimate.load(Ordering::Relaxed));
+                    if e.is_finite() {
+                        note.push_str(&format!(", relMSE ~{e:.2e} → {target:.0e}"));
+                    }
+                }
+                bar.set_message(note);
                 std::thread::sleep(Duration::from_millis(100));
             }
         });
-        let stats = render(
-            &shading,
-            &settings,
-            tracer.as_tracer(),
-            &film,
-            &options,
-            &control,
-        );
+        let result = match args.target_error {
+            None => Ok((
+                render(
+                    &shading,
+                    &settings,
+                    tracer.as_tracer(),
+                    &film,
+                    &options,
+                    &control,
+                ),
+                None,
+            )),
+            Some(e) => {
+                let mut progressive =
+                    Progressive::new(&shading, &settings, tracer.as_tracer(), &options);
+                let target = ErrorTarget {
+                    relative_mse: e,
+                    min_spp: MIN_TARGET_SPP,
+                    max_spp: if spp_given {
+                        settings.spp
+                    } else {
+                        RenderSettings::MAX_SPP
+                    },
+                    deadline: time_limit.map(|t| started + t),
+                };
+                let outcome = render_to_error(&mut progressive, &target, &control, |_, est| {
+                    estimate.store(est.unwrap_or(f64::NAN).to_bits(), Ordering::Relaxed)
+                });
+                match progressive.stats() {
+                    Some(stats) => {
+                        // The film to write holds both halves.
+                        film.add_sums(&progressive.film().merged().sums())
+                            .expect("the halves are of the film's size and range");
+                        Ok((stats.clone(), Some((e, outcome))))
+                    }
+                    None => Err(anyhow::anyhow!(
+                        "interrupted before any sample finished: no image to write"
+                    )),
+                }
+            }
+        };
         done.store(true, Ordering::Relaxed);
         let _ = watcher.join();
-        stats
-    });
+        result
+    })?;
     bar.finish_and_clear();
     let finished = if control.cancel.load(Ordering::Relaxed) && stats.stopped_early {
         Finished::Interrupted
@@ -289,7 +353,8 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
     let stop = StopReason {
         finished,
         time_limit,
-        spp_asked: (args.settings.spp.is_some() || time_limit.is_none()).then_some(settings.spp),
+        spp_asked: spp_given.then_some(settings.spp),
+        target: reached,
     };
     print_summary(
         &scene, &stats, &tracer, load_time, bvh_time, out_time, &stop,
@@ -321,6 +386,8 @@ struct StopReason {
     time_limit: Option<Duration>,
     /// Samples per pixel asked for (by `--spp` or the scene file), if any.
     spp_asked: Option<u32>,
+    /// `--target-error` and how the render to it ended.
+    target: Option<(f64, TargetOutcome)>,
 }
 
 /// The sentence that says why the render ended and what the image holds.
@@ -339,6 +406,31 @@ fn stop_sentence(stop: &StopReason, stats: &RenderStats, pixels: u64) -> String 
             "interrupted (Ctrl-C): the image holds the {n} samples finished ({} per pixel)",
             about(per_pixel)
         );
+    }
+    if let Some((target, outcome)) = stop.target {
+        let est = outcome.estimate.map_or("unknown".into(), |e| {
+            format!("{e:.2e} (about {:.1} % RMS)", 100.0 * e.sqrt())
+        });
+        let held = format!("{n} samples ({} per pixel)", about(per_pixel));
+        return match outcome.stop {
+            TargetStop::Reached => format!(
+                "finished: the estimated relative MSE {est} reached the target {target:e} after {held}"
+            ),
+            TargetStop::Samples => format!(
+                "finished: the {} samples per pixel of --spp came before the target error \
+                 {target:e}; estimated relative MSE {est} with {held}",
+                stop.spp_asked.unwrap_or(RenderSettings::MAX_SPP)
+            ),
+            TargetStop::Time => format!(
+                "finished: the time limit of {} s came before the target error {target:e}; \
+                 estimated relative MSE {est} with {held}",
+                stop.time_limit.map_or(0.0, |t| t.as_secs_f64())
+            ),
+            TargetStop::Cancelled => format!(
+                "interrupted (Ctrl-C) before the target error {target:e}: estimated relative \
+                 MSE {est} with {held}"
+            ),
+        };
     }
     if !stats.stopped_early {
         let spp = n / pixels.max(1);

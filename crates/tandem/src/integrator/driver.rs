@@ -157,7 +157,8 @@ impl WorkerStats {
         }
     }
 
-    fn merge(&mut self, o: &WorkerStats) {
+    /// Adds `o`'s counts and times to these.
+    pub fn merge(&mut self, o: &WorkerStats) {
         self.samples += o.samples;
         self.closest_rays += o.closest_rays;
         self.shadow_rays += o.shadow_rays;

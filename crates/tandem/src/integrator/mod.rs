@@ -19,6 +19,7 @@ pub mod context;
 pub mod driver;
 pub mod light_tracing;
 pub mod path;
+pub mod progressive;
 
 pub use context::RenderContext;
 pub use driver::{
