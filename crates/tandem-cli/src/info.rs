@@ -247,6 +247,17 @@ pub fn run(args: InfoArgs) -> Result<()> {
             None
         )
     );
+    println!("effects (on or off, why, and what runs for them):");
+    for e in shading.plan.effects(&scene) {
+        println!(
+            "  {} {:<19} {}: {}",
+            if e.on { "on " } else { "off" },
+            e.name,
+            e.why,
+            e.cost
+        );
+    }
+    println!("  auto picks {}: {why}", integrator(k));
     Ok(())
 }
 

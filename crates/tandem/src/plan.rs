@@ -231,7 +231,216 @@ impl fmt::Display for RenderPlan {
                 _ => "none",
             }
         )?;
-        write!(f, "  camera             pinhole")
+        write!(
+            f,
+            "  camera             {}",
+            if self.thin_lens {
+                "thin lens (depth of field)"
+            } else {
+                "pinhole"
+            }
+        )
+    }
+}
+
+/// One effect of the plan, for people: whether it is on, why (what in the scene calls for it),
+/// and what the renderer runs for it (or leaves out when it is off).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Effect {
+    /// The effect's name.
+    pub name: &'static str,
+    /// Whether the scene calls for it.
+    pub on: bool,
+    /// What in the scene turns it on, or that nothing does.
+    pub why: String,
+    /// What runs for it when on; what is skipped when off.
+    pub cost: &'static str,
+}
+
+/// `names` of at most `n`, then how many more.
+fn some_of(names: &[String], n: usize) -> String {
+    let mut s = names.iter().take(n).cloned().collect::<Vec<_>>().join(", ");
+    if names.len() > n {
+        s.push_str(&format!(" and {} more", names.len() - n));
+    }
+    s
+}
+
+impl RenderPlan {
+    /// Each effect of the plan with the reason it is on or off in `scene` (the scene this plan
+    /// was derived from): the materials, lights and settings that call for it.
+    pub fn effects(&self, scene: &Scene) -> Vec<Effect> {
+        let mut triangles = vec![0usize; scene.materials.len()];
+        for &m in &scene.mesh.material {
+            triangles[m as usize] += 1;
+        }
+        let used = |pred: &dyn Fn(&crate::scene::Material) -> bool| -> Vec<String> {
+            scene
+                .materials
+                .iter()
+                .zip(&triangles)
+                .filter(|(m, &n)| n > 0 && pred(m))
+                .map(|(m, n)| format!("{} ({n} triangles)", m.name))
+                .collect()
+        };
+        let by_materials = |names: Vec<String>, none: &str| {
+            if names.is_empty() {
+                none.to_string()
+            } else {
+                format!("materials {}", some_of(&names, 4))
+            }
+        };
+        let emitters = used(&|m| m.is_emissive());
+        let env_why = if scene.environments.is_empty() {
+            "no [environment] in the scene file".to_string()
+        } else {
+            scene
+                .environments
+                .iter()
+                .map(|e| match e {
+                    Environment::Uniform { radiance } => format!(
+                        "a uniform dome of radiance ({}, {}, {})",
+                        radiance.x, radiance.y, radiance.z
+                    ),
+                    Environment::Map { path, .. } => format!("the map {}", path.display()),
+                    Environment::Sky(s) => format!("the Preetham sky, turbidity {}", s.turbidity),
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
+        vec![
+            Effect {
+                name: "area lights",
+                on: self.area_lights > 0,
+                why: if self.area_lights > 0 {
+                    format!(
+                        "{} emissive triangles of {}",
+                        self.area_lights,
+                        some_of(&emitters, 4)
+                    )
+                } else {
+                    "no material emits".into()
+                },
+                cost: if self.area_lights > 0 {
+                    "light sampling at every non-delta vertex, MIS at emitter hits"
+                } else {
+                    "no light sampling of emitters, no emission lookups at hits"
+                },
+            },
+            Effect {
+                name: "lights at infinity",
+                on: !self.environments.is_empty(),
+                why: env_why,
+                cost: if self.environments.is_empty() {
+                    "escaped rays end with no lookup"
+                } else {
+                    "a lookup per escaped ray, light sampling of the environment, MIS"
+                },
+            },
+            Effect {
+                name: "portals",
+                on: self.portals > 0,
+                why: if self.portals > 0 {
+                    format!(
+                        "{} [[portal]] {} in the scene file",
+                        self.portals,
+                        if self.portals == 1 {
+                            "entry"
+                        } else {
+                            "entries"
+                        }
+                    )
+                } else if !scene.portals.is_empty() {
+                    "portals given, but no light at infinity to sample through them".into()
+                } else {
+                    "no [[portal]] in the scene file".into()
+                },
+                cost: if self.portals > 0 {
+                    "the lights at infinity are sampled through the portals inside them"
+                } else {
+                    "lights at infinity are sampled over the whole sphere"
+                },
+            },
+            Effect {
+                name: "glossy surfaces",
+                on: self.glossy,
+                why: by_materials(
+                    used(&|m| {
+                        matches!(
+                            m.surface,
+                            SurfaceModel::Glossy { .. }
+                                | SurfaceModel::RoughConductor { .. }
+                                | SurfaceModel::RoughGlass { .. }
+                        )
+                    }),
+                    "no Blinn or GGX material",
+                ),
+                cost: if self.glossy {
+                    "the generic per-lane code at those vertices (the rest keep the lane kernel)"
+                } else {
+                    "no glossy lobes evaluated"
+                },
+            },
+            Effect {
+                name: "delta surfaces",
+                on: self.mirror || self.dielectric,
+                why: by_materials(
+                    used(&|m| {
+                        matches!(
+                            m.surface,
+                            SurfaceModel::Mirror { .. } | SurfaceModel::Glass { .. }
+                        )
+                    }),
+                    "no mirror or smooth glass",
+                ),
+                cost: if self.mirror || self.dielectric {
+                    "no light sampling at those vertices; the generic per-lane code shades them"
+                } else {
+                    "every vertex samples the lights"
+                },
+            },
+            Effect {
+                name: "shading normals",
+                on: self.shading_normals,
+                why: if self.shading_normals {
+                    "the models carry vertex normals (face_normals = true ignores them)".into()
+                } else {
+                    "no vertex normals (or face_normals = true)".into()
+                },
+                cost: if self.shading_normals {
+                    "a normal interpolated per hit, the adjoint correction in light paths"
+                } else {
+                    "the geometric normal is the shading frame"
+                },
+            },
+            Effect {
+                name: "textures",
+                on: self.textures,
+                why: by_materials(
+                    used(&|m| m.albedo_texture.is_some() && m.surface.uses_diffuse_colour()),
+                    "no diffuse texture (map_Kd) on a surface with a diffuse colour",
+                ),
+                cost: if self.textures {
+                    "a bilinear lookup per hit on those materials only"
+                } else {
+                    "no texture lookups"
+                },
+            },
+            Effect {
+                name: "depth of field",
+                on: self.thin_lens,
+                why: if self.thin_lens {
+                    "camera.model = \"thin_lens\"".into()
+                } else {
+                    "a pinhole camera".into()
+                },
+                cost: if self.thin_lens {
+                    "a lens sample per camera ray and per lens connection"
+                } else {
+                    "no lens samples"
+                },
+            },
+        ]
     }
 }
 

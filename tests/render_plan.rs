@@ -1,0 +1,88 @@
+//! The render plan of every shipped scene: which effects it calls for, why, and what `auto`
+//! picks (the rule of `RenderPlan::choose_integrator`, from the measurements in
+//! docs/accuracy.md).
+
+use tandem::scene::IntegratorKind;
+
+/// (scene file, effects on, auto's pick); the city is loaded only where its generated OBJ is.
+const SHIPPED: &[(&str, &[&str], IntegratorKind)] = &[
+    (
+        "scenes/cornell-box.toml",
+        &["area lights"],
+        IntegratorKind::Path,
+    ),
+    (
+        "scenes/cornell-box-dof.toml",
+        &["area lights", "depth of field"],
+        IntegratorKind::Path,
+    ),
+    (
+        "scenes/courtyard.toml",
+        &["lights at infinity", "glossy surfaces", "delta surfaces"],
+        IntegratorKind::Path,
+    ),
+    (
+        "scenes/courtyard-portal.toml",
+        &[
+            "lights at infinity",
+            "portals",
+            "glossy surfaces",
+            "delta surfaces",
+        ],
+        IntegratorKind::Path,
+    ),
+    (
+        "scenes/spheres-map.toml",
+        &[
+            "lights at infinity",
+            "glossy surfaces",
+            "delta surfaces",
+            "shading normals",
+        ],
+        IntegratorKind::Path,
+    ),
+];
+
+fn check(path: &std::path::Path, on: &[&str], pick: IntegratorKind) {
+    let scene = tandem::scene::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let plan = tandem::plan::RenderPlan::new(&scene);
+    let effects = plan.effects(&scene);
+    let names: Vec<&str> = effects.iter().filter(|e| e.on).map(|e| e.name).collect();
+    assert_eq!(names, on, "{}", path.display());
+    for e in &effects {
+        assert!(!e.why.is_empty() && !e.cost.is_empty(), "{e:?}");
+    }
+    assert_eq!(plan.choose_integrator().0, pick, "{}", path.display());
+    assert_eq!(IntegratorKind::Auto.resolve(&plan), pick);
+}
+
+#[test]
+fn shipped_scenes_have_the_plans_and_picks_they_call_for() {
+    let root = tandem::testdata::repo_root();
+    for (file, on, pick) in SHIPPED {
+        check(&root.join(file), on, *pick);
+    }
+    // The materials that turn an effect on are named.
+    let scene = tandem::scene::load(&root.join("scenes/courtyard.toml")).unwrap();
+    let effects = tandem::plan::RenderPlan::new(&scene).effects(&scene);
+    let delta = effects.iter().find(|e| e.name == "delta surfaces").unwrap();
+    assert!(delta.why.contains("water"), "{delta:?}");
+}
+
+#[test]
+fn caustics_among_diffuse_walls_pick_two_way_path_tracing() {
+    if tandem::testdata::shared_data("cornell-box/CornellBox-Sphere.obj").is_none() {
+        return;
+    }
+    let root = tandem::testdata::repo_root();
+    check(
+        &root.join("tests/scenes/cornell-sphere-mitsuba.toml"),
+        &["area lights", "delta surfaces"],
+        IntegratorKind::TwoWay,
+    );
+    check(
+        &root.join("tests/scenes/cornell-original-mitsuba.toml"),
+        &["area lights"],
+        IntegratorKind::Path,
+    );
+}
