@@ -14,6 +14,7 @@ use super::bdpt::{BdptWave, LightVertex, PoolSink, PoolView, Stage};
 use super::context::RenderContext;
 use super::light_tracing::LightWave;
 use super::path::{self, MaterialLanes, PathWave, Shading};
+use super::path_log::{NoLog, PathLog, Recorder};
 use crate::film::{Film, FilmWriter};
 use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
@@ -872,6 +873,75 @@ pub fn replay_sample(
     pixel: u32,
     sample: u32,
 ) -> glam::Vec3 {
+    replay_with(scene, settings, tracer, pixel, sample, &mut NoLog)
+}
+
+/// Why [`replay_path`] cannot replay a sample.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ReplayError {
+    /// The pixel lies outside the image.
+    #[error("pixel ({x}, {y}) is outside the {width} × {height} image")]
+    PixelOutside {
+        /// Column asked for.
+        x: u32,
+        /// Row asked for.
+        y: u32,
+        /// Image width.
+        width: u32,
+        /// Image height.
+        height: u32,
+    },
+    /// The technique is not the path tracer.
+    #[error(
+        "only the path tracer (pt) records its paths; this render runs {0} (choose pt with \
+         --integrator pt)"
+    )]
+    Technique(IntegratorKind),
+}
+
+/// Renders sample `sample` of pixel `(x, y)` alone through the path tracer's wave, recording
+/// each vertex ([`PathLog`]): the same computation as in a render, so
+/// [`PathLog::film_value`] equals that sample's contribution to the film (and
+/// [`replay_sample`]'s answer). `settings.integrator` must be the path tracer (or `auto`
+/// resolving to it).
+pub fn replay_path(
+    scene: &ShadingScene,
+    settings: &RenderSettings,
+    tracer: &dyn Tracer,
+    (x, y): (u32, u32),
+    sample: u32,
+) -> Result<PathLog, ReplayError> {
+    if x >= settings.width || y >= settings.height {
+        return Err(ReplayError::PixelOutside {
+            x,
+            y,
+            width: settings.width,
+            height: settings.height,
+        });
+    }
+    let kind = settings.integrator.resolve(&scene.plan);
+    if kind != IntegratorKind::Path {
+        return Err(ReplayError::Technique(kind));
+    }
+    let pixel = y * settings.width + x;
+    let mut log = PathLog {
+        pixel,
+        sample,
+        ..PathLog::default()
+    };
+    log.film_value = replay_with(scene, settings, tracer, pixel, sample, &mut log);
+    Ok(log)
+}
+
+/// [`replay_sample`] with the recorder `rec`.
+fn replay_with<R: Recorder>(
+    scene: &ShadingScene,
+    settings: &RenderSettings,
+    tracer: &dyn Tracer,
+    pixel: u32,
+    sample: u32,
+    rec: &mut R,
+) -> glam::Vec3 {
     let film = Film::new(settings.width, settings.height);
     let queue = WorkQueue {
         next: AtomicU64::new(0),
@@ -907,7 +977,15 @@ pub fn replay_sample(
     let mut batch = wave.start(&ctx, &mut source);
     while !batch.is_empty() || !wave.is_empty() {
         tracer.trace(&mut batch);
-        batch = wave.advance(&ctx, shading, batch, &mut source, &mut writer, &mut stats);
+        batch = wave.advance_with(
+            &ctx,
+            shading,
+            batch,
+            &mut source,
+            &mut writer,
+            &mut stats,
+            rec,
+        );
     }
     if stats.nonfinite > 0 {
         return glam::Vec3::NAN;

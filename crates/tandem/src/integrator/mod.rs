@@ -10,6 +10,9 @@
 //!   Georgiev's recursive form; two-way path tracing and combinatorial BDPT (a pool of light
 //!   subpaths per sample index shared by every pixel) on the same wave.
 //!
+//! - [`path_log`]: the record of one path tracer sample, vertex by vertex, for a person
+//!   (`tandem render --debug-pixel`).
+//!
 //! Every random number is keyed by (seed, pixel, sample, dimension) and the film accumulates
 //! exactly, so the image does not depend on the thread count, the wave size, or which tracer
 //! answered.
@@ -19,9 +22,10 @@ pub mod context;
 pub mod driver;
 pub mod light_tracing;
 pub mod path;
+pub mod path_log;
 
 pub use context::RenderContext;
 pub use driver::{
-    render, replay_sample, RenderControl, RenderOptions, RenderStats, WorkerStats, MAX_THREADS,
-    MAX_WAVE_SIZE,
+    render, replay_path, replay_sample, RenderControl, RenderOptions, RenderStats, ReplayError,
+    WorkerStats, MAX_THREADS, MAX_WAVE_SIZE,
 };

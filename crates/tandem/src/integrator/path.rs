@@ -53,6 +53,9 @@ use std::f32::consts::FRAC_1_PI;
 
 use super::context::RenderContext;
 use super::driver::{record_sample, SampleSource, WorkerStats};
+use super::path_log::{
+    bsdf_kind, EmitterHit, LightSampleLog, NoLog, PathEnd, Recorder, ScatterLog, SurfaceLog,
+};
 use crate::bsdf::{clamp_unit, Bsdf, TransportMode};
 use crate::film::FilmWriter;
 use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes, spawn_ray};
@@ -296,6 +299,22 @@ impl PathWave {
         film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
+        self.advance_with(ctx, shading, batch, source, film, stats, &mut NoLog)
+    }
+
+    /// [`PathWave::advance`] with a recorder of what the stages compute
+    /// ([`super::path_log`]); with [`NoLog`] it is `advance`, hook for hook removed.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn advance_with<R: Recorder>(
+        &mut self,
+        ctx: &RenderContext,
+        shading: Shading,
+        batch: RayBatch,
+        source: &mut SampleSource,
+        film: &mut FilmWriter,
+        stats: &mut WorkerStats,
+        rec: &mut R,
+    ) -> RayBatch {
         let mut out = std::mem::take(&mut self.spare);
         out.clear();
         let mut sink = Sink {
@@ -308,13 +327,13 @@ impl PathWave {
             // SAFETY: the AVX2 copy runs only where the processor has AVX2 and FMA.
             #[cfg(target_arch = "x86_64")]
             Groups::Eight(g) if !cfg!(target_feature = "avx2") && isa::avx2_fma() => unsafe {
-                shade_groups_avx2(g, ctx, shading, &batch, &mut sink)
+                shade_groups_avx2(g, ctx, shading, &batch, &mut sink, rec)
             },
-            Groups::Eight(g) => shade_groups(g, ctx, shading, &batch, &mut sink),
+            Groups::Eight(g) => shade_groups(g, ctx, shading, &batch, &mut sink, rec),
             // SAFETY: sixteen-lane groups are built only when the processor has AVX-512
             // (`lanes`).
             Groups::Sixteen(g) => unsafe {
-                shade_groups_avx512(g, ctx, shading, &batch, &mut sink)
+                shade_groups_avx512(g, ctx, shading, &batch, &mut sink, rec)
             },
         }
         self.spare = batch;
@@ -345,16 +364,17 @@ fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
 
 /// Shades every group of a wave.
 #[inline(always)]
-fn shade_groups<const N: usize>(
+fn shade_groups<const N: usize, R: Recorder>(
     groups: &mut [Group<N>],
     ctx: &RenderContext,
     shading: Shading,
     batch: &RayBatch,
     sink: &mut Sink,
+    rec: &mut R,
 ) {
     for g in groups {
-        let ending = shade_hits(g, ctx, shading, batch, sink.out, sink.stats);
-        finish(g, ending, ctx, sink);
+        let ending = shade_hits(g, ctx, shading, batch, sink.out, sink.stats, rec);
+        finish(g, ending, ctx, sink, rec);
     }
 }
 
@@ -368,14 +388,15 @@ fn shade_groups<const N: usize>(
     target_arch = "x86_64",
     target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")
 )]
-unsafe fn shade_groups_avx512<const N: usize>(
+unsafe fn shade_groups_avx512<const N: usize, R: Recorder>(
     groups: &mut [Group<N>],
     ctx: &RenderContext,
     shading: Shading,
     batch: &RayBatch,
     sink: &mut Sink,
+    rec: &mut R,
 ) {
-    shade_groups(groups, ctx, shading, batch, sink)
+    shade_groups(groups, ctx, shading, batch, sink, rec)
 }
 
 /// [`shade_groups`] compiled with AVX2 and FMA, for builds that do not enable them (a
@@ -386,27 +407,29 @@ unsafe fn shade_groups_avx512<const N: usize>(
 /// The processor must have AVX2 and FMA ([`isa::avx2_fma`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn shade_groups_avx2<const N: usize>(
+unsafe fn shade_groups_avx2<const N: usize, R: Recorder>(
     groups: &mut [Group<N>],
     ctx: &RenderContext,
     shading: Shading,
     batch: &RayBatch,
     sink: &mut Sink,
+    rec: &mut R,
 ) {
-    shade_groups(groups, ctx, shading, batch, sink)
+    shade_groups(groups, ctx, shading, batch, sink, rec)
 }
 
 /// One step of the group `g` up to its ends: the answers to its rays in `batch` through every
 /// stage, and its next rays onto `out`. Returns the lanes whose paths end (missed, reached the
 /// depth limit, or did not continue).
 #[inline(always)]
-fn shade_hits<const N: usize>(
+fn shade_hits<const N: usize, R: Recorder>(
     g: &mut Group<N>,
     ctx: &RenderContext,
     shading: Shading,
     batch: &RayBatch,
     out: &mut RayBatch,
     stats: &mut WorkerStats,
+    rec: &mut R,
 ) -> Mx<N> {
     let scene = ctx.scene;
     let settings = ctx.settings;
@@ -423,6 +446,13 @@ fn shade_hits<const N: usize>(
         let answer = gather_column(occluded, &g.shadow, 0);
         let visible = Mx::from_fn(|l| g.shadow[l] != NONE && answer[l] == 0);
         g.radiance = Vx::select(visible, g.radiance + g.pending, g.radiance);
+        if R::ON {
+            for l in live.bits() {
+                if g.shadow[l] != NONE {
+                    rec.shadow_answer(visible.get(l));
+                }
+            }
+        }
     }
     g.shadow = [NONE; N];
     if batch.hits.is_empty() || batch.hits.len() != batch.closest.len() {
@@ -446,6 +476,14 @@ fn shade_hits<const N: usize>(
     let mut hit = live & Mx::from_fn(|l| prim[l] != u32::MAX);
     // Misses and paths that only waited for their shadow ray end.
     let mut ending = live & !hit;
+    if R::ON {
+        for l in (live & has_ray).bits() {
+            rec.segment(batch.closest[g.ray[l] as usize], g.throughput.get(l));
+            if !hit.get(l) {
+                rec.escaped();
+            }
+        }
+    }
 
     // Stage 2, escaped rays: the environment (lane by lane: a lookup per direction).
     if !scene.plan.environments.is_empty() {
@@ -465,6 +503,15 @@ fn shade_hits<const N: usize>(
                     power_heuristic(g.prev_pdf.0[l], pdf_light)
                 };
                 r += g.throughput.get(l) * le * w;
+                if R::ON {
+                    rec.environment(EmitterHit {
+                        radiance: le,
+                        pdf_bsdf: g.prev_pdf.0[l],
+                        pdf_light,
+                        weight: w,
+                        contribution: g.throughput.get(l) * le * w,
+                    });
+                }
             }
             g.radiance.set(l, r);
         }
@@ -492,10 +539,16 @@ fn shade_hits<const N: usize>(
     let (p, p_error) = barycentric_point_lanes(&tri, b1, b2);
     let wo = -d;
     let cos_o = wo.dot(ng);
+    if R::ON {
+        for l in hit.bits() {
+            record_surface(rec, ctx, shading, prim[l], b1.0[l], b2.0[l], p.get(l));
+        }
+    }
 
     // Stage 4, emission found by the ray just traced (rare: lane by lane), then the depth limit.
     for l in (hit & cos_o.gt(zero) & !emission.is_zero()).bits() {
         let le = emission.get(l);
+        let mut pdf_light = 0.0;
         let w = if g.depth[l] == 1 || g.prev_delta.get(l) {
             1.0
         } else {
@@ -508,15 +561,27 @@ fn shade_hits<const N: usize>(
                 n: Vec3::ZERO,
                 ng: Vec3::ZERO,
             };
-            power_heuristic(
-                g.prev_pdf.0[l],
-                lights.pdf_area_light(prim[l], &from, p.get(l)),
-            )
+            pdf_light = lights.pdf_area_light(prim[l], &from, p.get(l));
+            power_heuristic(g.prev_pdf.0[l], pdf_light)
         };
         let r = g.radiance.get(l) + g.throughput.get(l) * le * w;
         g.radiance.set(l, r);
+        if R::ON {
+            rec.emitter(EmitterHit {
+                radiance: le,
+                pdf_bsdf: g.prev_pdf.0[l],
+                pdf_light,
+                weight: w,
+                contribution: g.throughput.get(l) * le * w,
+            });
+        }
     }
     let last = hit & Mx::from_fn(|l| g.depth[l] >= settings.max_depth);
+    if R::ON {
+        for _ in last.bits() {
+            rec.end(PathEnd::MaxDepth);
+        }
+    }
     hit = hit & !last;
     ending = ending | last;
     if !hit.any() {
@@ -559,11 +624,11 @@ fn shade_hits<const N: usize>(
                 gather3(vertex_normals, &t, 6),
             ];
             let frame = shading_frame(&n, b1, b2, ng);
-            lambertian_lanes::<N, true>(g, lambertian, surface, frame, ctx, out)
+            lambertian_lanes::<N, true, R>(g, lambertian, surface, frame, ctx, out, rec)
         } else {
             // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
             let frame = ShadingLanes { n: ng, ng };
-            lambertian_lanes::<N, false>(g, lambertian, surface, frame, ctx, out)
+            lambertian_lanes::<N, false, R>(g, lambertian, surface, frame, ctx, out, rec)
         };
         stats.lane_vertices += lambertian.bits().count() as u64;
     }
@@ -574,12 +639,46 @@ fn shade_hits<const N: usize>(
             u: b1.0[l],
             v: b2.0[l],
         };
-        if generic_lane(g, l, &h, d.get(l), ctx, out) {
+        if generic_lane(g, l, &h, d.get(l), ctx, out, rec) {
             cont.set(l, true);
         }
         stats.generic_vertices += 1;
     }
     ending | (hit & !cont)
+}
+
+/// Records the surface hit of triangle `prim` at barycentrics `(b1, b2)`, point `p`, as the
+/// shading stage sees it (only for a recorder that is on: it builds the scalar surface point).
+#[inline(never)]
+fn record_surface<R: Recorder>(
+    rec: &mut R,
+    ctx: &RenderContext,
+    shading: Shading,
+    prim: u32,
+    b1: f32,
+    b2: f32,
+    p: Vec3,
+) {
+    let scene = ctx.scene;
+    let h = Hit {
+        prim,
+        t: 0.0,
+        u: b1,
+        v: b2,
+    };
+    let sp = scene.surface(&h);
+    let material = scene.scene.mesh.material[prim as usize];
+    rec.surface(SurfaceLog {
+        prim,
+        p,
+        ng: scene.geometric_normals[prim as usize],
+        n: sp.scatter.frame.n,
+        material,
+        material_name: scene.scene.materials[material as usize].name.clone(),
+        bsdf: bsdf_kind(&sp.scatter.bsdf),
+        lane_kernel: shading.lane_kernels
+            && shading.materials.kernel(material) != VertexKernel::Generic,
+    });
 }
 
 /// The albedo of textured material `material` at barycentrics `(b1, b2)` of triangle `prim`,
@@ -660,13 +759,14 @@ fn shading_frame<const N: usize>(
 /// the same operations. Pushes the lanes' shadow and extension rays; returns the lanes that
 /// continue.
 #[inline(always)]
-fn lambertian_lanes<const N: usize, const NORMALS: bool>(
+fn lambertian_lanes<const N: usize, const NORMALS: bool, R: Recorder>(
     g: &mut Group<N>,
     on: Mx<N>,
     s: SurfaceLanes<N>,
     frame: ShadingLanes<N>,
     ctx: &RenderContext,
     out: &mut RayBatch,
+    rec: &mut R,
 ) -> Mx<N> {
     let settings = ctx.settings;
     let lights = &ctx.scene.lights;
@@ -819,6 +919,9 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
         & dir.is_finite()
         & sample_weight.is_finite();
     let mut throughput = g.throughput * sample_weight;
+    // (Only the recorder reads these two; a render drops them.)
+    let sampled = cont;
+    let (mut rr_lanes, mut rr_q) = (Mx::<N>::NONE, zero);
     if let Some(rr) = settings.rr_depth {
         let roulette = cont & Mx::from_fn(|l| g.depth[l] >= rr);
         if roulette.any() {
@@ -826,6 +929,44 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
             let survive = u_rr.lt(q);
             cont = cont & (!roulette | survive);
             throughput = Vx::<N>::select(roulette, throughput.div_scalar(q), throughput);
+            (rr_lanes, rr_q) = (roulette, q);
+        }
+    }
+    if R::ON {
+        for l in on.bits() {
+            if (area_ok | infinite).get(l) {
+                rec.light_sample(LightSampleLog {
+                    wi: wi.get(l),
+                    radiance: le.get(l),
+                    pdf_light: pdf_light.0[l],
+                    pdf_bsdf: pdf_bsdf.0[l],
+                    f_cos: f.get(l),
+                    cos: si.0[l].abs(),
+                    weight: weight.0[l],
+                    contribution: if nee.get(l) {
+                        contribution.get(l)
+                    } else {
+                        Vec3::ZERO
+                    },
+                    cast: nee.get(l),
+                    visible: None,
+                });
+            }
+            rec.scatter(ScatterLog {
+                wi: dir.get(l),
+                f: f_sample.get(l),
+                cos: local.z.0[l].abs(),
+                pdf: pdf.0[l],
+                delta: false,
+                weight: sample_weight.get(l),
+                roulette: rr_lanes.get(l).then_some(rr_q.0[l]),
+                throughput: throughput.get(l),
+            });
+            if !sampled.get(l) || throughput.get(l) == Vec3::ZERO {
+                rec.end(PathEnd::Absorbed);
+            } else if !cont.get(l) {
+                rec.end(PathEnd::Roulette);
+            }
         }
     }
     cont = cont & !throughput.is_zero();
@@ -862,13 +1003,14 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool>(
 /// estimation and BSDF sampling through the scalar [`SurfaceScatter`](crate::bsdf::SurfaceScatter)
 /// for any BSDF. Pushes the lane's shadow and extension rays; returns whether the path goes on.
 #[inline(never)]
-fn generic_lane<const N: usize>(
+fn generic_lane<const N: usize, R: Recorder>(
     g: &mut Group<N>,
     l: usize,
     hit: &Hit,
     dir: Vec3,
     ctx: &RenderContext,
     out: &mut RayBatch,
+    rec: &mut R,
 ) -> bool {
     let scene = ctx.scene;
     let settings = ctx.settings;
@@ -894,14 +1036,31 @@ fn generic_lane<const N: usize>(
             key.uniform2(dims.light_point()),
         ) {
             let (f, pdf_bsdf) = sp.scatter.eval_cos_pdf(wo, ls.wi, TransportMode::Radiance);
+            let mut log = LightSampleLog {
+                wi: ls.wi,
+                radiance: ls.radiance,
+                pdf_light: ls.pdf_solid_angle,
+                pdf_bsdf,
+                f_cos: f,
+                cos: ls.wi.dot(sp.scatter.frame.n).abs(),
+                weight: 0.0,
+                contribution: Vec3::ZERO,
+                cast: false,
+                visible: None,
+            };
             if f != Vec3::ZERO && ls.pdf_solid_angle > 0.0 {
                 let w = power_heuristic(ls.pdf_solid_angle, pdf_bsdf);
                 let c = throughput * f * ls.radiance * (w / ls.pdf_solid_angle);
+                log.weight = w;
                 if c != Vec3::ZERO {
                     g.pending.set(l, c);
                     g.shadow[l] = out.shadow.len() as u32;
                     out.shadow.push(ls.shadow_ray(&here));
+                    (log.contribution, log.cast) = (c, true);
                 }
+            }
+            if R::ON {
+                rec.light_sample(log);
             }
         }
     }
@@ -913,6 +1072,9 @@ fn generic_lane<const N: usize>(
         key.uniform2(dims.bsdf_direction()),
         TransportMode::Radiance,
     ) else {
+        if R::ON {
+            rec.end(PathEnd::Absorbed);
+        }
         return false;
     };
     throughput *= weight;
@@ -920,17 +1082,39 @@ fn generic_lane<const N: usize>(
     g.prev_delta.set(l, s.is_delta);
     g.prev_p.set(l, sp.p);
     g.prev_n.set(l, sp.scatter.frame.n);
+    let mut log = ScatterLog {
+        wi,
+        f: s.f,
+        cos: s.wi.z.abs(),
+        pdf: s.pdf,
+        delta: s.is_delta,
+        weight,
+        roulette: None,
+        throughput,
+    };
     if let Some(rr) = settings.rr_depth {
         if g.depth[l] >= rr {
             let q = throughput.max_element().min(0.95);
+            log.roulette = Some(q);
             if !(key.uniform(dims.roulette()) < q) {
+                if R::ON {
+                    rec.scatter(log);
+                    rec.end(PathEnd::Roulette);
+                }
                 return false;
             }
             throughput /= q;
         }
     }
     g.throughput.set(l, throughput);
+    if R::ON {
+        log.throughput = throughput;
+        rec.scatter(log);
+    }
     if throughput == Vec3::ZERO {
+        if R::ON {
+            rec.end(PathEnd::Absorbed);
+        }
         return false;
     }
     g.depth[l] += 1;
@@ -943,12 +1127,21 @@ fn generic_lane<const N: usize>(
 /// batch; the others go to the film and take the next camera samples, whose keys and rays are
 /// computed for all lanes at once.
 #[inline(always)]
-fn finish<const N: usize>(g: &mut Group<N>, ending: Mx<N>, ctx: &RenderContext, sink: &mut Sink) {
+fn finish<const N: usize, R: Recorder>(
+    g: &mut Group<N>,
+    ending: Mx<N>,
+    ctx: &RenderContext,
+    sink: &mut Sink,
+    rec: &mut R,
+) {
     let mut free = Mx::<N>::NONE;
     for l in ending.bits() {
         g.ray[l] = NONE;
         if g.shadow[l] != NONE {
             continue;
+        }
+        if R::ON {
+            rec.finish(g.radiance.get(l));
         }
         record_sample(
             sink.film,
