@@ -64,6 +64,64 @@ pub struct RenderArgs {
     /// default out/SCENE-K-of-N.shard) that `tandem merge` adds to the others.
     #[arg(long, value_name = "K/N", value_parser = ShardSpec::parse)]
     pub shard: Option<ShardSpec>,
+    /// Instead of rendering, replay one sample of pixel X,Y (column, row from the top left)
+    /// alone, on the CPU tracer, and print its path vertex by vertex: positions, normals,
+    /// materials, sampled directions, BSDF values, densities, MIS weights, contributions and
+    /// the radiance it gives the film. Path tracer (pt) only.
+    #[arg(long, value_name = "X,Y", value_parser = parse_pixel, conflicts_with = "shard")]
+    pub debug_pixel: Option<(u32, u32)>,
+    /// The sample index that --debug-pixel replays, 0 to spp − 1 (default 0).
+    #[arg(long, value_name = "N", requires = "debug_pixel")]
+    pub debug_sample: Option<u32>,
+}
+
+/// Parses `X,Y` for `--debug-pixel`.
+fn parse_pixel(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("\"{text}\" is not a pixel: give its column and row as X,Y (e.g. 12,40)");
+    let (x, y) = text.split_once(',').ok_or_else(bad)?;
+    let x = x.trim().parse().map_err(|_| bad())?;
+    let y = y.trim().parse().map_err(|_| bad())?;
+    Ok((x, y))
+}
+
+/// `--debug-pixel X,Y --debug-sample N`: replays that sample alone and prints its path.
+fn debug_sample(args: &RenderArgs, (x, y): (u32, u32)) -> Result<Finished> {
+    let scene = load_scene(&args.scene, &args.settings)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let s = &scene.settings;
+    if x >= s.width || y >= s.height {
+        bail!(
+            "--debug-pixel {x},{y} is outside the image: it is {} × {} pixels, so X is 0 to {} \
+             and Y is 0 to {}",
+            s.width,
+            s.height,
+            s.width - 1,
+            s.height - 1
+        );
+    }
+    let n = args.debug_sample.unwrap_or(0);
+    if n >= s.spp {
+        bail!(
+            "--debug-sample {n}: the render takes {} samples per pixel, so N is 0 to {}",
+            s.spp,
+            s.spp - 1
+        );
+    }
+    let tracer =
+        tandem::tracer::CpuTracer::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let shading = ShadingScene::new(&scene);
+    let log = tandem::integrator::replay_path(&shading, s, &tracer, (x, y), n)?;
+    println!(
+        "{}: pixel ({x}, {y}) sample {n} of {}, seed {}, max depth {}, path tracer (pt), CPU tracer",
+        scene_name(&scene),
+        s.spp,
+        s.seed,
+        s.max_depth
+    );
+    print!("{log}");
+    Ok(Finished::Complete)
 }
 
 /// Where a render goes: an image, or a shard file.
@@ -124,6 +182,9 @@ pub fn shading_note(lanes: usize, lane_kernels: bool, totals: Option<&WorkerStat
 
 /// Runs `tandem render`.
 pub fn run(args: RenderArgs) -> Result<Finished> {
+    if let Some(pixel) = args.debug_pixel {
+        return debug_sample(&args, pixel);
+    }
     let target = match args.shard {
         Some(spec) => {
             let path = args
