@@ -545,3 +545,108 @@ fn generate_writes_a_scene_that_renders_and_path_rays_that_trace() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The three numbers of `(a, b, c)` after `label` on the line that starts with it.
+fn triple_after(out: &str, label: &str) -> [f32; 3] {
+    let line = out
+        .lines()
+        .find(|l| l.starts_with(label))
+        .unwrap_or_else(|| panic!("no line starting {label:?} in:\n{out}"));
+    let inner = &line[line.find('(').unwrap() + 1..line.find(')').unwrap()];
+    let v: Vec<f32> = inner
+        .split(',')
+        .map(|x| x.trim().parse().unwrap())
+        .collect();
+    [v[0], v[1], v[2]]
+}
+
+#[test]
+fn debug_pixel_replays_the_sample_the_render_took() {
+    let dir = scratch("debug-pixel");
+    let out = dir.join("one.exr");
+    let o = render_tiny(&["--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let img = tandem::texture::Texture::load(&out, tandem::texture::ColorSpace::Linear).unwrap();
+    let mut lit = 0;
+    for (x, y) in [(0u32, 0u32), (3, 4), (4, 1), (7, 7), (2, 6)] {
+        let pixel = format!("{x},{y}");
+        let o = render_tiny(&["--debug-pixel", &pixel, "--debug-sample", "0"]);
+        assert_no_panic(&o);
+        let s = text(&o.stdout);
+        assert!(o.status.success(), "{s}{}", text(&o.stderr));
+        for needle in [
+            "vertex 0",
+            "camera ray",
+            "throughput",
+            "end: ",
+            "path tracer (pt)",
+        ] {
+            assert!(s.contains(needle), "no {needle:?} in:\n{s}");
+        }
+        let got = triple_after(&s, "on the film");
+        let want = img.texel(x as usize, y as usize).to_array();
+        for c in 0..3 {
+            assert!(
+                (got[c] - want[c]).abs() <= 1e-6 * want[c].abs() + 1e-30,
+                "pixel {pixel}: replay {got:?}, render {want:?}\n{s}"
+            );
+        }
+        if want[0] > 0.0 {
+            lit += 1;
+        }
+    }
+    assert!(lit > 0, "every pixel tried is black");
+    // A later sample of a longer render replays too.
+    let scene = cornell();
+    let o = tandem()
+        .args([
+            "render",
+            scene.to_str().unwrap(),
+            "--spp",
+            "4",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--debug-pixel",
+            "3,3",
+            "--debug-sample",
+            "3",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("sample 3 of 4"),
+        "{}",
+        text(&o.stdout)
+    );
+}
+
+#[test]
+fn debug_pixel_refuses_what_it_cannot_replay() {
+    for (extra, needle) in [
+        (vec!["--debug-pixel", "8,0"], "outside the image"),
+        (vec!["--debug-pixel", "0,8"], "Y is 0 to 7"),
+        (
+            vec!["--debug-pixel", "1,1", "--debug-sample", "1"],
+            "N is 0 to 0",
+        ),
+        (
+            vec!["--debug-pixel", "1,1", "--integrator", "bdpt"],
+            "only the path tracer (pt)",
+        ),
+    ] {
+        let o = render_tiny(&extra);
+        assert_no_panic(&o);
+        assert_eq!(o.status.code(), Some(1), "{extra:?}: {}", text(&o.stderr));
+        let err = text(&o.stderr);
+        assert!(err.contains(needle), "{extra:?}: no {needle:?} in {err}");
+        assert_eq!(err.matches("error:").count(), 1, "{err}");
+    }
+    // Not a pixel, or a sample without a pixel: usage errors.
+    for extra in [vec!["--debug-pixel", "3"], vec!["--debug-sample", "0"]] {
+        let o = render_tiny(&extra);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", text(&o.stderr));
+    }
+}
