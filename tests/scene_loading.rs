@@ -1258,3 +1258,107 @@ f 9 10 12
         expect_error(&dir.0, &name, needles);
     }
 }
+
+// Regressions found by the loader fuzzer (tests/fuzz_loaders.rs; docs/accuracy.md, "Loader
+// fuzzing"). Each is also an entry of tests/fuzz-corpus/.
+
+/// A PNG whose header claims 100000 × 100000 pixels once made the decoder allocate 30 GB (the
+/// process aborted); now the header's size is refused before anything is allocated.
+#[test]
+fn a_texture_header_claiming_a_huge_size_is_an_error_not_an_allocation() {
+    let png = huge_png_header();
+    let dir = write_files("huge-png", &[("t.obj", TRIANGLE)]);
+    std::fs::write(dir.join("huge.png"), &png).unwrap();
+    let e =
+        tandem::texture::Texture::load(&dir.join("huge.png"), tandem::texture::ColorSpace::Srgb)
+            .unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("huge.png") && msg.contains("100000 x 100000"),
+        "{msg}"
+    );
+    // As an environment map of a scene file, the error names the scene file and the key.
+    std::fs::write(
+        dir.join("s.toml"),
+        "[[model]]\npath = \"t.obj\"\n[environment]\ntype = \"map\"\npath = \"huge.png\"\n",
+    )
+    .unwrap();
+    expect_error(
+        &dir,
+        "s.toml",
+        &["s.toml:5", "environment.path = \"huge.png\"", "at most"],
+    );
+}
+
+/// A 1 × 1 8-bit RGB PNG whose IHDR then says 100000 × 100000 (with a valid CRC, so decoders
+/// believe it).
+fn huge_png_header() -> Vec<u8> {
+    #[rustfmt::skip]
+    let mut png = vec![
+        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0x00, 0x00, 0x00, 0x0D,
+        0x49, 0x48, 0x44, 0x52, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01,
+        0x08, 0x02, 0x00, 0x00, 0x00, 0x90, 0x77, 0x53, 0xDE, 0x00, 0x00, 0x00,
+        0x0C, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x68, 0x70, 0x50, 0x00,
+        0x00, 0x02, 0x24, 0x00, 0xE1, 0xAB, 0x59, 0x62, 0x27, 0x00, 0x00, 0x00,
+        0x00, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
+    ];
+    png[16..20].copy_from_slice(&100_000u32.to_be_bytes());
+    png[20..24].copy_from_slice(&100_000u32.to_be_bytes());
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in &png[12..29] {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    png[29..33].copy_from_slice(&(!crc).to_be_bytes());
+    png
+}
+
+/// `path = "/dev/zero"` for an environment map (or `map_Kd /dev/zero`) once read until memory
+/// ran out; a path that is not a regular file is now an error before it is opened.
+#[test]
+fn a_device_named_as_a_file_is_refused_not_read_forever() {
+    if !Path::new("/dev/zero").exists() {
+        eprintln!("SKIPPED: no /dev/zero on this system");
+        return;
+    }
+    let dir = write_files(
+        "dev-zero",
+        &[
+            ("t.obj", "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n"),
+            ("t.mtl", "newmtl a\nKd 0.5 0.5 0.5\nmap_Kd /dev/zero\n"),
+            (
+                "s.toml",
+                "[[model]]\npath = \"t.obj\"\n[environment]\ntype = \"map\"\npath = \"/dev/zero\"\n",
+            ),
+        ],
+    );
+    expect_error(
+        &dir,
+        "s.toml",
+        &["s.toml:5", "/dev/zero", "not a regular file"],
+    );
+    // A texture of an MTL file falls back to Kd, with a warning naming it.
+    let scene = scene::load(&dir.join("t.obj")).unwrap();
+    assert!(
+        scene
+            .warnings
+            .iter()
+            .any(|w| w.contains("map_Kd /dev/zero") && w.contains("not a regular file")),
+        "{:?}",
+        scene.warnings
+    );
+    // A folder named as a model is refused the same way.
+    std::fs::create_dir_all(dir.join("folder.obj")).unwrap();
+    std::fs::write(dir.join("f.toml"), "[[model]]\npath = \"folder.obj\"\n").unwrap();
+    expect_error(
+        &dir,
+        "f.toml",
+        &["folder.obj", "not a regular file", "f.toml"],
+    );
+}

@@ -42,6 +42,7 @@ pub mod bsdf;
 pub mod chi2;
 pub mod film;
 pub mod geometry;
+mod input;
 pub mod integrator;
 pub mod interaction;
 pub mod isa;

@@ -19,8 +19,6 @@
 //! ```
 
 use glam::{Vec2, Vec3};
-use std::fs::File;
-use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 /// How stored values map to linear RGB.
@@ -118,6 +116,11 @@ pub fn srgb_to_linear(v: f32) -> f32 {
 }
 
 impl Texture {
+    /// The most texels a texture file may have (16384 × 8192, 1.5 GiB of linear RGB): a larger
+    /// size in a file's header is refused before anything of that size is allocated, so a
+    /// damaged or hostile header cannot exhaust memory.
+    pub const MAX_TEXELS: usize = 1 << 27;
+
     /// A texture from linear texels, row-major with the top row first.
     pub fn from_linear(
         width: usize,
@@ -170,10 +173,7 @@ impl Texture {
             path: path.to_path_buf(),
             source,
         };
-        let mut bytes = Vec::new();
-        File::open(path)
-            .and_then(|f| BufReader::new(f).read_to_end(&mut bytes))
-            .map_err(io)?;
+        let bytes = crate::input::read_regular_file(path).map_err(io)?;
         Texture::decode(&bytes, path, space)
     }
 
@@ -237,6 +237,23 @@ impl Texture {
     }
 }
 
+/// Refuses a size read from a file's header that is zero or larger than
+/// [`Texture::MAX_TEXELS`].
+fn check_size(width: u64, height: u64, path: &Path) -> Result<(), TextureError> {
+    let texels = width.saturating_mul(height);
+    if texels == 0 || texels > Texture::MAX_TEXELS as u64 {
+        return Err(TextureError::Unsupported {
+            path: path.to_path_buf(),
+            what: format!(
+                "the header gives a size of {width} x {height} texels; at least 1 and at most \
+                 {} texels are supported",
+                Texture::MAX_TEXELS
+            ),
+        });
+    }
+    Ok(())
+}
+
 fn to_linear(v: f32, space: ColorSpace) -> f32 {
     match space {
         ColorSpace::Srgb => srgb_to_linear(v),
@@ -285,6 +302,8 @@ fn decode_png(bytes: &[u8], path: &Path, space: ColorSpace) -> Result<Texture, T
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder.read_info().map_err(err)?;
+    let (w, h) = (reader.info().width, reader.info().height);
+    check_size(w.into(), h.into(), path)?;
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| TextureError::Unsupported {
@@ -313,11 +332,18 @@ fn decode_png(bytes: &[u8], path: &Path, space: ColorSpace) -> Result<Texture, T
 }
 
 fn decode_jpeg(bytes: &[u8], path: &Path, space: ColorSpace) -> Result<Texture, TextureError> {
-    let mut decoder = jpeg_decoder::Decoder::new(bytes);
-    let pixels = decoder.decode().map_err(|e| TextureError::Jpeg {
+    let err = |e: jpeg_decoder::Error| TextureError::Jpeg {
         path: path.to_path_buf(),
         message: e.to_string(),
-    })?;
+    };
+    let mut decoder = jpeg_decoder::Decoder::new(bytes);
+    decoder.read_info().map_err(err)?;
+    if let Some(info) = decoder.info() {
+        check_size(info.width.into(), info.height.into(), path)?;
+    }
+    // Two bytes per sample at most (16-bit grey), three samples at most per texel.
+    decoder.set_max_decoding_buffer_size(Texture::MAX_TEXELS * 6);
+    let pixels = decoder.decode().map_err(err)?;
     let info = decoder.info().ok_or_else(|| TextureError::Jpeg {
         path: path.to_path_buf(),
         message: "no frame header".into(),
@@ -351,6 +377,16 @@ fn decode_exr(bytes: &[u8], path: &Path) -> Result<Texture, TextureError> {
         path: path.to_path_buf(),
         message,
     };
+    // The sizes in the headers, checked before the pixels are allocated.
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+        .map_err(|e| err(e.to_string()))?;
+    for header in meta.headers.iter() {
+        check_size(
+            header.layer_size.width() as u64,
+            header.layer_size.height() as u64,
+            path,
+        )?;
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -382,6 +418,7 @@ fn decode_exr(bytes: &[u8], path: &Path) -> Result<Texture, TextureError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs::File;
 
     fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) {
         let f = File::create(path).unwrap();
