@@ -1362,3 +1362,82 @@ fn a_device_named_as_a_file_is_refused_not_read_forever() {
         &["folder.obj", "not a regular file", "f.toml"],
     );
 }
+
+/// Indented OBJ statements and tabs after the keyword are whitespace like any other: `tobj`
+/// once took `  g Window` as a group named "g Window" and `mtllib<TAB>x.mtl` as naming no file.
+#[test]
+fn indented_and_tab_separated_obj_statements_load_like_plain_ones() {
+    let plain = "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 0 1 0\nv 1 1 0\nv 0 1 1\n\
+                 g Window\nusemtl a\nf 1 2 3 4\ng floor\nusemtl b\nf 5 6 7\n";
+    let spaced: String = plain
+        .lines()
+        .map(|l| match l.split_once(' ') {
+            Some((k, rest)) => format!("  \t{k}\t {rest}\r\n"),
+            None => format!(" {l}\r\n"),
+        })
+        .collect();
+    let mtl = "newmtl a\nKd 0.5 0.5 0.5\nnewmtl b\nKd 0.1 0.2 0.3\n";
+    let toml = |obj: &str| {
+        format!(
+            "[[model]]\npath = \"{obj}\"\n[environment]\ntype = \"uniform\"\nradiance = 1\n\
+             [[portal]]\ngroup = \"Window\"\n"
+        )
+    };
+    let dir = write_files(
+        "respaced",
+        &[
+            ("plain.obj", plain),
+            ("spaced.obj", &spaced),
+            ("t.mtl", mtl),
+            ("plain.toml", &toml("plain.obj")),
+            ("spaced.toml", &toml("spaced.obj")),
+        ],
+    );
+    let a = scene::load(&dir.join("plain.toml")).unwrap();
+    let b = scene::load(&dir.join("spaced.toml")).unwrap();
+    assert_eq!(a.portals.len(), 1);
+    assert_eq!(b.portals.len(), 1, "the indented `g Window` is the portal");
+    assert_eq!(a.mesh.positions, b.mesh.positions);
+    assert_eq!(a.mesh.material, b.mesh.material);
+    let names = |s: &scene::Scene| {
+        s.materials
+            .iter()
+            .map(|m| m.name.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(names(&a), ["a", "b"]);
+    assert_eq!(names(&a), names(&b));
+}
+
+/// A texture-coordinate or normal index of 0 is out of range like a vertex index of 0 (`tobj`
+/// read it as "no index"), and a negative one far out of range is an error naming the line (in
+/// builds with overflow checks, `tobj` panicked on it).
+#[test]
+fn zero_and_far_negative_uv_and_normal_indices_are_errors() {
+    let head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n";
+    for (tag, face, needles) in [
+        (
+            "vt0",
+            "f 1/0 2/1 3/1",
+            &["z.obj:6", "face index 0", "texture coordinates"][..],
+        ),
+        (
+            "vn0",
+            "f 1//0 2//1 3//1",
+            &["z.obj:6", "face index 0", "normals"][..],
+        ),
+        (
+            "vtneg",
+            "f 1/-9223372036854775807 2/1 3/1",
+            &["z.obj:6", "-9223372036854775807", "texture coordinates"][..],
+        ),
+        (
+            "vnneg",
+            "f 1//-4000000000 2//1 3//1",
+            &["z.obj:6", "-4000000000", "normals"][..],
+        ),
+    ] {
+        let dir = write_files(tag, &[("z.obj", &format!("{head}{face}\n"))]);
+        expect_error(&dir, "z.obj", needles);
+    }
+}

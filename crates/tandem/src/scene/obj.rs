@@ -73,7 +73,17 @@ pub fn read_obj(path: &Path, transform: Mat4, options: ObjOptions) -> Result<Obj
         ignore_points: true,
         ignore_lines: true,
     };
-    let mut cursor = Cursor::new(text.as_bytes());
+    // Face indices are checked first: `tobj` reads an index 0 of texture coordinates or normals
+    // as "none" and, in builds with overflow checks, panics on a negative one out of range.
+    if let Some((line, message)) = find_bad_index(&text) {
+        return Err(SceneError::Obj {
+            path: path.to_path_buf(),
+            line: LineRef(Some(line)),
+            message: format!("{message}: `{}`", line_text(&text, line)),
+        });
+    }
+    let fed = single_spaced_keywords(&text);
+    let mut cursor = Cursor::new(fed.as_bytes());
     let result = tobj::load_obj_buf(&mut cursor, &load_options, |mtl_name: &Path| {
         let mut state = mtl_state.borrow_mut();
         match load_mtl_file(&dir, mtl_name, &mut state) {
@@ -89,7 +99,10 @@ pub fn read_obj(path: &Path, transform: Mat4, options: ObjOptions) -> Result<Obj
     let mtl_state = mtl_state.into_inner();
     let (models, tobj_materials) = match result {
         Ok(loaded) => loaded,
-        Err(e) => return Err(tobj_obj_error(path, &text, cursor.position() as usize, e)),
+        Err(e) => {
+            let line = line_ending_at(&fed, cursor.position() as usize);
+            return Err(tobj_obj_error(path, &text, line, e));
+        }
     };
     if let Some(MtlFailure { mtl_name, error }) = mtl_state.error.map(|e| *e) {
         return Err(mtl_failure_in_obj(path, &text, &mtl_name, error));
@@ -139,7 +152,7 @@ pub(crate) fn read_text(
     what: &str,
     warnings: &mut Vec<String>,
 ) -> Result<String, SceneError> {
-    let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
+    let bytes = crate::input::read_regular_file(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
         what: what.to_string(),
         source,
@@ -213,7 +226,7 @@ fn tobj_error_text(e: &tobj::LoadError) -> &'static str {
 
 /// An OBJ error from `tobj`, placed on its line. Index errors are found only when a group ends,
 /// so for those the offending face is searched for in the text.
-fn tobj_obj_error(path: &Path, text: &str, pos: usize, e: tobj::LoadError) -> SceneError {
+fn tobj_obj_error(path: &Path, text: &str, line: usize, e: tobj::LoadError) -> SceneError {
     use tobj::LoadError as E;
     if matches!(
         e,
@@ -226,7 +239,6 @@ fn tobj_obj_error(path: &Path, text: &str, pos: usize, e: tobj::LoadError) -> Sc
                 message: format!("{message}: `{}`", line_text(text, line)),
             };
         }
-        let line = line_ending_at(text, pos);
         return SceneError::Obj {
             path: path.to_path_buf(),
             line: LineRef(Some(line)),
@@ -236,7 +248,6 @@ fn tobj_obj_error(path: &Path, text: &str, pos: usize, e: tobj::LoadError) -> Sc
             ),
         };
     }
-    let line = line_ending_at(text, pos);
     SceneError::Obj {
         path: path.to_path_buf(),
         line: LineRef(Some(line)),
@@ -244,8 +255,39 @@ fn tobj_obj_error(path: &Path, text: &str, pos: usize, e: tobj::LoadError) -> Sc
     }
 }
 
+/// The text as `tobj` should see it: each line without indentation and with one space after
+/// its keyword. `tobj` takes the names of `g`, `o`, `mtllib` and `usemtl` from the raw line (an
+/// indented `g Window` would be named `g Window`, a tab after `mtllib` would name no file),
+/// while OBJ separates words by any whitespace. Lines keep their numbers.
+fn single_spaced_keywords(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for (i, line) in text.split('\n').enumerate() {
+        if i > 0 {
+            out.push('\n');
+        }
+        let line = line.trim_start();
+        match line.split_once(char::is_whitespace) {
+            Some((keyword, rest)) if !rest.trim().is_empty() => {
+                out.push_str(keyword);
+                out.push(' ');
+                out.push_str(rest.trim_start());
+            }
+            Some((keyword, rest)) => {
+                // A keyword alone (`g`); a trailing `\r` stays.
+                out.push_str(keyword);
+                if rest.ends_with('\r') {
+                    out.push('\r');
+                }
+            }
+            None => out.push_str(line),
+        }
+    }
+    out
+}
+
 /// The first face whose indices fall outside the vertices, texture coordinates or normals the
-/// file defines.
+/// file defines, or are 0 (`l` statements of fewer than three vertices are skipped, and not
+/// checked).
 fn find_bad_index(text: &str) -> Option<(usize, String)> {
     let (mut nv, mut nvt, mut nvn) = (0usize, 0usize, 0usize);
     for line in text.lines() {
@@ -263,7 +305,10 @@ fn find_bad_index(text: &str) -> Option<(usize, String)> {
             Some("v") => cv += 1,
             Some("vt") => cvt += 1,
             Some("vn") => cvn += 1,
-            Some("f") | Some("l") => {
+            Some(keyword @ ("f" | "l")) => {
+                if keyword == "l" && words.clone().count() < 3 {
+                    continue;
+                }
                 for word in words {
                     for (k, part) in word.split('/').enumerate().take(3) {
                         if part.is_empty() {
