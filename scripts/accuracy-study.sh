@@ -26,7 +26,7 @@ what=${1:-all}
 
 # reference NAME SCENE W H TECHNIQUE: two renders of REF_SPP with seeds 1001 and 1002.
 reference() {
-  local name=$1 scene=$2 w=$3 h=$4 tech=$5
+  local name=$1 scene=$2 w=$3 h=$4 tech=$5 s
   for s in 1 2; do
     local r="$DIR/$name-ref-$s.exr"
     [ -f "$r" ] || "$T" render "$scene" --out "$r" --seed $((1000 + s)) --spp "$REF_SPP" \
@@ -69,24 +69,26 @@ if [ "$what" = scenes ] || [ "$what" = all ]; then
   fi
   study courtyard "$here/scenes/courtyard.toml" 128 96 pt pt,twoway,bdpt
   study courtyard-portal "$here/scenes/courtyard-portal.toml" 128 96 pt pt,twoway,bdpt
-  study spheres-map "$here/scenes/spheres-map.toml" 128 80 pt pt,twoway,bdpt
+  study spheres-map "$here/scenes/spheres-map.toml" 128 80 bdpt pt,twoway,bdpt,cbdpt
 fi
 
 if [ "$what" = settings ] || [ "$what" = all ]; then
   if have_data cornell-box/CornellBox-Original.obj; then
-    s=$here/tests/scenes/cornell-original-mitsuba.toml
-    reference cornell-original "$s" 128 128 pt
+    box=$here/tests/scenes/cornell-original-mitsuba.toml
+    reference cornell-original "$box" 128 128 pt
     echo "== max depth without roulette, and roulette at max depth 16 (CornellBox-Original) =="
-    converge depth 128 128 "$s" -- --vary max_depth=2,3,4,6,8,16 --rr-depth 0
-    cp "$DIR/cornell-original-ref-1.exr" "$DIR/depth-ref-1.exr"; cp "$DIR/cornell-original-ref-2.exr" "$DIR/depth-ref-2.exr"
-    converge roulette 128 128 "$s" -- --max-depth 16 --vary rr_depth=0,2,3,5,8
+    for n in depth roulette wave; do
+      for f in 1 2; do cp "$DIR/cornell-original-ref-$f.exr" "$DIR/$n-ref-$f.exr"; done
+    done
+    converge depth 128 128 "$box" -- --vary max_depth=2,3,4,6,8,16 --rr-depth 0
+    converge roulette 128 128 "$box" -- --max-depth 16 --vary rr_depth=0,2,3,5,8
     echo "== wave size and waves per worker (CornellBox-Original) =="
-    for f in 1 2; do cp "$DIR/cornell-original-ref-$f.exr" "$DIR/wave-ref-$f.exr"; done
-    converge wave 128 128 "$s" -- --vary wave_size=256,1024,4096,16384 --vary waves=1,2,4
+    converge wave 128 128 "$box" -- --vary wave_size=256,1024,4096,16384 --vary waves=1,2,4
   fi
   if have_data meshes/stanford-bunny.obj; then
     echo "== BVH build preset (bunny under the dome) =="
     reference bunny "$DATA/meshes/stanford-bunny.obj" 128 128 pt
+    for f in 1 2; do cp "$DIR/bunny-ref-$f.exr" "$DIR/bvh-ref-$f.exr"; done
     converge bvh 128 128 "$DATA/meshes/stanford-bunny.obj" -- --vary bvh_build=fast,medium,slow
   fi
   echo "== the sun's share chosen by power or by contribution (courtyard) =="

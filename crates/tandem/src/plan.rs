@@ -47,6 +47,9 @@ pub struct RenderPlan {
     pub textures: bool,
     /// Whether the camera has a lens (depth of field).
     pub thin_lens: bool,
+    /// The delta surfaces' (mirror, smooth glass) share of the surface area that does not emit,
+    /// in thousandths: how much of the scene caustic paths can start from.
+    pub delta_area_per_mille: u32,
 }
 
 impl RenderPlan {
@@ -77,7 +80,29 @@ impl RenderPlan {
                 scene.materials[m as usize].is_emissive() && triangle_area(p).is_some()
             })
             .count();
+        // The delta surfaces' share of the area that does not emit.
+        let (mut delta_area, mut all_area) = (0.0f64, 0.0f64);
+        for (&m, p) in scene.mesh.material.iter().zip(&scene.mesh.positions) {
+            let material = &scene.materials[m as usize];
+            if material.is_emissive() {
+                continue;
+            }
+            let a = triangle_area(p).map_or(0.0, f64::from);
+            all_area += a;
+            if matches!(
+                material.surface,
+                SurfaceModel::Mirror { .. } | SurfaceModel::Glass { .. }
+            ) {
+                delta_area += a;
+            }
+        }
+        let delta_area_per_mille = if all_area > 0.0 {
+            (1000.0 * delta_area / all_area).round() as u32
+        } else {
+            0
+        };
         RenderPlan {
+            delta_area_per_mille,
             area_lights,
             portals: if !scene.environments.is_empty() {
                 scene.portals.len()
@@ -132,28 +157,48 @@ impl RenderPlan {
 
     /// The technique `render.integrator = "auto"` runs for this plan, and why.
     ///
-    /// Where a delta surface (mirror, glass) and a diffuse or glossy one are lit by area
-    /// lights, caustic paths exist (light → specular → diffuse → eye), which eye paths find
-    /// only by chance and light subpaths sample directly: two-way path tracing, which reached
-    /// a relative MSE at 2.1× less time than path tracing on CornellBox-Sphere (and was a
-    /// little ahead of bdpt there, docs/performance.md). Everywhere else path tracing is the
-    /// most efficient technique Tandem has.
+    /// Where delta surfaces (mirror, glass) cover at least [`CAUSTIC_DELTA_PER_MILLE`] of the
+    /// area among diffuse or glossy ones, and any light shines, caustic paths (light → specular
+    /// → diffuse → eye) carry a visible share of the image; eye paths find them only by chance,
+    /// light subpaths sample them: two-way path tracing. Measured (`docs/accuracy.md`, relMSE at
+    /// equal CPU time): 1.8× ahead of pt on CornellBox-Sphere (13 % delta area, area light) and
+    /// 3.7× on spheres-map (2.4 %, an environment map), while pt stays 1.5× ahead on the
+    /// courtyard (0.3 % of water under the sky) and 2–3× ahead on the diffuse Cornell boxes.
     pub fn choose_integrator(&self) -> (crate::scene::IntegratorKind, &'static str) {
         use crate::scene::IntegratorKind;
-        if (self.mirror || self.dielectric) && (self.diffuse || self.glossy) && self.area_lights > 0
+        let delta = self.mirror || self.dielectric;
+        if delta
+            && (self.diffuse || self.glossy)
+            && self.has_lights()
+            && self.delta_area_per_mille >= CAUSTIC_DELTA_PER_MILLE
         {
             (
                 IntegratorKind::TwoWay,
-                "specular surfaces among diffuse ones lit by area lights: caustic paths, which light subpaths sample",
+                "mirrors or glass cover at least 1 % of the lit diffuse and glossy surfaces: \
+                 caustic paths, which light subpaths sample (1.8-3.7x sooner than pt, \
+                 docs/accuracy.md)",
+            )
+        } else if delta && (self.diffuse || self.glossy) && self.has_lights() {
+            (
+                IntegratorKind::Path,
+                "mirrors or glass cover under 1 % of the surface area: too few caustic paths to \
+                 pay for light subpaths (pt 1.5x ahead on the courtyard, docs/accuracy.md)",
             )
         } else {
             (
                 IntegratorKind::Path,
-                "no caustic path (no mirror or glass lit by an area light next to a diffuse surface)",
+                "no caustic path (no mirror or glass among lit diffuse surfaces): path tracing \
+                 reaches an error 2-4x sooner than the bidirectional techniques \
+                 (docs/accuracy.md)",
             )
         }
     }
 }
+
+/// The share of the non-emitting surface area, in thousandths, that delta surfaces must cover
+/// for `auto` to choose two-way path tracing: between the courtyard's 3 (pt ahead) and
+/// spheres-map's 24 (two-way ahead), `docs/accuracy.md`.
+pub const CAUSTIC_DELTA_PER_MILLE: u32 = 10;
 
 impl fmt::Display for RenderPlan {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -208,7 +253,9 @@ impl fmt::Display for RenderPlan {
         if self.mirror || self.dielectric {
             writeln!(
                 f,
-                "  specular paths     yes (delta lobes: no light sampling at those vertices)"
+                "  specular paths     yes (delta lobes: no light sampling at those vertices; \
+                 {:.1} % of the surface area)",
+                self.delta_area_per_mille as f64 / 10.0
             )?;
         } else {
             writeln!(f, "  specular paths     none (no delta surfaces)")?;
