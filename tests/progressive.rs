@@ -129,7 +129,7 @@ fn the_estimated_error_tracks_the_true_error_within_a_factor_of_two() {
     // A broken estimate is caught: the halves' difference without its ¼ is 4× too large.
     let (a, b, w) = p.film().half_images();
     let w4: Vec<(f64, f64)> = w.iter().map(|&(x, s)| (4.0 * x, s)).collect();
-    let wrong = tandem::metric::estimated_relative_mse(&a, &b, &w4).unwrap();
+    let wrong = tandem::metric::estimated_relative_mse(&a, &b, &w4, size as usize).unwrap();
     let truth = relative_mse(&p.film().merged().image(), &reference);
     assert!(wrong / truth > 2.0, "{wrong} vs {truth}");
 

@@ -86,29 +86,68 @@ pub fn half_weight(n_a: u64, n_b: u64) -> f64 {
     a * b / ((a + b) * (a + b))
 }
 
-/// The relative MSE of the mean of two half-images estimated from the halves alone, with no
-/// reference: the mean over pixels and channels of `w (a − b)² / (x² + ε)`, `x` their mean
-/// weighted by the counts and `w` the pixel's [`half_weight`] (`weights[i]`). This is the
-/// estimate `tandem render --target-error` stops on. `None` for mismatched or empty inputs.
-pub fn estimated_relative_mse(a: &[Vec3], b: &[Vec3], weights: &[(f64, f64)]) -> Option<f64> {
-    if a.len() != b.len() || a.len() != weights.len() || a.is_empty() {
+/// The relative MSE of the mean of two half-images (rows of `width` pixels) estimated from the
+/// halves alone, with no reference: the mean over pixels and channels of
+/// `w (a − b)² / (min(x², x̄²) + ε)`, `w` the pixel's [`half_weight`] (`weights[i].0`), `x` the
+/// halves' mean (weighted by their shares of the samples, `weights[i].1`) and `x̄` the mean of
+/// `x` over the pixel's 5 × 5 neighbourhood. This is the estimate `tandem render
+/// --target-error` stops on; `None` for mismatched or empty inputs.
+///
+/// The denominator stands in for the reference's `r² + ε`. The pixel's own `x²` alone hides a
+/// firefly: one bright sample makes it as large as the difference it causes (measured: on
+/// `scenes/spheres-map.toml` the estimate of path tracing stayed near 10⁻² while the true
+/// relMSE fell from 25 to 0.16). Its neighbourhood dilutes the firefly ninefold, while the
+/// pixel's own value keeps a dark pixel beside a bright one from borrowing the bright one's
+/// denominator; the smaller of the two errs towards rendering longer. It does not see far
+/// enough: on scenes whose error is a few very bright fireflies (caustics sampled by path
+/// tracing) it still underestimates, 5–100× on spheres-map (`docs/accuracy.md`), where the
+/// median of a 5 × 5 neighbourhood overestimated 10–60× and 16× on the Cornell box.
+pub fn estimated_relative_mse(
+    a: &[Vec3],
+    b: &[Vec3],
+    weights: &[(f64, f64)],
+    width: usize,
+) -> Option<f64> {
+    let n = a.len();
+    if n != b.len() || n != weights.len() || n == 0 || width == 0 || n % width != 0 {
         return None;
     }
+    let height = n / width;
+    let mean: Vec<[f64; 3]> = (0..n)
+        .map(|i| {
+            let s = weights[i].1;
+            [0, 1, 2].map(|c| s * a[i][c] as f64 + (1.0 - s) * b[i][c] as f64)
+        })
+        .collect();
     let mut sum = 0.0f64;
-    for ((pa, pb), &(w, share_a)) in a.iter().zip(b).zip(weights) {
-        for c in 0..3 {
-            let (x, y) = (pa[c] as f64, pb[c] as f64);
-            let mean = share_a * x + (1.0 - share_a) * y;
-            let d = x - y;
-            let term = w * d * d / (mean * mean + RELATIVE_MSE_EPSILON);
-            sum += if term.is_finite() {
-                term
-            } else {
-                f64::INFINITY
-            };
+    for y in 0..height {
+        for x in 0..width {
+            let i = y * width + x;
+            let mut around = [0.0f64; 3];
+            let mut k = 0.0;
+            for yy in y.saturating_sub(1)..(y + 2).min(height) {
+                for xx in x.saturating_sub(1)..(x + 2).min(width) {
+                    let m = &mean[yy * width + xx];
+                    for c in 0..3 {
+                        around[c] += m[c];
+                    }
+                    k += 1.0;
+                }
+            }
+            for c in 0..3 {
+                let own = mean[i][c] * mean[i][c];
+                let local = (around[c] / k) * (around[c] / k);
+                let d = a[i][c] as f64 - b[i][c] as f64;
+                let term = weights[i].0 * d * d / (own.min(local) + RELATIVE_MSE_EPSILON);
+                sum += if term.is_finite() {
+                    term
+                } else {
+                    f64::INFINITY
+                };
+            }
         }
     }
-    Some(sum / (3.0 * a.len() as f64))
+    Some(sum / (3.0 * n as f64))
 }
 
 /// The [`ErrorSplit`] of `image` (the mean of halves `a` and `b`, per-pixel [`half_weight`]s
@@ -258,12 +297,14 @@ mod tests {
                 "{e:?}"
             );
             // The estimate without a reference sees the variance only; its denominator is the
-            // noisy image's (E[1/x²] ≈ (1 + 3σ²)/μ² for relative noise σ: +6 % at σ = 0.14).
-            let est = estimated_relative_mse(&a, &b, &weights).unwrap();
+            // noisy image's (E[1/x²] ≈ (1 + 3σ²)/μ² for relative noise σ of the mean, and the
+            // smaller of the pixel's and its neighbourhood's square a little more): it errs high
+            // by a few σ².
+            let est = estimated_relative_mse(&a, &b, &weights, 200).unwrap();
             let mu2 = (1.0 + bias) * (1.0 + bias);
-            let expected = sigma * sigma / 2.0 / (mu2 + RELATIVE_MSE_EPSILON)
-                * (1.0 + 3.0 * sigma * sigma / 2.0 / mu2);
-            assert!((est / expected - 1.0).abs() < 0.03, "{est} {e:?}");
+            let var = sigma * sigma / 2.0 / (mu2 + RELATIVE_MSE_EPSILON);
+            let high = 1.03 + 8.0 * sigma * sigma / mu2;
+            assert!(est > 0.97 * var && est < high * var, "{est} {var} {e:?}");
         }
         // A bias of 0.1 is told apart from none.
         let (a, b) = halves(n, 0.05, 0.1, 2);

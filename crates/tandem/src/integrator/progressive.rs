@@ -80,7 +80,7 @@ impl SplitFilm {
             return None;
         }
         let (a, b, w) = self.half_images();
-        metric::estimated_relative_mse(&a, &b, &w)
+        metric::estimated_relative_mse(&a, &b, &w, self.halves[0].width() as usize)
     }
 
     /// The image's error against `reference` (pixels row-major, the film's size), split into
