@@ -109,7 +109,7 @@ pub fn estimated_relative_mse(
     width: usize,
 ) -> Option<f64> {
     let n = a.len();
-    if n != b.len() || n != weights.len() || n == 0 || width == 0 || n % width != 0 {
+    if n != b.len() || n != weights.len() || n == 0 || width == 0 || n / width * width != n {
         return None;
     }
     let height = n / width;
