@@ -87,3 +87,52 @@ fn caustics_among_diffuse_walls_pick_two_way_path_tracing() {
         IntegratorKind::Path,
     );
 }
+
+/// An effect no path meets costs nothing: the Cornell box with five spheres behind its back
+/// wall renders the same image, bit for bit, whether the spheres are plain and flat or carry
+/// glass, a mirror, a glossy lobe, a texture and smooth normals, and in both shading modes.
+/// (Before each triangle chose its own kernel copy, one smooth object sent every flat vertex
+/// through the shading-normal copy of the Lambertian kernel: a different image, 4 % slower.)
+/// `scripts/plan-bench.sh` measures the speed of the same scenes.
+#[test]
+fn effects_no_path_meets_leave_the_image_bit_identical() {
+    let root = tandem::testdata::repo_root().join("tests/scenes/effects");
+    let render = |name: &str, lanes: bool| {
+        let mut r = tandem::Renderer::from_path(root.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .spp(2)
+            .size(48, 48)
+            .threads(2);
+        r = r.options(tandem::integrator::RenderOptions {
+            threads: 2,
+            wide_shading: lanes,
+            ..Default::default()
+        });
+        r.render()
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .pixels()
+    };
+    let plain = render("hidden-plain.toml", true);
+    assert!(plain.iter().any(|p| p.x > 0.0), "the box is lit");
+    for (name, lanes) in [
+        ("hidden-smooth.toml", true),
+        ("hidden-all.toml", true),
+        ("hidden-all.toml", false),
+    ] {
+        let image = render(name, lanes);
+        let differ = image.iter().zip(&plain).filter(|(a, b)| a != b).count();
+        assert_eq!(
+            differ, 0,
+            "{name} (lane kernels: {lanes}): {differ} pixels differ"
+        );
+    }
+    // The plan sees the effects all the same.
+    let scene = tandem::scene::load(&root.join("hidden-all.toml")).unwrap();
+    let plan = tandem::plan::RenderPlan::new(&scene);
+    assert!(plan.dielectric && plan.mirror && plan.glossy && plan.textures && plan.shading_normals);
+    let scene = tandem::scene::load(&root.join("hidden-plain.toml")).unwrap();
+    let plan = tandem::plan::RenderPlan::new(&scene);
+    assert!(
+        !(plan.dielectric || plan.mirror || plan.glossy || plan.textures || plan.shading_normals)
+    );
+}

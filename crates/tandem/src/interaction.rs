@@ -20,6 +20,11 @@ pub struct ShadingScene<'a> {
     /// Unit geometric normal per triangle (`(p1 − p0) × (p2 − p0)` normalised; `+z` for a
     /// degenerate triangle, which is never hit).
     pub geometric_normals: Vec<Vec3>,
+    /// Per triangle, whether it shades with interpolated vertex normals
+    /// ([`crate::scene::Mesh::has_shading_normals`]); empty where the plan has no shading
+    /// normals. The others shade with their geometric normal alone, in every technique and in
+    /// the lane kernels alike, so a few smooth objects do not slow the flat rest.
+    pub smooth: Vec<bool>,
     /// Every light.
     pub lights: LightSet,
     /// Which effects run.
@@ -35,12 +40,21 @@ impl<'a> ShadingScene<'a> {
             .iter()
             .map(|p| (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z))
             .collect();
+        let plan = RenderPlan::new(scene);
+        let smooth = if plan.shading_normals {
+            (0..scene.mesh.len())
+                .map(|i| scene.mesh.has_shading_normals(i))
+                .collect()
+        } else {
+            Vec::new()
+        };
         ShadingScene {
             scene,
             materials: MaterialTable::new(scene),
             geometric_normals,
+            smooth,
             lights: LightSet::new(scene),
-            plan: RenderPlan::new(scene),
+            plan,
         }
     }
 
@@ -52,7 +66,7 @@ impl<'a> ShadingScene<'a> {
         let p = &mesh.positions[tri];
         let (point, error) = barycentric_point(p, hit.u, hit.v);
         let ng = self.geometric_normals[tri];
-        let ns = self.plan.shading_normals.then(|| {
+        let ns = self.smooth.get(tri).is_some_and(|&s| s).then(|| {
             let n = &mesh.normals[tri];
             let w = 1.0 - hit.u - hit.v;
             let ns = (w * n[0] + hit.u * n[1] + hit.v * n[2]).normalize_or(ng);

@@ -139,7 +139,7 @@ impl RenderPlan {
                     SurfaceModel::Glass { .. } | SurfaceModel::RoughGlass { .. }
                 )
             }),
-            shading_normals: !scene.mesh.normals.is_empty(),
+            shading_normals: (0..scene.mesh.len()).any(|i| scene.mesh.has_shading_normals(i)),
             texture_coordinates: !scene.mesh.uvs.is_empty(),
             // A texture counts only where it colours something. The loader never gives one to
             // a surface without a diffuse colour; a hand-built scene might.

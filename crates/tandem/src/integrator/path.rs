@@ -608,7 +608,10 @@ fn shade_hits<const N: usize, R: Recorder>(
             );
         }
         // Two copies of the kernel: without shading normals the side tests and the frame
-        // use the geometric normal alone (half the dot products).
+        // use the geometric normal alone (half the dot products). Each lane takes the copy
+        // its triangle calls for (`ShadingScene::smooth`), so a lane's result never depends
+        // on the other lanes of its group, and flat vertices stay on the cheap copy in a
+        // scene with a few smooth objects.
         let surface = SurfaceLanes {
             p,
             p_error,
@@ -616,7 +619,13 @@ fn shade_hits<const N: usize, R: Recorder>(
             wo,
             albedo,
         };
-        cont = if scene.plan.shading_normals {
+        let smooth = if scene.smooth.is_empty() {
+            Mx::NONE
+        } else {
+            lambertian & Mx::from_fn(|l| scene.smooth[t[l] as usize])
+        };
+        let flat = lambertian & !smooth;
+        if smooth.any() {
             let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
             let n = [
                 gather3(vertex_normals, &t, 0),
@@ -624,12 +633,13 @@ fn shade_hits<const N: usize, R: Recorder>(
                 gather3(vertex_normals, &t, 6),
             ];
             let frame = shading_frame(&n, b1, b2, ng);
-            lambertian_lanes::<N, true, R>(g, lambertian, surface, frame, ctx, out, rec)
-        } else {
+            cont = cont | lambertian_lanes::<N, true, R>(g, smooth, surface, frame, ctx, out, rec);
+        }
+        if flat.any() {
             // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
             let frame = ShadingLanes { n: ng, ng };
-            lambertian_lanes::<N, false, R>(g, lambertian, surface, frame, ctx, out, rec)
-        };
+            cont = cont | lambertian_lanes::<N, false, R>(g, flat, surface, frame, ctx, out, rec);
+        }
         stats.lane_vertices += lambertian.bits().count() as u64;
     }
     for l in generic.bits() {

@@ -143,6 +143,15 @@ impl Mesh {
         (p1 - p0).cross(p2 - p0).normalize_or_zero()
     }
 
+    /// Whether triangle `i` has a shading normal of its own: vertex normals that are not all
+    /// its geometric normal (which is what a triangle without normals, or one of a model
+    /// loaded with `face_normals = true`, stores in a mesh that has some).
+    pub fn has_shading_normals(&self, i: usize) -> bool {
+        self.normals
+            .get(i)
+            .is_some_and(|n| *n != [self.geometric_normal(i); 3])
+    }
+
     /// Keeps the triangles `i` with `keep(i)`, in order (with their normals, coordinates and
     /// materials).
     pub fn retain(&mut self, keep: impl Fn(usize) -> bool) {
