@@ -321,6 +321,19 @@ fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
     }];
     let mut normals = base.clone();
     normals.mesh.normals = tilted_normals(&normals.mesh.positions);
+    // Smooth normals on the sphere only: the walls store their geometric normal (as a model
+    // without normals does beside one with them) and shade flat, groups mix both kinds.
+    let mut partly = base.clone();
+    let tilted = tilted_normals(&partly.mesh.positions);
+    partly.mesh.normals = (0..partly.mesh.len())
+        .map(|t| {
+            if (first_sphere..first_sphere + sphere_tris).contains(&t) {
+                tilted[t]
+            } else {
+                [partly.mesh.geometric_normal(t); 3]
+            }
+        })
+        .collect();
     let mut everything = glass.clone();
     everything.environments = dome.environments.clone();
     everything.mesh.normals = tilted_normals(&everything.mesh.positions);
@@ -330,6 +343,7 @@ fn mixed_scenes_shade_their_diffuse_vertices_in_lanes() {
         ("environment", dome, false),
         ("environment map", map, false),
         ("normals", normals, false),
+        ("normals on the sphere only", partly, false),
         ("glass, environment and normals", everything, true),
     ] {
         let stats = assert_kernels_agree(&scene, 256, 2);

@@ -608,10 +608,11 @@ fn shade_hits<const N: usize, R: Recorder>(
             );
         }
         // Two copies of the kernel: without shading normals the side tests and the frame
-        // use the geometric normal alone (half the dot products). Each lane takes the copy
-        // its triangle calls for (`ShadingScene::smooth`), so a lane's result never depends
-        // on the other lanes of its group, and flat vertices stay on the cheap copy in a
-        // scene with a few smooth objects.
+        // use the geometric normal alone (half the dot products). A group with a lane on a
+        // smooth triangle (`ShadingScene::smooth`) takes the copy with shading normals, whose
+        // flat lanes get the geometric normal as both normals: their arithmetic is then the
+        // flat copy's, bit for bit, so a lane's result never depends on the other lanes of its
+        // group, and flat vertices stay on the cheap copy in scenes with a few smooth objects.
         let surface = SurfaceLanes {
             p,
             p_error,
@@ -624,8 +625,7 @@ fn shade_hits<const N: usize, R: Recorder>(
         } else {
             lambertian & Mx::from_fn(|l| scene.smooth[t[l] as usize])
         };
-        let flat = lambertian & !smooth;
-        if smooth.any() {
+        cont = if smooth.any() {
             let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
             let n = [
                 gather3(vertex_normals, &t, 0),
@@ -633,13 +633,16 @@ fn shade_hits<const N: usize, R: Recorder>(
                 gather3(vertex_normals, &t, 6),
             ];
             let frame = shading_frame(&n, b1, b2, ng);
-            cont = cont | lambertian_lanes::<N, true, R>(g, smooth, surface, frame, ctx, out, rec);
-        }
-        if flat.any() {
+            let frame = ShadingLanes {
+                n: Vx::select(smooth, frame.n, ng),
+                ng: Vx::select(smooth, frame.ng, ng),
+            };
+            lambertian_lanes::<N, true, R>(g, lambertian, surface, frame, ctx, out, rec)
+        } else {
             // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
             let frame = ShadingLanes { n: ng, ng };
-            cont = cont | lambertian_lanes::<N, false, R>(g, flat, surface, frame, ctx, out, rec);
-        }
+            lambertian_lanes::<N, false, R>(g, lambertian, surface, frame, ctx, out, rec)
+        };
         stats.lane_vertices += lambertian.bits().count() as u64;
     }
     for l in generic.bits() {
