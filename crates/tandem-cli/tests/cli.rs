@@ -650,3 +650,43 @@ fn debug_pixel_refuses_what_it_cannot_replay() {
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", text(&o.stderr));
     }
 }
+
+#[test]
+fn bench_compares_several_scenes_and_shadings_in_one_table() {
+    let effects = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/effects");
+    let o = tandem()
+        .arg("bench")
+        .arg(effects.join("hidden-plain.toml"))
+        .arg(effects.join("visible-glass.toml"))
+        .args([
+            "--spp", "1", "--width", "16", "--height", "16", "--repeat", "2",
+        ])
+        .args(["--threads", "1", "--shading", "lanes,generic", "--json"])
+        .output()
+        .unwrap();
+    assert_no_panic(&o);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    let rows: Vec<(&str, &str)> = runs
+        .iter()
+        .map(|r| (r["scene"].as_str().unwrap(), r["shading"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        rows,
+        [
+            ("hidden-plain", "lanes"),
+            ("hidden-plain", "generic"),
+            ("visible-glass", "lanes"),
+            ("visible-glass", "generic"),
+        ]
+    );
+    assert_eq!(runs[0]["cost_relative_to_first"].as_f64(), Some(1.0));
+    // The generic code shades every vertex; with a glass sphere in view the lane kernel
+    // leaves some to it.
+    assert_eq!(runs[1]["lane_vertex_share"].as_f64(), Some(0.0));
+    let share = runs[2]["lane_vertex_share"].as_f64().unwrap();
+    assert!(share > 0.5 && share < 1.0, "{share}");
+    // Same scene, same seed: the same rays whatever shades them.
+    assert_eq!(runs[2]["closest_rays"], runs[3]["closest_rays"]);
+}
