@@ -81,6 +81,18 @@ pub struct RenderArgs {
     /// The sample index that --debug-pixel replays, 0 to spp − 1 (default 0).
     #[arg(long, value_name = "N", requires = "debug_pixel")]
     pub debug_sample: Option<u32>,
+    /// Also write, into folder DIR, each (s, t) strategy's image with its MIS weights and
+    /// without (`s{S}-t{T}-weighted.exr`, `s{S}-t{T}-unweighted.exr`; s light and t eye subpath
+    /// vertices, the lens included) and `strategies.csv` with their means: bdpt, twoway and
+    /// cbdpt only; a strategy that contributed nothing is left out. The weighted images sum
+    /// to the image.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["shard", "target_error"])]
+    pub strategies: Option<PathBuf>,
+    /// The longest paths, in segments, whose strategies --strategies writes (default: the
+    /// depth limit, at most 16). Each strategy that contributes holds 48 bytes per pixel while
+    /// rendering.
+    #[arg(long, value_name = "N", requires = "strategies")]
+    pub strategies_length: Option<u32>,
 }
 
 /// Parses `X,Y` for `--debug-pixel`.
@@ -239,6 +251,10 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
     let shading = ShadingScene::new(&scene);
     let mut settings = scene.settings.clone();
     let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
+    let strategies = match &args.strategies {
+        Some(dir) => Some(strategy_images(dir, &args, &shading, &settings)?),
+        None => None,
+    };
     let time_limit = args.settings.time.map(Duration::from_secs_f64);
     let mut options = RenderOptions {
         threads: threads_or_all(args.threads),
@@ -246,6 +262,7 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
         wave_size: args.wave_size.max(1),
         wide_shading: !args.scalar_shading,
         waves_per_worker: args.waves.max(1),
+        strategies: strategies.clone(),
         ..RenderOptions::default()
     };
     // A shard renders its share of the samples with the stride of the shard count, and says
@@ -409,6 +426,9 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
             w.map_err(anyhow::Error::from)
         }
     };
+    if let (Some(dir), Some(si)) = (&args.strategies, &strategies) {
+        write_strategies(dir, si, &film)?;
+    }
     let out_time = t_out.elapsed();
 
     let stop = StopReason {
@@ -825,4 +845,94 @@ mod tests {
         assert_eq!(significant(4.16, 2), "4.2");
         assert_eq!(significant(123.4, 2), "123");
     }
+}
+
+/// Checks that `--strategies DIR` can be honoured (a bidirectional technique, a folder that can
+/// be written) and makes the collection for the render.
+fn strategy_images(
+    dir: &Path,
+    args: &RenderArgs,
+    shading: &ShadingScene,
+    settings: &RenderSettings,
+) -> Result<Arc<tandem::integrator::strategies::StrategyImages>> {
+    use tandem::integrator::strategies::StrategyImages;
+    use tandem::scene::IntegratorKind;
+    let kind = settings.integrator.resolve(&shading.plan);
+    if !matches!(
+        kind,
+        IntegratorKind::Bidirectional | IntegratorKind::TwoWay | IntegratorKind::Combinatorial
+    ) {
+        bail!(
+            "--strategies: {kind} has no strategies to show; use --integrator bdpt, twoway or \
+             cbdpt"
+        );
+    }
+    let length = args.strategies_length.unwrap_or(settings.max_depth);
+    if !(1..=StrategyImages::MAX_LENGTH).contains(&length) {
+        bail!(
+            "--strategies-length must be 1 to {} segments, got {length}",
+            StrategyImages::MAX_LENGTH
+        );
+    }
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("--strategies: cannot create the folder {}", dir.display()))?;
+    let probe = dir.join(".tandem-write-check");
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("--strategies: cannot write into {}", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(Arc::new(StrategyImages::new(
+        settings.width,
+        settings.height,
+        length.min(settings.max_depth),
+    )))
+}
+
+/// Writes the strategy images and `strategies.csv` (s, t, length, the mean luminance of the
+/// weighted and of the unweighted image) into `dir`.
+fn write_strategies(
+    dir: &Path,
+    si: &tandem::integrator::strategies::StrategyImages,
+    film: &Film,
+) -> Result<()> {
+    let (w, h) = (film.width(), film.height());
+    let counts: Vec<u64> = (0..w * h).map(|p| film.sample_count(p)).collect();
+    if counts.iter().min() != counts.iter().max() {
+        eprintln!(
+            "warning: --strategies: the pixels got different sample counts (the render stopped \
+             early), so the strategy images are normalised by the mean count and do not sum \
+             exactly to the image"
+        );
+    }
+    let luminance = |img: &[glam::Vec3]| {
+        img.iter()
+            .map(|p| (0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z) as f64)
+            .sum::<f64>()
+            / img.len().max(1) as f64
+    };
+    let mut csv = String::from("s,t,length,weighted_mean_luminance,unweighted_mean_luminance\n");
+    let images = si.images(film);
+    for img in &images {
+        for (kind, pixels) in [("weighted", &img.weighted), ("unweighted", &img.unweighted)] {
+            let path = dir.join(format!("s{}-t{}-{kind}.exr", img.s, img.t));
+            tandem::film::write_exr(&path, w, h, pixels)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        csv += &format!(
+            "{},{},{},{:.6e},{:.6e}\n",
+            img.s,
+            img.t,
+            img.length(),
+            luminance(&img.weighted),
+            luminance(&img.unweighted)
+        );
+    }
+    let path = dir.join("strategies.csv");
+    std::fs::write(&path, csv).with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!(
+        "  wrote {} strategy images (paths of 1 to {} segments) and strategies.csv to {}",
+        2 * images.len(),
+        si.max_length(),
+        dir.display()
+    );
+    Ok(())
 }

@@ -690,3 +690,56 @@ fn bench_compares_several_scenes_and_shadings_in_one_table() {
     // Same scene, same seed: the same rays whatever shades them.
     assert_eq!(runs[2]["closest_rays"], runs[3]["closest_rays"]);
 }
+
+#[test]
+fn strategies_writes_each_strategy_of_a_bidirectional_render() {
+    let dir = scratch("strategies");
+    let strategies = dir.join("strategies");
+    let o = render_tiny(&[
+        "--integrator",
+        "bdpt",
+        "--max-depth",
+        "3",
+        "--strategies",
+        strategies.to_str().unwrap(),
+        "--out",
+        dir.join("image.exr").to_str().unwrap(),
+    ]);
+    assert_no_panic(&o);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // Lengths 1 to 3 have (0, 2); (0, 3) (1, 2) (2, 1); (0, 4) (1, 3) (2, 2) (3, 1): at one
+    // sample of 8 x 8 pixels no eye subpath may find the light (s = 0), the others all
+    // contribute. Every strategy in the table has both images.
+    let csv = std::fs::read_to_string(strategies.join("strategies.csv")).unwrap();
+    let rows: Vec<(u32, u32)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<u32> = l.split(',').take(2).map(|x| x.parse().unwrap()).collect();
+            (f[0], f[1])
+        })
+        .collect();
+    for st in [(1, 2), (2, 1), (1, 3), (2, 2), (3, 1)] {
+        assert!(rows.contains(&st), "{st:?} missing: {csv}");
+    }
+    assert!(
+        rows.iter()
+            .all(|&(s, t)| s + t - 1 <= 3 && (s, t) != (1, 1)),
+        "{csv}"
+    );
+    for (s, t) in rows {
+        for kind in ["weighted", "unweighted"] {
+            let f = strategies.join(format!("s{s}-t{t}-{kind}.exr"));
+            assert!(f.is_file(), "{} missing", f.display());
+        }
+    }
+    // The path tracer has no strategies: refused before rendering.
+    let o = render_tiny(&["--strategies", strategies.to_str().unwrap()]);
+    assert_no_panic(&o);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("no strategies"),
+        "{}",
+        text(&o.stderr)
+    );
+}

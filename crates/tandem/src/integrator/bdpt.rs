@@ -128,6 +128,13 @@ fn weight(others: f32) -> f32 {
     }
 }
 
+/// A strategy's vertex count as [`Connection`] stores it (paths have at most `MAX_DEPTH`
+/// (1,024) segments, so it always fits).
+#[inline(always)]
+fn strategy_count(vertices: u32) -> u16 {
+    vertices.min(u16::MAX as u32) as u16
+}
+
 /// What a slot is doing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Phase {
@@ -233,6 +240,10 @@ struct Connection {
     raster: Vec2,
     /// The slot whose pixel sum it adds to, or [`SPLAT`].
     slot: u32,
+    /// Its MIS weight and strategy (light and eye subpath vertices), for the strategy images.
+    w: f32,
+    s: u16,
+    t: u16,
 }
 
 /// What a wave's slots do with their work items: every strategy of `bdpt` or `twoway`
@@ -486,6 +497,9 @@ impl BdptWave {
             if c.slot == SPLAT {
                 if occluded == 0 {
                     out.stats.record_splat(out.film, c.raster, c.value);
+                    if let Some(si) = ctx.strategies {
+                        si.add(c.s.into(), c.t.into(), c.raster, c.value, c.w);
+                    }
                 }
                 continue;
             }
@@ -493,6 +507,9 @@ impl BdptWave {
             let s = &mut self.slots[slot];
             if occluded == 0 {
                 s.radiance += c.value;
+                if let Some(si) = ctx.strategies {
+                    si.add_at_pixel(c.s.into(), c.t.into(), s.pixel, c.value, c.w);
+                }
             }
             s.pending -= 1;
             if s.pending == 0 && s.phase == Phase::Draining {
@@ -848,6 +865,9 @@ fn connect_to_lens(
             value,
             raster: cs.raster,
             slot: SPLAT,
+            w,
+            s: strategy_count(path.depth + 1),
+            t: 1,
         },
     );
 }
@@ -930,6 +950,9 @@ fn eye_vertex(
             }
         };
         s.radiance += path.beta * le * w;
+        if let Some(si) = ctx.strategies {
+            si.add_at_pixel(0, depth + 1, s.pixel, path.beta * le * w, w);
+        }
     }
     if depth >= settings.max_depth {
         return false;
@@ -960,7 +983,8 @@ fn eye_vertex(
                     let w_light = mis(pdf_fwd / pdf_li);
                     let w_eye = mis(pdf_pos * pdf_dir * cos_here / (ls.pdf_solid_angle * cos_light))
                         * (split_term(&path, ctx) + path.d_vc * mis(pdf_rev));
-                    let value = path.beta * f * ls.radiance * (weight(w_light + w_eye) / pdf_li);
+                    let w = weight(w_light + w_eye);
+                    let value = path.beta * f * ls.radiance * (w / pdf_li);
                     if value != Vec3::ZERO {
                         s.pending += 1;
                         out.connect(
@@ -969,6 +993,9 @@ fn eye_vertex(
                                 value,
                                 raster: Vec2::ZERO,
                                 slot: slot as u32,
+                                w,
+                                s: 1,
+                                t: strategy_count(depth + 1),
                             },
                         );
                     }
@@ -1037,7 +1064,7 @@ fn connect_all(
         if path.depth + v.depth + 1 > settings.max_depth {
             break;
         }
-        if let Some(value) = connect_vertices(sp, wo, path, v, counts) {
+        if let Some((value, w)) = connect_vertices(sp, wo, path, v, counts) {
             s.pending += 1;
             out.connect(
                 spawn_ray_to(sp.p, sp.p_error, sp.ng, v.sp.p, v.sp.p_error, v.sp.ng),
@@ -1045,6 +1072,10 @@ fn connect_all(
                     value,
                     raster: Vec2::ZERO,
                     slot: slot as u32,
+                    // Each of the `n` connections of a vertex carries 1/n of the strategy.
+                    w: w / counts.connections,
+                    s: strategy_count(v.depth + 1),
+                    t: strategy_count(path.depth + 1),
                 },
             );
         }
@@ -1052,7 +1083,8 @@ fn connect_all(
 }
 
 /// The contribution of joining eye vertex `sp` (reached along `-wo` by `eye`) to light vertex
-/// `v`, weighted, before its visibility is known; `None` where it is zero. With `counts`, the
+/// `v`, weighted, before its visibility is known, with its MIS weight; `None` where it is
+/// zero. With `counts`, the
 /// strategy has `connections` samples per eye sample: its weight's sum over the others is
 /// divided by their square, and each sample contributes its share.
 #[inline]
@@ -1062,7 +1094,7 @@ fn connect_vertices(
     eye: &Subpath,
     v: &LightVertex,
     counts: Counts,
-) -> Option<Vec3> {
+) -> Option<(Vec3, f32)> {
     let d = v.sp.p - sp.p;
     let dist2 = d.length_squared();
     if !(dist2 > 0.0) {
@@ -1087,9 +1119,9 @@ fn connect_vertices(
     let w_light = mis(eye_reaches_light) * (v.d_vcm + v.d_vc * mis(pdf_light_rev));
     let w_eye = mis(light_reaches_eye) * (eye.d_vcm + eye.d_vc * mis(pdf_eye_rev));
     let n = counts.connections;
-    let value =
-        eye.beta * f_eye * f_light * v.beta * (weight((w_light + w_eye) / mis(n)) / dist2 / n);
-    (value != Vec3::ZERO).then_some(value)
+    let w = weight((w_light + w_eye) / mis(n));
+    let value = eye.beta * f_eye * f_light * v.beta * (w / dist2 / n);
+    (value != Vec3::ZERO).then_some((value, w))
 }
 
 /// The eye subpath of slot `s` escaped along `dir`: what each light at infinity sends back,
@@ -1120,5 +1152,8 @@ fn escaped(s: &mut Slot, dir: Vec3, counts: Counts, ctx: &RenderContext) {
             )
         };
         s.radiance += path.beta * le * w;
+        if let Some(si) = ctx.strategies {
+            si.add_at_pixel(0, path.depth + 1, s.pixel, path.beta * le * w, w);
+        }
     }
 }

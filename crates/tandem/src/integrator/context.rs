@@ -15,6 +15,8 @@ pub struct RenderContext<'a> {
     pub film: &'a Film,
     /// The camera prepared for the image size.
     pub camera: FilmRays,
+    /// Where the bidirectional techniques record each strategy's contributions, if anywhere.
+    pub strategies: Option<&'a super::strategies::StrategyImages>,
 }
 
 impl<'a> RenderContext<'a> {
@@ -28,6 +30,7 @@ impl<'a> RenderContext<'a> {
                 .scene
                 .camera
                 .film_rays(settings.width, settings.height),
+            strategies: None,
         }
     }
 }

@@ -66,6 +66,10 @@ pub struct RenderOptions {
     /// are those of one render with stride 1 (a shard of a distributed render); the last index
     /// must fit in a `u32`.
     pub sample_stride: u32,
+    /// Where the bidirectional techniques (`bdpt`, `twoway`, `cbdpt`) record each strategy's
+    /// contributions, weighted and unweighted ([`super::strategies`]); `None` (the default)
+    /// records nothing, and the other techniques never do. The image is the same either way.
+    pub strategies: Option<std::sync::Arc<super::strategies::StrategyImages>>,
 }
 
 impl Default for RenderOptions {
@@ -81,6 +85,7 @@ impl Default for RenderOptions {
             isa: isa::active(),
             first_sample: 0,
             sample_stride: 1,
+            strategies: None,
         }
     }
 }
@@ -425,7 +430,8 @@ pub fn render(
         options.samples_per_pass,
         deadline,
     );
-    let ctx = RenderContext::new(scene, settings, film);
+    let mut ctx = RenderContext::new(scene, settings, film);
+    ctx.strategies = options.strategies.as_deref();
     let threads = options.threads.clamp(1, MAX_THREADS);
     let waves = options.waves_per_worker.max(1);
     let wave_size = options.wave_size.clamp(1, MAX_WAVE_SIZE);

@@ -24,6 +24,7 @@ pub mod light_tracing;
 pub mod path;
 pub mod path_log;
 pub mod progressive;
+pub mod strategies;
 
 pub use context::RenderContext;
 pub use driver::{
