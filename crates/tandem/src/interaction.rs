@@ -33,7 +33,7 @@ impl<'a> ShadingScene<'a> {
             .mesh
             .positions
             .iter()
-            .map(|p| (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z))
+            .map(|p| crate::geometry::triangle::unit_normal(p).unwrap_or(Vec3::Z))
             .collect();
         ShadingScene {
             scene,

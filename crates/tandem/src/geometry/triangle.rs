@@ -56,6 +56,22 @@ impl Triangle {
     }
 }
 
+/// The unit normal along `(p1 − p0) × (p2 − p0)`: computed in f32, and in f64 where the f32
+/// length over- or underflows (edges beyond about 10⁹ or below 10⁻¹⁹), so that the Cornell box
+/// scaled by 10⁸ keeps its normals (`tests/ray_offset.rs`); `None` for a degenerate triangle.
+/// Where the f32 length is finite and nonzero the result is `normalize` of the f32 cross
+/// product, bit for bit.
+#[inline]
+pub fn unit_normal(p: &[Vec3; 3]) -> Option<Vec3> {
+    (p[1] - p[0])
+        .cross(p[2] - p[0])
+        .try_normalize()
+        .or_else(|| {
+            let [a, b, c] = p.map(|v| v.as_dvec3());
+            (b - a).cross(c - a).try_normalize().map(|n| n.as_vec3())
+        })
+}
+
 /// The area `a = 0.5 |(p1 − p0) × (p2 − p0)|` of the triangle `p`, or `None` when it is
 /// degenerate: unless `a > 0` and `a` is finite (zero area, an area that underflows or
 /// overflows, a non-finite vertex). The one rule for which triangles count: the scene loader

@@ -139,8 +139,7 @@ impl Mesh {
     /// The geometric normal `(p1 − p0) × (p2 − p0)` of triangle `i`, normalised: emitters emit
     /// on this side.
     pub fn geometric_normal(&self, i: usize) -> Vec3 {
-        let [p0, p1, p2] = self.positions[i];
-        (p1 - p0).cross(p2 - p0).normalize_or_zero()
+        crate::geometry::triangle::unit_normal(&self.positions[i]).unwrap_or(Vec3::ZERO)
     }
 
     /// Keeps the triangles `i` with `keep(i)`, in order (with their normals, coordinates and
