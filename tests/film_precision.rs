@@ -184,13 +184,13 @@ impl<const FULL: bool> Accumulators<FULL> {
             self.pass[c] += x;
             self.block[c] += x;
         }
-        if self.n % PASS == 0 {
+        if self.n & (PASS - 1) == 0 {
             for c in 0..3 {
                 self.pass_total[c] += self.pass[c];
             }
             self.pass = [0.0; 3];
         }
-        if self.n % BLOCK == 0 {
+        if self.n & (BLOCK - 1) == 0 {
             self.push_block();
         }
     }
@@ -531,7 +531,7 @@ fn film_precision_study() {
             methods.join(" | ")
         );
         println!("|---|{}---|---|---|", "---|".repeat(methods.len()));
-        for cp in run.iter().filter(|c| c.n.trailing_zeros() % 2 == 0) {
+        for cp in run.iter().filter(|c| c.n.trailing_zeros() & 1 == 0) {
             let errs: Vec<String> = cp.errors.iter().map(|e| format!("{:.1e}", e.1)).collect();
             println!(
                 "| 2^{} | {} | {:.3} | {:.1e} | {} |",
@@ -557,7 +557,7 @@ fn film_precision_study() {
     println!("worst over the pixels:");
     println!("| samples | {} |", methods.join(" | "));
     for i in 0..runs[0].len() {
-        if runs[0][i].n.trailing_zeros() % 2 != 0 {
+        if runs[0][i].n.trailing_zeros() & 1 != 0 {
             continue;
         }
         let errs: Vec<String> = (0..methods.len())

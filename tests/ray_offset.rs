@@ -45,6 +45,9 @@ const SAME_POINT: f64 = 1.0 / 65536.0;
 /// How far the moved box sits from the origin, in units of the scale.
 const OFFSET: f32 = 1e5;
 
+/// Spawns a ray from the hit `(u, v)` of a triangle with normal `n` along `d` (timed).
+type Spawn = dyn Fn(&[Vec3; 3], f32, f32, Vec3, Vec3) -> Ray;
+
 /// A rule for where a spawned ray starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Rule {
@@ -448,6 +451,13 @@ fn ray_offset_study() {
         println!("|---|{}", "---|".repeat(names.len()));
         for k in SCALES {
             let setup = setup(&scene, k, moved, size);
+            if k == 0 {
+                println!(
+                    "({} of {} pixels hit the box)",
+                    setup.pixels.len(),
+                    size * size
+                );
+            }
             let cells: Vec<String> = Rule::ALL
                 .iter()
                 .map(|&r| {
@@ -472,7 +482,7 @@ fn ray_offset_study() {
         .map(|px| (px.prim, px.uv.0, px.uv.1, px.surface.n, px.d))
         .collect();
     let positions = scene.mesh.positions.clone();
-    let time = |f: &dyn Fn(&[Vec3; 3], f32, f32, Vec3, Vec3) -> Ray| {
+    let time = |f: &Spawn| {
         let reps = 64;
         (0..5)
             .map(|_| {
