@@ -534,3 +534,26 @@ fn ray_offset_study() {
     println!("| normal push ε | {normal:.2} |");
     println!("| (tracing one such ray, 34 triangles) | {trace:.1} |");
 }
+
+/// At every scale of the study the box's light stays a light: `triangle_area` took the length
+/// of an f32 cross product whose squares overflow from about 10⁸ (and underflow below 10⁻¹³), so
+/// the light set dropped the emitter and the plan counted none (fixed: the squares in f64).
+#[test]
+fn the_light_is_sampled_at_every_scale() {
+    for k in [-12, -8, 0, 8, 12] {
+        let mut scene = cornell();
+        let s = 10f32.powi(k);
+        for tri in &mut scene.mesh.positions {
+            for v in tri.iter_mut() {
+                *v *= s;
+            }
+        }
+        let shading = ShadingScene::new(&scene);
+        assert_eq!(
+            shading.lights.lights().len(),
+            2,
+            "1e{k}: the light's two triangles"
+        );
+        assert_eq!(shading.plan.area_lights, 2, "1e{k}");
+    }
+}

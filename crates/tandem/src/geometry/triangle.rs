@@ -73,8 +73,9 @@ pub fn unit_normal(p: &[Vec3; 3]) -> Option<Vec3> {
 }
 
 /// The area `a = 0.5 |(p1 − p0) × (p2 − p0)|` of the triangle `p`, or `None` when it is
-/// degenerate: unless `a > 0` and `a` is finite (zero area, an area that underflows or
-/// overflows, a non-finite vertex). The one rule for which triangles count: the scene loader
+/// degenerate: unless `a > 0` and `a` is finite in f32 (zero area, an area that underflows or
+/// overflows f32, a non-finite vertex; the squares of the cross product are taken in f64 where
+/// they would over- or underflow f32). The one rule for which triangles count: the scene loader
 /// skips the others, the light set does not sample them, the render plan does not count them.
 ///
 /// ```
@@ -83,10 +84,19 @@ pub fn unit_normal(p: &[Vec3; 3]) -> Option<Vec3> {
 /// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X, Vec3::Y]), Some(0.5));
 /// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X, 2.0 * Vec3::X]), None);
 /// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X * 1e30, Vec3::Y * 1e30]), None);
+/// // Squares that overflow f32 where the area does not:
+/// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X * 4e19, Vec3::Y * 1e19]), Some(2e38));
+/// assert_eq!(triangle_area(&[Vec3::ZERO, Vec3::X * 1e-22, Vec3::Y * 2e-22]), Some(1e-44_f64 as f32));
 /// ```
 #[inline]
 pub fn triangle_area(p: &[Vec3; 3]) -> Option<f32> {
-    let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+    let mut a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+    if !(a > 0.0 && a.is_finite()) && p.iter().all(|v| v.is_finite()) {
+        // The squares of the cross product over- or underflow f32 long before the area does
+        // (edges of 10¹⁰, a box scaled by 10⁸): the same in f64.
+        let [a0, b, c] = p.map(|v| v.as_dvec3());
+        a = (0.5 * (b - a0).cross(c - a0).length()) as f32;
+    }
     (a > 0.0 && a.is_finite()).then_some(a)
 }
 
