@@ -272,9 +272,6 @@ fn grazing_rays_at_shared_edges_and_vertices_never_slip_through_on_the_gpu() {
 }
 
 #[test]
-#[ignore = "open: the Wide8 tree misses rays that lie exactly in a face of the mesh's bounding \
-            box (a zero direction component) that the triangle test hits (docs/accuracy.md, \
-            Hard cases)"]
 fn rays_in_the_plane_of_a_face_along_its_grid_lines_never_slip_through() {
     no_ray_slips_through(true, false);
 }

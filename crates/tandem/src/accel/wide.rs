@@ -110,14 +110,8 @@ impl RayPre {
         let mut near = [0; 3];
         let mut far = [0; 3];
         for a in 0..3 {
-            // A zero component becomes a tiny one of the same sign, so (b − o) · inv is never
-            // 0 · ∞ = NaN; the slab it gives is then just very wide, which is conservative.
-            let c = if d[a].abs() < 1e-35 {
-                1e-35f32.copysign(d[a])
-            } else {
-                d[a]
-            };
-            inv[a] = 1.0 / c;
+            // A zero component gives +∞ (see `slab_inverse`; `Node::intersect` drops NaN).
+            inv[a] = slab_inverse(d[a]);
             if inv[a] >= 0.0 {
                 near[a] = a;
                 far[a] = a + 3;
@@ -136,6 +130,18 @@ impl RayPre {
             wt: WatertightRay::new(ray),
         }
     }
+}
+
+/// `1 / c` for the slab tests, with `|c| < 1e-35` (zero, or too small to matter) taken as
+/// +0: +∞. A ray with a zero component then has the slab (−∞, ∞) on that axis where its origin
+/// lies strictly between the planes, an empty one outside them, and a NaN distance
+/// (`0 · ∞`) at a plane through its origin, which every node and group test drops rather than
+/// culling the box. (A tiny finite stand-in, as before, put both planes of a flat box in the
+/// ray's plane at `t` = 0 and culled a box that the triangle test hits.) Always +∞ rather than
+/// −∞ so that the packets' `min(t1, t0)`, `max(t0, t1)` order drops the NaN on every lane.
+#[inline(always)]
+pub(super) fn slab_inverse(c: f32) -> f32 {
+    1.0 / if c.abs() < 1e-35 { 0.0 } else { c }
 }
 
 /// `γ`-widening of the far slab distance (Ize 2013, pbrt-v4 `Bounds3::IntersectP`).
@@ -164,14 +170,20 @@ impl Node {
             let fx = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[0]), ox), ix);
             let fy = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[1]), oy), iy);
             let fz = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[2]), oz), iz);
+            // `max_ps(a, b)` and `min_ps(a, b)` return `b` where either is NaN, so a NaN
+            // distance (a ray in the plane of a face: `RayPre::new`) drops out wherever the
+            // second operand is never NaN: `max(nx, tmin)`, `min(fx, ∞)` and the outer
+            // operations. (A NaN `nz` or `fz` also drops `ny` or `fy` with it: a wider slab,
+            // which is conservative.) Elsewhere the same values as the plain min and max.
             let near = _mm256_max_ps(
-                _mm256_max_ps(nx, ny),
-                _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
+                _mm256_max_ps(ny, nz),
+                _mm256_max_ps(nx, _mm256_set1_ps(r.tmin)),
             );
-            let far = _mm256_mul_ps(
-                _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
-                _mm256_set1_ps(FAR_SCALE),
+            let far = _mm256_min_ps(
+                _mm256_min_ps(fy, fz),
+                _mm256_min_ps(fx, _mm256_set1_ps(f32::INFINITY)),
             );
+            let far = _mm256_mul_ps(far, _mm256_set1_ps(FAR_SCALE));
             let far = _mm256_min_ps(far, _mm256_set1_ps(tmax));
             let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
             let mut tn = [0.0f32; W];
@@ -180,7 +192,9 @@ impl Node {
         }
     }
 
-    /// Portable form of the AVX2 node test above (same operations, same results).
+    /// Portable form of the AVX2 node test above (same operations, same results: `max` and
+    /// `min` below return their second operand where either is NaN, as `max_ps` and `min_ps`
+    /// do).
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     #[inline(always)]
     fn intersect(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
@@ -199,8 +213,8 @@ impl Node {
             let fx = (bfx[i] - r.o[0]) * r.inv[0];
             let fy = (bfy[i] - r.o[1]) * r.inv[1];
             let fz = (bfz[i] - r.o[2]) * r.inv[2];
-            let near = max(max(nx, ny), max(nz, r.tmin));
-            let far = min(min(fx, fy), fz) * FAR_SCALE;
+            let near = max(max(ny, nz), max(nx, r.tmin));
+            let far = min(min(fy, fz), min(fx, f32::INFINITY)) * FAR_SCALE;
             let far = min(far, tmax);
             tn[i] = near;
             mask |= ((near <= far) as u32) << i;

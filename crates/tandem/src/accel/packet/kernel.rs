@@ -8,6 +8,7 @@ use super::{F, L, M};
 use crate::accel::packet::{
     permutation, sort_by_class, PacketScene, Query, SortBuffers, FAR_SCALE, UNTRACEABLE,
 };
+use crate::accel::wide::slab_inverse;
 use crate::geometry::spawn::gamma;
 use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
@@ -99,16 +100,9 @@ impl Lanes {
             l.sx[i] = dx[i] * sz;
             l.sy[i] = dy[i] * sz;
             l.sz[i] = sz;
-            let inv = |c: f32| {
-                1.0 / if c.abs() < 1e-35 {
-                    1e-35f32.copysign(c)
-                } else {
-                    c
-                }
-            };
-            l.ix[i] = inv(dx[i]);
-            l.iy[i] = inv(dy[i]);
-            l.iz[i] = inv(dz[i]);
+            l.ix[i] = slab_inverse(dx[i]);
+            l.iy[i] = slab_inverse(dy[i]);
+            l.iz[i] = slab_inverse(dz[i]);
         }
         l
     }
@@ -211,16 +205,28 @@ fn candidates(scene: &PacketScene, c: usize, l: &Lanes, s: &mut Scratch) -> usiz
         let (v1, k1, j1) = (g.verts as usize, g.edges as usize, g.tris as usize);
         // The group's box against every lane's segment: the slab test of the Wide8 nodes
         // (far distance widened by 1 + 2γ(3)), so no lane is culled that could hit.
+        //
+        // `a.min(b)` and `a.max(b)` return `b` where either is NaN. A NaN distance (a lane
+        // with a zero direction component whose origin lies in one of the box's planes:
+        // `slab_inverse`, which makes that lane's `inv` +∞) leaves the axis unbounded: with
+        // `inv` = +∞, `t0` is NaN or −∞ exactly where `t1` is NaN or +∞, so `min(t1, t0)`
+        // and `max(t0, t1)` are NaN or unbounded there, and NaN drops out of `near` and `far`
+        // against the operands that are never NaN (`tmin`, ∞). (A NaN `nz` or `fz` drops `ny`
+        // or `fy` too: a wider slab, conservative.) Elsewhere the plain min and max.
         let slab = |lo: f32, hi: f32, o: F, inv: F| {
             let t0 = F::splat(lo).sub(o).mul(inv);
             let t1 = F::splat(hi).sub(o).mul(inv);
-            (t0.min(t1), t0.max(t1))
+            (t1.min(t0), t0.max(t1))
         };
         let (nx, fx) = slab(b[0], b[3], ox, ix);
         let (ny, fy) = slab(b[1], b[4], oy, iy);
         let (nz, fz) = slab(b[2], b[5], oz, iz);
-        let near = nx.max(ny).max(nz.max(tmin));
-        let far = fx.min(fy).min(fz).mul(far_scale).min(tmax);
+        let near = ny.max(nz).max(nx.max(tmin));
+        let far = fy
+            .min(fz)
+            .min(fx.min(F::splat(f32::INFINITY)))
+            .mul(far_scale)
+            .min(tmax);
         let overlap = near.le(far).bits() & l.active;
         if overlap != 0 {
             for i in v0..v1 {
