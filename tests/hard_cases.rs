@@ -265,8 +265,6 @@ fn grazing_rays_at_shared_edges_and_vertices_never_slip_through() {
 }
 
 #[test]
-#[ignore = "open: on lavapipe the CWBVH kernel lets 13 of 680 grazing rays through a shared \
-            edge or vertex (docs/accuracy.md, Hard cases)"]
 fn grazing_rays_at_shared_edges_and_vertices_never_slip_through_on_the_gpu() {
     no_ray_slips_through(false, true);
 }
