@@ -577,8 +577,6 @@ fn a_sphere_wound_inward_keeps_the_diffuse_answer() {
 }
 
 #[test]
-#[ignore = "open: SurfaceScatter scatters nothing where the shading normal points against the \
-            geometric one, so such a mesh renders black (docs/accuracy.md, Hard cases)"]
 fn vertex_normals_against_the_winding_keep_the_diffuse_answer() {
     // An OBJ whose vertex normals point outward while its faces are wound inward (or the
     // reverse) should shade as the normals say (pbrt-v4 turns the geometric normal to the

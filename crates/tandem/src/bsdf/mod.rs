@@ -307,8 +307,9 @@ pub struct SurfaceScatter {
 impl SurfaceScatter {
     /// Places `bsdf` at a point with shading normal `ns` and geometric normal `ng` (neither
     /// needs to be normalised). A shading normal that is zero, not finite or perpendicular to
-    /// `ng` falls back to `ng`; when `ng` itself is unusable the result scatters nothing
-    /// (`eval_cos` is zero and `sample` is `None`) rather than producing NaN.
+    /// `ng` falls back to `ng`, and `ng` turns to the shading normal's side; when `ng` itself
+    /// is unusable the result scatters nothing (`eval_cos` is zero and `sample` is `None`)
+    /// rather than producing NaN.
     #[inline]
     pub fn new(bsdf: Bsdf, ns: Vec3, ng: Vec3) -> SurfaceScatter {
         let ng = ng.normalize_or_zero();
@@ -323,6 +324,12 @@ impl SurfaceScatter {
                 ng: Vec3::ZERO,
             };
         }
+        // As pbrt-v4 does for meshes with normals: the geometric normal of the side tests is
+        // turned to the shading normal's hemisphere, so that vertex normals against the winding
+        // (an OBJ wound inward, its normals outward) shade as the normals say rather than
+        // failing every side test. (`SurfacePoint::ng`, which spawns rays and sides emission,
+        // keeps the winding.)
+        let ng = if n.dot(ng) < 0.0 { -ng } else { ng };
         SurfaceScatter {
             bsdf,
             frame: Frame::from_normal(n),

@@ -748,9 +748,12 @@ fn shading_frame<const N: usize>(
     let ng = normalize_or(ng, Vx::ZERO);
     let n = normalize_or(ns, Vx::ZERO);
     let bad = !n.is_finite() | n.is_zero() | n.dot(ng).abs().lt(Fx::splat(1e-6));
+    let n = Vx::select(bad, ng, n);
+    // ... and the geometric normal of the side tests turns to the shading normal's side.
+    let against = n.dot(ng).lt(Fx::splat(0.0));
     ShadingLanes {
-        n: Vx::select(bad, ng, n),
-        ng,
+        n,
+        ng: Vx::select(against, -ng, ng),
     }
 }
 
