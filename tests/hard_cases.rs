@@ -758,8 +758,6 @@ fn sun(diameter: f32) -> SunSkySettings {
 }
 
 #[test]
-#[ignore = "open: at 0.01° some directions sample_sun draws fall outside the disk that \
-            pdf_sun and radiance_along test in f32 (docs/accuracy.md, Hard cases)"]
 fn a_sun_of_a_hundredth_of_a_degree_keeps_its_illuminance_and_its_disk() {
     let illuminance = |s: &SunSky| {
         let l = s.sun_radiance();

@@ -127,15 +127,31 @@ impl SunDisk {
         w.dot(s) > 0.0 && w.cross(s).length_squared() <= self.sin2
     }
 
+    /// A direction uniform over the disk, one that [`SunDisk::contains`] holds.
+    ///
+    /// An f32 unit vector resolves angles near the axis only to ~1e-7 rad, ~1e-3 of the radius
+    /// of a 0.01° disk: a draw near the rim can round to just outside it (where `pdf_sun` and
+    /// `radiance_along` say 0). Such a draw is pulled in towards the axis (by 1/1024 of its
+    /// offset, then 1/64, 1/2, and at last onto the axis itself, which the disk always holds):
+    /// every direction returned lies in the disk by the very test that reads it, and only the
+    /// draws within rounding of the rim move, by at most rounding.
     #[inline]
     fn sample(&self, u: Vec2) -> Vec3 {
         let a = u.x * self.one_minus_cos;
         let cos = 1.0 - a;
         let sin = (a * (2.0 - a)).max(0.0).sqrt();
         let (sp, cp) = (2.0 * PI * u.y).sin_cos();
-        self.frame
-            .to_world(Vec3::new(sin * cp, sin * sp, cos))
-            .normalize()
+        for f in [1.0, 1.0 - 1.0 / 1024.0, 1.0 - 1.0 / 64.0, 0.5] {
+            let s = f * sin;
+            let w = self
+                .frame
+                .to_world(Vec3::new(s * cp, s * sp, cos))
+                .normalize();
+            if self.contains(w) {
+                return w;
+            }
+        }
+        self.frame.n
     }
 }
 
