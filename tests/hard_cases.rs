@@ -544,8 +544,10 @@ fn radial_normals(tris: &[[Vec3; 3]], sign: f32) -> Vec<[Vec3; 3]> {
 }
 
 /// A diffuse sphere under a uniform environment of radiance 1 has radiance ρ, for each
-/// (wound inward, vertex normals ± radial) of `cases`.
-fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)]) {
+/// (wound inward, vertex normals ± radial) of `cases`; with `every_way`, under every
+/// integrator and also through the scalar shading path (lane kernels off), else path tracing
+/// with the lane kernels.
+fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)], every_way: bool) {
     let rho = 0.6;
     let camera = Camera::look_at(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, Vec3::Y, 12.0).unwrap();
     for &(inward, normals) in cases {
@@ -560,12 +562,36 @@ fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)]) {
         if let Some(sign) = normals {
             scene.mesh.normals = radial_normals(&tris, sign);
         }
-        let img = render_checked(&scene);
-        assert_mean(
-            &img,
-            rho as f64,
-            &format!("wound inward {inward}, vertex normals {normals:?}"),
-        );
+        let mut ways = vec![(IntegratorKind::Path, true)];
+        if every_way {
+            ways.push((IntegratorKind::Path, false));
+            ways.extend(
+                IntegratorKind::ALL
+                    .into_iter()
+                    .filter(|&k| k != IntegratorKind::Path)
+                    .map(|k| (k, true)),
+            );
+        }
+        for (integrator, wide_shading) in ways {
+            scene.settings.integrator = integrator;
+            let (img, stats) = render_cpu(
+                &scene,
+                &RenderOptions {
+                    wide_shading,
+                    ..options()
+                },
+            );
+            assert_eq!(stats.totals.nonfinite, 0, "non-finite samples");
+            assert_eq!(stats.totals.nonfinite_splats, 0, "non-finite splats");
+            assert_mean(
+                &img,
+                rho as f64,
+                &format!(
+                    "wound inward {inward}, vertex normals {normals:?}, {integrator}, lane \
+                     kernels {wide_shading}"
+                ),
+            );
+        }
     }
 }
 
@@ -573,7 +599,10 @@ fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)]) {
 fn a_sphere_wound_inward_keeps_the_diffuse_answer() {
     // Winding sets the geometric normal only: a two-sided diffuse surface does not care,
     // with and without vertex normals that agree with it.
-    sphere_keeps_its_albedo(&[(true, None), (true, Some(-1.0)), (false, Some(1.0))]);
+    sphere_keeps_its_albedo(
+        &[(true, None), (true, Some(-1.0)), (false, Some(1.0))],
+        false,
+    );
 }
 
 #[test]
@@ -581,7 +610,7 @@ fn vertex_normals_against_the_winding_keep_the_diffuse_answer() {
     // An OBJ whose vertex normals point outward while its faces are wound inward (or the
     // reverse) should shade as the normals say (pbrt-v4 turns the geometric normal to the
     // shading normal's side).
-    sphere_keeps_its_albedo(&[(true, Some(1.0)), (false, Some(-1.0))]);
+    sphere_keeps_its_albedo(&[(true, Some(1.0)), (false, Some(-1.0))], true);
 }
 
 // ---------------------------------------------------------------------------------------------
