@@ -645,3 +645,40 @@ fn the_baked_sky_holds_the_light_of_the_analytic_one() {
         "{a} vs {b}"
     );
 }
+
+#[test]
+fn sun_samples_lie_in_the_disk_that_reads_them_and_move_by_at_most_rounding() {
+    // Every direction `sample_sun` draws has the density `pdf_sun` gives the disk (the same
+    // f32 test as `radiance_along`), from the smallest sun (0.01°) to the largest (30°); a
+    // draw that rounded to just outside the rim was pulled in by at most 1/64 of its offset
+    // (or by rounding alone).
+    for diameter in [0.01f32, 0.02, 0.53, 5.0, 30.0] {
+        let mut s = SunSky::new(&SunSkySettings {
+            sun_elevation: 40.0,
+            sun_diameter: diameter,
+            intensity: 1e-4,
+            ..SunSkySettings::default()
+        })
+        .unwrap();
+        s.preprocess(SceneBounds::UNIT);
+        let axis = s.sun_direction().as_dvec3();
+        let pdf = s.pdf_sun(s.sun_direction());
+        assert!(pdf > 0.0 && pdf.is_finite());
+        let radius = 0.5 * (diameter as f64).to_radians();
+        let omc = 2.0 * (0.5 * radius).sin().powi(2);
+        let (mut moved, n) = (0, 200_000);
+        for u in lattice(n) {
+            let w = s.sample_sun(u).unwrap();
+            assert_eq!(s.pdf_sun(w), pdf, "{diameter}°: {w:?} outside the disk");
+            assert!(s.radiance_along(w).cmpge(s.sun_radiance()).all());
+            let angle = w.as_dvec3().cross(axis).length().asin();
+            let ideal = 2.0 * (0.5 * u.x as f64 * omc).sqrt().asin();
+            assert!(
+                (angle - ideal).abs() <= (ideal / 64.0).max(4e-7),
+                "{diameter}°: {angle} rad against {ideal}"
+            );
+            moved += (angle < ideal - 4e-7) as u32;
+        }
+        assert!(moved < n / 1000, "{diameter}°: {moved} of {n} draws moved");
+    }
+}
