@@ -5,11 +5,8 @@
 // follows Tandem's CPU tracer (accel/wide.rs) rather than obvhs: the interval starts at the ray's
 // tmin (obvhs starts it at 1e-4, so hits nearer than that were lost), the near/far planes are
 // chosen by the sign bit of the direction, as safe_inverse's sign is (obvhs uses d < 0, so a -0
-// component swapped the planes and every axis-aligned ray with a -0 component missed), the
-// entry and exit distances are widened by a bound on the rounding of their two terms (the
-// dequantised form loses precision to cancellation, which let grazing rays through shared edges
-// and vertices), and the exit distance is scaled by ROBUST_EXIT, so that rounding can only add
-// boxes.
+// component swapped the planes and every axis-aligned ray with a -0 component missed), and the
+// exit distance is scaled by ROBUST_EXIT so that rounding can only add boxes.
 
 // obvhs::cwbvh::node::CwBvhNode (80 bytes). `e_imask` packs e[0], e[1], e[2] (low bytes) and
 // imask (high byte); each vec2<u32> holds eight bytes, one per child.
@@ -31,10 +28,6 @@ const STACK_SIZE: u32 = 32u;
 // 1 + 2γ(6), rounded up: the child-box exit distance is scaled by this (Ize 2013; about six
 // roundings enter each plane distance of a quantised box).
 const ROBUST_EXIT: f32 = 1.0000008;
-// 16 ε (ε = 2⁻²⁴), a bound on the relative error of the terms of a child's plane distance (the
-// reciprocal of the direction, at most 2.5 ulp in Vulkan; the subtraction and the products; the
-// sum; obvhs's quantisation; the slack's own additions), rounded up generously.
-const CHILD_ERROR: f32 = 9.6e-7;
 
 fn byte_of(v: vec2<u32>, child: u32) -> u32 {
     return (v[child >> 2u] >> ((child & 3u) * 8u)) & 0xffu;
@@ -50,15 +43,6 @@ fn intersect_node(node: CwNode, o: vec3<f32>, inv_d: vec3<f32>, neg: vec3<bool>,
     );
     let adj_dir_inv = ext * inv_d;
     let adj_orig = (node.p - o) * inv_d;
-    // A child's plane distance is q · adj_dir_inv + adj_orig: two terms that can each be far
-    // larger than their sum (a node much larger than the ray's distance to a child plane), so
-    // their roundings are not bounded relative to the distance, as ROBUST_EXIT assumes, but
-    // relative to the terms: at most CHILD_ERROR · (|adj_orig| + 255 |adj_dir_inv|) per axis
-    // for every child (which also covers a rounding of obvhs's quantisation, which floors a
-    // rounded difference). Near distances start that much lower, far ones that much higher.
-    let slack = CHILD_ERROR * (abs(adj_orig) + 255.0 * abs(adj_dir_inv));
-    let orig_near = adj_orig - slack;
-    let orig_far = adj_orig + slack;
 
     // get_child_and_index_bits, one 32-bit half (four children) at a time.
     var child_bits: vec2<u32>;
@@ -85,8 +69,8 @@ fn intersect_node(node: CwNode, o: vec3<f32>, inv_d: vec3<f32>, neg: vec3<bool>,
         );
         let qmin = select(lo, hi, neg);
         let qmax = select(hi, lo, neg);
-        let tmin3 = qmin * adj_dir_inv + orig_near;
-        let tmax3 = qmax * adj_dir_inv + orig_far;
+        let tmin3 = qmin * adj_dir_inv + adj_orig;
+        let tmax3 = qmax * adj_dir_inv + adj_orig;
         let tn = max(max(max(tmin3.x, tmin3.y), tmin3.z), tmin);
         let tf = min(min(min(tmax3.x, tmax3.y), tmax3.z) * ROBUST_EXIT, tmax);
         if tn <= tf {
