@@ -266,15 +266,14 @@ fn grazing_rays_at_shared_edges_and_vertices_never_slip_through() {
 
 #[test]
 #[ignore = "open: on lavapipe the CWBVH kernel lets 13 of 680 grazing rays through a shared \
-            edge or vertex (docs/accuracy.md, Hard cases)"]
+            edge or vertex; widening its child plane distances by a bound on the rounding of \
+            their two dequantised terms fixed these but made 14 far-origin dragon rays miss in \
+            gpu_agreement::dragon_agrees, so it was backed out (docs/accuracy.md, Hard cases)"]
 fn grazing_rays_at_shared_edges_and_vertices_never_slip_through_on_the_gpu() {
     no_ray_slips_through(false, true);
 }
 
 #[test]
-#[ignore = "open: the Wide8 tree misses rays that lie exactly in a face of the mesh's bounding \
-            box (a zero direction component) that the triangle test hits (docs/accuracy.md, \
-            Hard cases)"]
 fn rays_in_the_plane_of_a_face_along_its_grid_lines_never_slip_through() {
     no_ray_slips_through(true, false);
 }
@@ -549,8 +548,10 @@ fn radial_normals(tris: &[[Vec3; 3]], sign: f32) -> Vec<[Vec3; 3]> {
 }
 
 /// A diffuse sphere under a uniform environment of radiance 1 has radiance ρ, for each
-/// (wound inward, vertex normals ± radial) of `cases`.
-fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)]) {
+/// (wound inward, vertex normals ± radial) of `cases`; with `every_way`, under every
+/// integrator and also through the scalar shading path (lane kernels off), else path tracing
+/// with the lane kernels.
+fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)], every_way: bool) {
     let rho = 0.6;
     let camera = Camera::look_at(Vec3::new(0.0, 0.0, 4.0), Vec3::ZERO, Vec3::Y, 12.0).unwrap();
     for &(inward, normals) in cases {
@@ -565,12 +566,36 @@ fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)]) {
         if let Some(sign) = normals {
             scene.mesh.normals = radial_normals(&tris, sign);
         }
-        let img = render_checked(&scene);
-        assert_mean(
-            &img,
-            rho as f64,
-            &format!("wound inward {inward}, vertex normals {normals:?}"),
-        );
+        let mut ways = vec![(IntegratorKind::Path, true)];
+        if every_way {
+            ways.push((IntegratorKind::Path, false));
+            ways.extend(
+                IntegratorKind::ALL
+                    .into_iter()
+                    .filter(|&k| k != IntegratorKind::Path)
+                    .map(|k| (k, true)),
+            );
+        }
+        for (integrator, wide_shading) in ways {
+            scene.settings.integrator = integrator;
+            let (img, stats) = render_cpu(
+                &scene,
+                &RenderOptions {
+                    wide_shading,
+                    ..options()
+                },
+            );
+            assert_eq!(stats.totals.nonfinite, 0, "non-finite samples");
+            assert_eq!(stats.totals.nonfinite_splats, 0, "non-finite splats");
+            assert_mean(
+                &img,
+                rho as f64,
+                &format!(
+                    "wound inward {inward}, vertex normals {normals:?}, {integrator}, lane \
+                     kernels {wide_shading}"
+                ),
+            );
+        }
     }
 }
 
@@ -578,17 +603,18 @@ fn sphere_keeps_its_albedo(cases: &[(bool, Option<f32>)]) {
 fn a_sphere_wound_inward_keeps_the_diffuse_answer() {
     // Winding sets the geometric normal only: a two-sided diffuse surface does not care,
     // with and without vertex normals that agree with it.
-    sphere_keeps_its_albedo(&[(true, None), (true, Some(-1.0)), (false, Some(1.0))]);
+    sphere_keeps_its_albedo(
+        &[(true, None), (true, Some(-1.0)), (false, Some(1.0))],
+        false,
+    );
 }
 
 #[test]
-#[ignore = "open: SurfaceScatter scatters nothing where the shading normal points against the \
-            geometric one, so such a mesh renders black (docs/accuracy.md, Hard cases)"]
 fn vertex_normals_against_the_winding_keep_the_diffuse_answer() {
     // An OBJ whose vertex normals point outward while its faces are wound inward (or the
     // reverse) should shade as the normals say (pbrt-v4 turns the geometric normal to the
     // shading normal's side).
-    sphere_keeps_its_albedo(&[(true, Some(1.0)), (false, Some(-1.0))]);
+    sphere_keeps_its_albedo(&[(true, Some(1.0)), (false, Some(-1.0))], true);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -765,8 +791,6 @@ fn sun(diameter: f32) -> SunSkySettings {
 }
 
 #[test]
-#[ignore = "open: at 0.01° some directions sample_sun draws fall outside the disk that \
-            pdf_sun and radiance_along test in f32 (docs/accuracy.md, Hard cases)"]
 fn a_sun_of_a_hundredth_of_a_degree_keeps_its_illuminance_and_its_disk() {
     let illuminance = |s: &SunSky| {
         let l = s.sun_radiance();
