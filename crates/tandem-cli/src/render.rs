@@ -804,49 +804,6 @@ fn print_summary(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rates_have_units_and_three_digits() {
-        assert_eq!(rate_text(1_582_805.680_8, "samples"), "1.58 M samples/s");
-        assert_eq!(rate_text(15_828_056.0, "samples"), "15.8 M samples/s");
-        assert_eq!(rate_text(158_280_560.0, "samples"), "158 M samples/s");
-        assert_eq!(rate_text(2_500.0, "samples"), "2.50 k samples/s");
-        assert_eq!(rate_text(12.0, "samples"), "12.0 samples/s");
-    }
-
-    #[test]
-    fn durations_read_as_words() {
-        assert_eq!(duration_text(Duration::from_secs_f64(41.6)), "42 s");
-        assert_eq!(duration_text(Duration::from_secs(200)), "3 min 20 s");
-        assert_eq!(duration_text(Duration::from_secs(7500)), "2 h 5 min");
-    }
-
-    #[test]
-    fn progress_shows_rate_and_time_left() {
-        let s = Duration::from_secs;
-        // 1 M samples in 2 s of 3 M: 500 k/s, 4 s left.
-        let n = progress_note(1_000_000, Some(3_000_000), s(2), None);
-        assert_eq!(n, "500 k samples/s, 4 s left");
-        // A time limit that comes sooner wins.
-        let n = progress_note(1_000_000, Some(3_000_000), s(2), Some(s(3)));
-        assert_eq!(n, "500 k samples/s, 1 s left");
-        // Time only.
-        let n = progress_note(1_000_000, None, s(2), Some(s(62)));
-        assert_eq!(n, "500 k samples/s, 1 min 0 s left");
-        assert_eq!(progress_note(0, Some(10), s(0), None), "starting");
-    }
-
-    #[test]
-    fn significant_digits() {
-        assert_eq!(significant(0.4321, 2), "0.43");
-        assert_eq!(significant(4.16, 2), "4.2");
-        assert_eq!(significant(123.4, 2), "123");
-    }
-}
-
 /// Checks that `--strategies DIR` can be honoured (a bidirectional technique, a folder that can
 /// be written) and makes the collection for the render.
 fn strategy_images(
@@ -935,4 +892,47 @@ fn write_strategies(
         dir.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_have_units_and_three_digits() {
+        assert_eq!(rate_text(1_582_805.680_8, "samples"), "1.58 M samples/s");
+        assert_eq!(rate_text(15_828_056.0, "samples"), "15.8 M samples/s");
+        assert_eq!(rate_text(158_280_560.0, "samples"), "158 M samples/s");
+        assert_eq!(rate_text(2_500.0, "samples"), "2.50 k samples/s");
+        assert_eq!(rate_text(12.0, "samples"), "12.0 samples/s");
+    }
+
+    #[test]
+    fn durations_read_as_words() {
+        assert_eq!(duration_text(Duration::from_secs_f64(41.6)), "42 s");
+        assert_eq!(duration_text(Duration::from_secs(200)), "3 min 20 s");
+        assert_eq!(duration_text(Duration::from_secs(7500)), "2 h 5 min");
+    }
+
+    #[test]
+    fn progress_shows_rate_and_time_left() {
+        let s = Duration::from_secs;
+        // 1 M samples in 2 s of 3 M: 500 k/s, 4 s left.
+        let n = progress_note(1_000_000, Some(3_000_000), s(2), None);
+        assert_eq!(n, "500 k samples/s, 4 s left");
+        // A time limit that comes sooner wins.
+        let n = progress_note(1_000_000, Some(3_000_000), s(2), Some(s(3)));
+        assert_eq!(n, "500 k samples/s, 1 s left");
+        // Time only.
+        let n = progress_note(1_000_000, None, s(2), Some(s(62)));
+        assert_eq!(n, "500 k samples/s, 1 min 0 s left");
+        assert_eq!(progress_note(0, Some(10), s(0), None), "starting");
+    }
+
+    #[test]
+    fn significant_digits() {
+        assert_eq!(significant(0.4321, 2), "0.43");
+        assert_eq!(significant(4.16, 2), "4.2");
+        assert_eq!(significant(123.4, 2), "123");
+    }
 }
