@@ -229,7 +229,9 @@ fn directory_as_scene_prints_the_os_error_once() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let err = text(&o.stderr);
-    assert_eq!(err.matches("directory").count(), 1, "{err}");
+    // The loader refuses anything but a regular file before opening it, once.
+    assert_eq!(err.matches("not a regular file").count(), 1, "{err}");
+    assert!(err.contains(scene.to_str().unwrap()), "{err}");
 }
 
 #[test]
@@ -353,7 +355,10 @@ fn help_lists_every_subcommand_truthfully() {
         .collect();
     assert_eq!(
         commands,
-        ["render", "merge", "info", "bench", "trace", "rays", "compare", "sky", "generate"]
+        [
+            "render", "merge", "info", "bench", "trace", "rays", "compare", "converge", "sky",
+            "generate"
+        ]
     );
     for c in commands {
         assert!(about.contains(c), "{c} missing from {about:?}");
