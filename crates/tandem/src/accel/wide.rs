@@ -401,7 +401,7 @@ impl Packet {
 impl PacketHits {
     /// Whether lane `i` (a candidate) survives the conservative `t` error bound.
     #[inline(always)]
-    fn passes_error_bound(&self, i: usize, s_z: f32) -> bool {
+    fn passes_error_bound(&self, i: usize) -> bool {
         let col = |a: &[[f32; P]; 3]| [a[0][i], a[1][i], a[2][i]];
         self.t[i]
             > t_error_bound(
@@ -410,7 +410,6 @@ impl PacketHits {
                 col(&self.z),
                 col(&self.e),
                 self.inv_det[i],
-                s_z,
             )
     }
 }
@@ -746,7 +745,7 @@ impl Wide8 {
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
-                if h.t[i] < *tmax && h.passes_error_bound(i, r.wt.s.z) {
+                if h.t[i] < *tmax && h.passes_error_bound(i) {
                     *tmax = h.t[i];
                     *best = Hit {
                         prim: p.id[i],
@@ -797,7 +796,7 @@ impl Wide8 {
                         while m != 0 {
                             let i = m.trailing_zeros() as usize;
                             m &= m - 1;
-                            if h.passes_error_bound(i, r.wt.s.z) {
+                            if h.passes_error_bound(i) {
                                 return true;
                             }
                         }

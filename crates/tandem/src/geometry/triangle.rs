@@ -187,7 +187,6 @@ impl WatertightRay {
             [az, bz, cz],
             [e0, e1, e2],
             inv_det,
-            self.s.z,
         ) {
             return None;
         }
@@ -199,33 +198,17 @@ impl WatertightRay {
     }
 }
 
-/// `1 + 4 ε` (f32): the unscaled `|z|` of [`t_error_bound`] is `|z'| / |s_z|`, rounded twice.
-pub const Z_UNSCALE: f32 = 1.0 + 4.0 * f32::EPSILON;
-
 /// Conservative bound on the absolute error of the `t` computed by the watertight test from the
-/// sheared vertex coordinates `x`, `y`, `z`, the edge functions `e`, `1 / det` and the ray's
-/// `s_z = 1 / d_z` (pbrt-v4, *Physically Based Rendering* 4th ed., section 6.8.7, with the
-/// shear's term in the unscaled `z`, so that the bound holds for directions of any length).
+/// sheared vertex coordinates `x`, `y`, `z`, the edge functions `e` and `1 / det` (pbrt-v4,
+/// *Physically Based Rendering* 4th ed., section 6.8.7).
 #[inline]
-pub fn t_error_bound(
-    x: [f32; 3],
-    y: [f32; 3],
-    z: [f32; 3],
-    e: [f32; 3],
-    inv_det: f32,
-    s_z: f32,
-) -> f32 {
+pub fn t_error_bound(x: [f32; 3], y: [f32; 3], z: [f32; 3], e: [f32; 3], inv_det: f32) -> f32 {
     let max_zt = z[0].abs().max(z[1].abs()).max(z[2].abs());
     let max_xt = x[0].abs().max(x[1].abs()).max(x[2].abs());
     let max_yt = y[0].abs().max(y[1].abs()).max(y[2].abs());
     let delta_z = gamma(3) * max_zt;
-    // The shear's error is γ5 |d_x| |z'| ≤ γ5 |d_z| |z'| = γ5 |z| (the unscaled z): pbrt's
-    // γ5 |z'| assumes a unit direction and mixes units otherwise (a shadow ray of length 1e-8
-    // got a bound 10⁸ times too large and lost its true hits; one of length 1e8 a bound too
-    // small). `Z_UNSCALE` covers the rounding of the division.
-    let max_zu = max_zt / s_z.abs() * Z_UNSCALE;
-    let delta_x = gamma(5) * (max_xt + max_zu);
-    let delta_y = gamma(5) * (max_yt + max_zu);
+    let delta_x = gamma(5) * (max_xt + max_zt);
+    let delta_y = gamma(5) * (max_yt + max_zt);
     let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
     let max_e = e[0].abs().max(e[1].abs()).max(e[2].abs());
     3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs()

@@ -10,7 +10,7 @@ use crate::accel::packet::{
 };
 use crate::accel::wide::slab_inverse;
 use crate::geometry::spawn::gamma;
-use crate::geometry::triangle::{WatertightRay, Z_UNSCALE};
+use crate::geometry::triangle::WatertightRay;
 use crate::geometry::{Hit, Ray};
 use crate::lanes::gather_column;
 
@@ -310,7 +310,6 @@ fn resolve(
     let mut btri = F::splat(f32::from_bits(u32::MAX));
     let mut blocked = 0u32;
     let (g2, g3, g5) = (F::splat(gamma(2)), F::splat(gamma(3)), F::splat(gamma(5)));
-    let (sz_abs, z_unscale) = (F::load(&l.sz).abs(), F::splat(Z_UNSCALE));
     for at in 0..n {
         let j = s.list[at] as usize;
         let cand = s.cand[at] & !blocked;
@@ -353,9 +352,8 @@ fn resolve(
                 let max_xt = max3(x[0], x[1], x[2]);
                 let max_yt = max3(y[0], y[1], y[2]);
                 let delta_z = g3.mul(max_zt);
-                let max_zu = max_zt.div(sz_abs).mul(z_unscale);
-                let delta_x = g5.mul(max_xt.add(max_zu));
-                let delta_y = g5.mul(max_yt.add(max_zu));
+                let delta_x = g5.mul(max_xt.add(max_zt));
+                let delta_y = g5.mul(max_yt.add(max_zt));
                 let delta_e = F::splat(2.0).mul(
                     g2.mul(max_xt)
                         .mul(max_yt)
