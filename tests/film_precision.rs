@@ -17,6 +17,8 @@
 //! cargo test --release -p tandem --test film_precision -- --ignored --nocapture
 //! ```
 
+mod common;
+
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -42,24 +44,7 @@ const PASS: u64 = 1024;
 /// Block of the pairwise accumulator (summed sequentially, then pairwise).
 const BLOCK: u64 = 64;
 
-/// SplitMix64.
-struct Rng(u64);
-
-impl Rng {
-    #[inline(always)]
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `0..n`.
-    #[inline(always)]
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next_u64() as u128 * n as u128) >> 64) as usize
-    }
-}
+use common::SplitMix64 as Rng;
 
 fn cornell() -> Scene {
     let path = tandem::testdata::repo_root().join("scenes/cornell-box.toml");

@@ -25,6 +25,8 @@
 //! cargo test --release -p tandem --test ray_offset -- --ignored --nocapture
 //! ```
 
+mod common;
+
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -124,21 +126,7 @@ struct Surface {
     n: Vec3,
 }
 
-/// SplitMix64.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use common::SplitMix64 as Rng;
 
 /// A cosine-distributed direction about the unit normal `n` (f64), from two uniform numbers.
 fn cosine_direction(n: DVec3, u1: f64, u2: f64) -> DVec3 {
@@ -274,7 +262,7 @@ fn setup(scene: &Scene, k: i32, moved: bool, size: u32) -> Setup {
         // The diffuse direction on the camera's side.
         let nf = if dir.dot(n64) < 0.0 { n64 } else { -n64 };
         let mut rng = Rng(0xd1ff ^ (i as u64) << 20);
-        let d = cosine_direction(nf, rng.f(), rng.f()).as_vec3();
+        let d = cosine_direction(nf, rng.f64(), rng.f64()).as_vec3();
         let d64 = d.as_dvec3();
         let eps = 1e-10 * scale;
         let (diffuse, diffuse_at) = (0..tris64.len())
