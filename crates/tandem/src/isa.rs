@@ -14,9 +14,11 @@
 //! copy of the baseline code is SSE2 only. The same hot loops are therefore also compiled with
 //! AVX2 and FMA enabled and chosen at run time where the processor has both ([`avx2_fma`]): the
 //! eight-lane wave (`integrator::path`), the Wide8 batch traversal (`accel`) and the eight-ray
-//! packets (`accel::packet`). They perform the same IEEE operations in the same order (Rust
-//! never contracts `a * b + c` into an FMA by itself), so the image does not depend on the
-//! build either.
+//! packets (`accel::packet`). Inside them the packets and the walk use the same `__m256`
+//! intrinsics as the AVX2 build (the walk through an `accel::wide::Avx2` token), not the
+//! portable loops such a build otherwise has. They perform the same IEEE operations in the same
+//! order (Rust never contracts `a * b + c` into an FMA by itself), so the image does not depend
+//! on the build either.
 
 use std::sync::OnceLock;
 

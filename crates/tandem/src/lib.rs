@@ -24,14 +24,12 @@
 //! # Speed
 //!
 //! The hot loops choose their instruction set when they run ([`isa`]): AVX-512 copies where
-//! the processor has it, and AVX2 + FMA copies of the wave and the traversals in a build that
-//! does not enable AVX2 itself, as a dependent crate's default build does not (the workspace's
-//! `x86-64-v3` flag in `.cargo/config.toml` is not inherited). The image is the same either
-//! way. Those copies use the portable forms of the node, packet and mask code, so a default
-//! build is still measurably slower than the `tandem` command (`examples/embed_bench.rs`,
-//! figures in `docs/performance.md`); for full speed give your crate the same flag (its own
-//! `.cargo/config.toml` with `rustflags = ["-C", "target-cpu=x86-64-v3"]` under
-//! `[target.x86_64-unknown-linux-gnu]`).
+//! the processor has it, and AVX2 + FMA copies of the wave, the ray packets and the BVH walk in
+//! a build that does not enable AVX2 itself, as a dependent crate's default build does not (the
+//! workspace's `x86-64-v3` flag in `.cargo/config.toml` is not inherited). Those copies run the
+//! same intrinsics as the `tandem` command's build, so a dependent crate's default build
+//! renders as fast as the command (`examples/embed_bench.rs`; figures in
+//! `docs/performance.md`), and the image is the same bit for bit.
 
 #![warn(missing_docs)]
 

@@ -496,19 +496,34 @@ fn wide_occluded(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
     }
 }
 
-/// [`wide_closest`] compiled with AVX2 and FMA, for builds that do not enable them (a
-/// dependent crate's; see [`crate::isa`]). Same operations, same answers.
+/// [`wide_closest`] compiled with AVX2 and FMA and walking with the AVX2 node and packet tests,
+/// for builds that do not enable them (a dependent crate's; see [`crate::isa`]). Same
+/// operations, same answers.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn wide_closest_avx2(w: &wide::Wide8, rays: &[Ray], hits: &mut [Hit]) {
-    wide_closest(w, rays, hits)
+    // SAFETY: this function runs only where the processor has AVX2 and FMA.
+    let avx2 = unsafe { wide::Avx2::new_unchecked() };
+    let mut stack = w.new_stack();
+    for (r, h) in rays.iter().zip(hits.iter_mut()) {
+        *h = if ray_is_traceable(r) {
+            w.intersect_in_avx2(avx2, r, &mut stack)
+        } else {
+            Hit::MISS
+        };
+    }
 }
 
-/// [`wide_occluded`] compiled with AVX2 and FMA.
+/// [`wide_occluded`] compiled with AVX2 and FMA, with the AVX2 tests.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn wide_occluded_avx2(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
-    wide_occluded(w, rays, out)
+    // SAFETY: as in `wide_closest_avx2`.
+    let avx2 = unsafe { wide::Avx2::new_unchecked() };
+    let mut stack = w.new_stack();
+    for (r, o) in rays.iter().zip(out.iter_mut()) {
+        *o = (ray_is_traceable(r) && w.occluded_in_avx2(avx2, r, &mut stack)) as u32;
+    }
 }
 
 /// Tests one triangle for the obvhs traversals, keeping the closest hit in `best` and `r.tmax`;

@@ -143,15 +143,21 @@ fn permutation(c: usize) -> [usize; 3] {
 /// Eight `f32` lanes: AVX2 where the build enables it, plain arrays otherwise. Both forms do
 /// the same IEEE operations lane by lane, so results do not depend on which is compiled.
 mod f8 {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    mod imp {
+    /// `__m256` lanes. Compiled on every x86-64 build: where the build does not enable AVX2 (a
+    /// dependent crate's), only the `#[target_feature(enable = "avx2,fma")]` copy of the kernel
+    /// (`x8avx2`) uses them, and the `#[inline(always)]` methods and their intrinsics inline
+    /// there.
+    #[cfg(target_arch = "x86_64")]
+    pub(crate) mod avx2 {
         use std::arch::x86_64::*;
 
         #[derive(Clone, Copy)]
         pub(crate) struct F8(__m256);
 
-        // SAFETY (every `unsafe` block below): `avx2` is enabled at compile time (this module
-        // only exists then), and loads and stores cover one whole `[f32; 8]`.
+        // SAFETY (every `unsafe` block below): the code that uses these is compiled with AVX2
+        // (the build's target features, or the `#[target_feature]` functions of `x8avx2` and
+        // `x8`, which run only where the processor has it), and loads and stores cover one
+        // whole `[f32; 8]`.
         impl F8 {
             #[inline(always)]
             pub(crate) fn splat(x: f32) -> F8 {
@@ -276,8 +282,9 @@ mod f8 {
         }
     }
 
+    /// Plain arrays, for builds without AVX2 at compile time.
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-    mod imp {
+    mod plain {
         #[derive(Clone, Copy)]
         pub(crate) struct F8([f32; 8]);
 
@@ -417,7 +424,10 @@ mod f8 {
         }
     }
 
-    pub(crate) use imp::F8;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    pub(crate) use avx2::F8;
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    pub(crate) use plain::F8;
 }
 
 /// Sixteen `f32` lanes in a `__m512` and their comparison masks in a `__mmask16`: the same IEEE
@@ -713,15 +723,15 @@ fn closest_batch(scene: &PacketScene, rays: &[Ray], hits: &mut [Hit]) {
             if sixteen_lanes() {
                 x16::closest_batch(scene, rays, hits)
             } else {
-                x8::closest_batch_evex(scene, rays, hits)
+                x8simd::closest_batch_evex(scene, rays, hits)
             }
         }
         return;
     }
-    #[cfg(target_arch = "x86_64")]
-    if !cfg!(target_feature = "avx2") && isa::avx2_fma() {
+    #[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+    if isa::avx2_fma() {
         // SAFETY: the processor has AVX2 and FMA.
-        unsafe { x8::closest_batch_avx2(scene, rays, hits) };
+        unsafe { x8avx2::closest_batch_avx2(scene, rays, hits) };
         return;
     }
     x8::closest_batch_in(scene, rays, hits)
@@ -736,15 +746,15 @@ fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
             if sixteen_lanes() {
                 x16::occlusion_batch(scene, rays, out)
             } else {
-                x8::occlusion_batch_evex(scene, rays, out)
+                x8simd::occlusion_batch_evex(scene, rays, out)
             }
         }
         return;
     }
-    #[cfg(target_arch = "x86_64")]
-    if !cfg!(target_feature = "avx2") && isa::avx2_fma() {
+    #[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+    if isa::avx2_fma() {
         // SAFETY: the processor has AVX2 and FMA.
-        unsafe { x8::occlusion_batch_avx2(scene, rays, out) };
+        unsafe { x8avx2::occlusion_batch_avx2(scene, rays, out) };
         return;
     }
     x8::occlusion_batch_in(scene, rays, out)
@@ -752,6 +762,19 @@ fn occlusion_batch(scene: &PacketScene, rays: &[Ray], out: &mut [u32]) {
 
 /// The eight-lane build of the kernel (`packet/kernel.rs`).
 mod x8;
+
+/// The eight-lane kernel with `__m256` lanes, for builds that do not enable AVX2 (a dependent
+/// crate's): its `#[target_feature]` functions run where the processor has AVX2 and FMA (or
+/// AVX-512), and then perform the operations of the AVX2 build.
+#[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+mod x8avx2;
+
+/// Where the eight-lane AVX-512 (EVEX) copies live: `x8` where the build has AVX2, `x8avx2`
+/// otherwise (`__m256` lanes either way).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+use x8 as x8simd;
+#[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+use x8avx2 as x8simd;
 
 /// The sixteen-lane build of the kernel (`packet/kernel.rs`).
 #[cfg(target_arch = "x86_64")]

@@ -4,7 +4,7 @@
 //! identically from there, in the operation order of
 //! [`WatertightRay::intersect`](crate::geometry::triangle::WatertightRay::intersect).
 
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
 /// The edge functions `e0 = cx·by − cy·bx`, `e1 = ax·cy − ay·cx`, `e2 = bx·ay − by·ax` of eight
@@ -13,8 +13,8 @@ use std::arch::x86_64::*;
 /// signs).
 ///
 /// # Safety
-/// None beyond the `avx2` target feature, which this function's existence requires.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+/// The processor has AVX2 (the callers hold `wide::Avx2` or run in an AVX2 build).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub(super) unsafe fn edge_functions(
     (ax, ay): (__m256, __m256),
@@ -25,18 +25,25 @@ pub(super) unsafe fn edge_functions(
     let e1 = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
     let e2 = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
     let zero = _mm256_setzero_ps();
-    let any = |c: [__m256; 3]| _mm256_or_ps(_mm256_or_ps(c[0], c[1]), c[2]);
-    let is_zero = any([
+    // A macro, not a closure: a closure lacks the caller's target features, so its
+    // intrinsics would stay calls in a build without AVX2.
+    macro_rules! any {
+        ($c:expr) => {{
+            let c: [__m256; 3] = $c;
+            _mm256_or_ps(_mm256_or_ps(c[0], c[1]), c[2])
+        }};
+    }
+    let is_zero = any!([
         _mm256_cmp_ps::<_CMP_EQ_OQ>(e0, zero),
         _mm256_cmp_ps::<_CMP_EQ_OQ>(e1, zero),
         _mm256_cmp_ps::<_CMP_EQ_OQ>(e2, zero),
     ]);
-    let neg = any([
+    let neg = any!([
         _mm256_cmp_ps::<_CMP_LT_OQ>(e0, zero),
         _mm256_cmp_ps::<_CMP_LT_OQ>(e1, zero),
         _mm256_cmp_ps::<_CMP_LT_OQ>(e2, zero),
     ]);
-    let pos = any([
+    let pos = any!([
         _mm256_cmp_ps::<_CMP_GT_OQ>(e0, zero),
         _mm256_cmp_ps::<_CMP_GT_OQ>(e1, zero),
         _mm256_cmp_ps::<_CMP_GT_OQ>(e2, zero),
@@ -51,8 +58,8 @@ pub(super) unsafe fn edge_functions(
 /// whose determinant is non-zero and finite and whose `t` lies strictly inside `(tmin, tmax)`.
 ///
 /// # Safety
-/// None beyond the `avx2` target feature, which this function's existence requires.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+/// The processor has AVX2 (the callers hold `wide::Avx2` or run in an AVX2 build).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub(super) unsafe fn distances(
     e: [__m256; 3],

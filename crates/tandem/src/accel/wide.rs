@@ -147,29 +147,106 @@ pub(super) fn slab_inverse(c: f32) -> f32 {
 /// `γ`-widening of the far slab distance (Ize 2013, pbrt-v4 `Bounds3::IntersectP`).
 pub(super) const FAR_SCALE: f32 = 1.0 + 2.0 * crate::geometry::spawn::gamma(3);
 
+/// Which form of the node and packet tests a walk runs: [`Portable`] code, or AVX2 intrinsics
+/// where an [`Avx2`] token proves the processor has them. Both perform the same IEEE
+/// operations, so every walk gives the same bits; the token lets a build that does not enable
+/// AVX2 (a dependent crate's) run the intrinsic forms inside its `#[target_feature]` copies
+/// of the batch walks (`accel::wide_closest_avx2`), where the plain loops vectorise poorly.
+trait Tests: Copy {
+    /// [`Node::intersect_avx2`] or its portable form.
+    fn node(self, node: &Node, r: &RayPre, tmax: f32) -> (u32, [f32; W]);
+    /// [`Packet::test_avx2`] or its portable form.
+    fn packet(self, p: &Packet, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>);
+}
+
+/// The tests as plain loops, for processors without AVX2 (and for comparisons). Unused in an
+/// AVX2 build outside its tests.
+#[cfg_attr(
+    all(target_arch = "x86_64", target_feature = "avx2", not(test)),
+    allow(dead_code)
+)]
+#[derive(Clone, Copy)]
+struct Portable;
+
+impl Tests for Portable {
+    #[inline(always)]
+    fn node(self, node: &Node, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
+        node.intersect_portable(r, tmax)
+    }
+    #[inline(always)]
+    fn packet(self, p: &Packet, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
+        p.test_portable(r, tmax)
+    }
+}
+
+/// Proof that the processor has AVX2 and FMA: the tests as `__m256` intrinsics. Walks given
+/// one inline the intrinsics where the calling function is compiled with AVX2 (the build's
+/// target features, or a `#[target_feature(enable = "avx2,fma")]` function).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct Avx2(());
+
+#[cfg(target_arch = "x86_64")]
+impl Avx2 {
+    /// # Safety
+    /// The processor has AVX2 and FMA (`crate::isa::avx2_fma`).
+    #[inline(always)]
+    pub(crate) unsafe fn new_unchecked() -> Avx2 {
+        Avx2(())
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Tests for Avx2 {
+    #[inline(always)]
+    fn node(self, node: &Node, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
+        // SAFETY: the token exists only where the processor has AVX2.
+        unsafe { node.intersect_avx2(r, tmax) }
+    }
+    #[inline(always)]
+    fn packet(self, p: &Packet, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
+        // SAFETY: as above.
+        unsafe { p.test_avx2(r, tmax) }
+    }
+}
+
+/// The tests a build runs by default: the intrinsics where it enables AVX2, else portable.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+const BUILD: Avx2 = Avx2(());
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+const BUILD: Portable = Portable;
+
 impl Node {
     /// Bit mask of the children whose box the ray overlaps within `(tmin, tmax)`, and the near
     /// distance per lane.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    ///
+    /// # Safety
+    /// The processor has AVX2 ([`Avx2`]).
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn intersect(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
+    unsafe fn intersect_avx2(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
         use std::arch::x86_64::*;
-        // SAFETY: the `avx2` target feature is enabled at compile time (this function only
-        // exists then), and every load reads a whole `[f32; 8]` row of `self.b`.
+        // SAFETY: the processor has AVX2 (the caller's contract), and every load reads a
+        // whole `[f32; 8]` row of `self.b`.
         unsafe {
-            let ld = |row: usize| _mm256_loadu_ps(self.b[row].as_ptr());
+            // A macro, not a closure (see `Packet::test_avx2`).
+            macro_rules! ld {
+                ($row:expr) => {
+                    _mm256_loadu_ps(self.b[$row].as_ptr())
+                };
+            }
             let ox = _mm256_set1_ps(r.o[0]);
             let oy = _mm256_set1_ps(r.o[1]);
             let oz = _mm256_set1_ps(r.o[2]);
             let ix = _mm256_set1_ps(r.inv[0]);
             let iy = _mm256_set1_ps(r.inv[1]);
             let iz = _mm256_set1_ps(r.inv[2]);
-            let nx = _mm256_mul_ps(_mm256_sub_ps(ld(r.near[0]), ox), ix);
-            let ny = _mm256_mul_ps(_mm256_sub_ps(ld(r.near[1]), oy), iy);
-            let nz = _mm256_mul_ps(_mm256_sub_ps(ld(r.near[2]), oz), iz);
-            let fx = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[0]), ox), ix);
-            let fy = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[1]), oy), iy);
-            let fz = _mm256_mul_ps(_mm256_sub_ps(ld(r.far[2]), oz), iz);
+            let nx = _mm256_mul_ps(_mm256_sub_ps(ld!(r.near[0]), ox), ix);
+            let ny = _mm256_mul_ps(_mm256_sub_ps(ld!(r.near[1]), oy), iy);
+            let nz = _mm256_mul_ps(_mm256_sub_ps(ld!(r.near[2]), oz), iz);
+            let fx = _mm256_mul_ps(_mm256_sub_ps(ld!(r.far[0]), ox), ix);
+            let fy = _mm256_mul_ps(_mm256_sub_ps(ld!(r.far[1]), oy), iy);
+            let fz = _mm256_mul_ps(_mm256_sub_ps(ld!(r.far[2]), oz), iz);
             // `max_ps(a, b)` and `min_ps(a, b)` return `b` where either is NaN, so a NaN
             // distance (a ray in the plane of a face: `RayPre::new`) drops out wherever the
             // second operand is never NaN: `max(nx, tmin)`, `min(fx, ∞)` and the outer
@@ -195,9 +272,12 @@ impl Node {
     /// Portable form of the AVX2 node test above (same operations, same results: `max` and
     /// `min` below return their second operand where either is NaN, as `max_ps` and `min_ps`
     /// do).
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    #[cfg_attr(
+        all(target_arch = "x86_64", target_feature = "avx2", not(test)),
+        allow(dead_code)
+    )]
     #[inline(always)]
-    fn intersect(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
+    fn intersect_portable(&self, r: &RayPre, tmax: f32) -> (u32, [f32; W]) {
         let bnx = &self.b[r.near[0]];
         let bny = &self.b[r.near[1]];
         let bnz = &self.b[r.near[2]];
@@ -223,7 +303,10 @@ impl Node {
     }
 }
 
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+#[cfg_attr(
+    all(target_arch = "x86_64", target_feature = "avx2", not(test)),
+    allow(dead_code)
+)]
 #[inline(always)]
 fn max(a: f32, b: f32) -> f32 {
     if a > b {
@@ -233,7 +316,10 @@ fn max(a: f32, b: f32) -> f32 {
     }
 }
 
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+#[cfg_attr(
+    all(target_arch = "x86_64", target_feature = "avx2", not(test)),
+    allow(dead_code)
+)]
 #[inline(always)]
 fn min(a: f32, b: f32) -> f32 {
     if a < b {
@@ -262,17 +348,27 @@ struct PacketHits {
 impl Packet {
     /// The watertight test on all lanes, within `(tmin, tmax)`: the lanes whose edge functions
     /// had an exact zero (decided by the scalar test instead), and the candidate hits if any.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    ///
+    /// # Safety
+    /// The processor has AVX2 ([`Avx2`]).
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn test(&self, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
+    unsafe fn test_avx2(&self, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
         use super::simd::{distances, edge_functions};
         use std::arch::x86_64::*;
         const _: () = assert!(P == 8, "the AVX2 packet test is written for 8 lanes");
         let [kx, ky, kz] = r.wt.k;
-        // SAFETY: `avx2` is enabled at compile time (this function only exists then); every
-        // load and store covers one whole `[f32; 8]` row.
+        // SAFETY: the processor has AVX2 (the caller's contract); every load and store covers
+        // one whole `[f32; 8]` row.
         unsafe {
-            let ld = |v: usize, a: usize| _mm256_loadu_ps(self.v[v][a].as_ptr());
+            // Macros, not closures: a closure is a function of its own without the caller's
+            // target features, so in a build without AVX2 its intrinsics stayed calls (the
+            // shear took a fifth of a walk's time).
+            macro_rules! ld {
+                ($v:expr, $a:expr) => {
+                    _mm256_loadu_ps(self.v[$v][$a].as_ptr())
+                };
+            }
             let (ox, oy, oz) = (
                 _mm256_set1_ps(r.o[kx]),
                 _mm256_set1_ps(r.o[ky]),
@@ -283,15 +379,17 @@ impl Packet {
                 _mm256_set1_ps(r.wt.s.y),
                 _mm256_set1_ps(r.wt.s.z),
             );
-            let shear = |v: usize| {
-                let az = _mm256_sub_ps(ld(v, kz), oz);
-                let x = _mm256_sub_ps(_mm256_sub_ps(ld(v, kx), ox), _mm256_mul_ps(sx, az));
-                let y = _mm256_sub_ps(_mm256_sub_ps(ld(v, ky), oy), _mm256_mul_ps(sy, az));
-                (x, y, az)
-            };
-            let (ax, ay, a_dz) = shear(0);
-            let (bx, by, b_dz) = shear(1);
-            let (cx, cy, c_dz) = shear(2);
+            macro_rules! shear {
+                ($v:expr) => {{
+                    let az = _mm256_sub_ps(ld!($v, kz), oz);
+                    let x = _mm256_sub_ps(_mm256_sub_ps(ld!($v, kx), ox), _mm256_mul_ps(sx, az));
+                    let y = _mm256_sub_ps(_mm256_sub_ps(ld!($v, ky), oy), _mm256_mul_ps(sy, az));
+                    (x, y, az)
+                }};
+            }
+            let (ax, ay, a_dz) = shear!(0);
+            let (bx, by, b_dz) = shear!(1);
+            let (cx, cy, c_dz) = shear!(2);
             let ([e0, e1, e2], scalar, outside) = edge_functions((ax, ay), (bx, by), (cx, cy));
             let cand = !outside & !scalar & 0xff;
             if cand == 0 {
@@ -312,28 +410,33 @@ impl Packet {
             if mask == 0 {
                 return (scalar, None);
             }
-            let row = |v: __m256| {
-                let mut a = [0.0f32; P];
-                _mm256_storeu_ps(a.as_mut_ptr(), v);
-                a
-            };
+            macro_rules! row {
+                ($v:expr) => {{
+                    let mut a = [0.0f32; P];
+                    _mm256_storeu_ps(a.as_mut_ptr(), $v);
+                    a
+                }};
+            }
             let h = PacketHits {
                 mask,
-                t: row(t),
-                e: [row(e0), row(e1), row(e2)],
-                inv_det: row(id),
-                x: [row(ax), row(bx), row(cx)],
-                y: [row(ay), row(by), row(cy)],
-                z: [row(az), row(bz), row(cz)],
+                t: row!(t),
+                e: [row!(e0), row!(e1), row!(e2)],
+                inv_det: row!(id),
+                x: [row!(ax), row!(bx), row!(cx)],
+                y: [row!(ay), row!(by), row!(cy)],
+                z: [row!(az), row!(bz), row!(cz)],
             };
             (scalar, Some(h))
         }
     }
 
     /// Portable form of the AVX2 packet test above (same operations, same results).
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    #[cfg_attr(
+        all(target_arch = "x86_64", target_feature = "avx2", not(test)),
+        allow(dead_code)
+    )]
     #[inline(always)]
-    fn test(&self, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
+    fn test_portable(&self, r: &RayPre, tmax: f32) -> (u32, Option<PacketHits>) {
         let [kx, ky, kz] = r.wt.k;
         let (sx, sy, sz) = (r.wt.s.x, r.wt.s.y, r.wt.s.z);
         let (ox, oy, oz) = (r.o[kx], r.o[ky], r.o[kz]);
@@ -637,28 +740,52 @@ impl Wide8 {
         vec![(0u32, 0f32); self.depth * (W - 1) + 1]
     }
 
-    /// Closest hit reusing `stack` (from [`Wide8::new_stack`]); `ray` must be traceable.
+    /// Closest hit reusing `stack` (from [`Wide8::new_stack`]) with the build's tests; `ray`
+    /// must be traceable.
     #[inline(always)]
     pub(crate) fn intersect_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> Hit {
         let r = RayPre::new(ray);
-        self.intersect_with(ray, &r, stack)
+        self.intersect_with(BUILD, ray, &r, stack)
     }
 
-    /// Occlusion reusing `stack` (from [`Wide8::new_stack`]); `ray` must be traceable.
+    /// [`Wide8::intersect_in`] with the AVX2 tests, for a caller compiled with AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub(crate) fn intersect_in_avx2(&self, avx2: Avx2, ray: &Ray, stack: &mut [(u32, f32)]) -> Hit {
+        let r = RayPre::new(ray);
+        self.intersect_with(avx2, ray, &r, stack)
+    }
+
+    /// Occlusion reusing `stack` (from [`Wide8::new_stack`]) with the build's tests; `ray`
+    /// must be traceable.
     #[inline(always)]
     pub(crate) fn occluded_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> bool {
         let r = RayPre::new(ray);
-        self.occluded_with(ray, &r, stack)
+        self.occluded_with(BUILD, ray, &r, stack)
+    }
+
+    /// [`Wide8::occluded_in`] with the AVX2 tests, for a caller compiled with AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub(crate) fn occluded_in_avx2(&self, avx2: Avx2, ray: &Ray, stack: &mut [(u32, f32)]) -> bool {
+        let r = RayPre::new(ray);
+        self.occluded_with(avx2, ray, &r, stack)
     }
 
     /// Closest hit; `ray` must be traceable (see `ray_is_traceable`).
     pub(crate) fn intersect(&self, ray: &Ray) -> Hit {
         let r = RayPre::new(ray);
-        self.with_stack(|stack| self.intersect_with(ray, &r, stack))
+        self.with_stack(|stack| self.intersect_with(BUILD, ray, &r, stack))
     }
 
     #[inline(always)]
-    fn intersect_with(&self, ray: &Ray, r: &RayPre, stack: &mut [(u32, f32)]) -> Hit {
+    fn intersect_with<T: Tests>(
+        &self,
+        tests: T,
+        ray: &Ray,
+        r: &RayPre,
+        stack: &mut [(u32, f32)],
+    ) -> Hit {
         let mut best = Hit::MISS;
         let mut tmax = ray.tmax;
         let mut sp = 0usize;
@@ -668,7 +795,7 @@ impl Wide8 {
                 let first = ((cur & !LEAF_BIT) >> 2) as usize;
                 let n = (cur & 3) as usize + 1;
                 for p in &self.packets[first..first + n] {
-                    self.leaf_closest(p, ray, r, &mut tmax, &mut best);
+                    Self::leaf_closest(tests, p, ray, r, &mut tmax, &mut best);
                 }
             } else {
                 let node = &self.nodes[cur as usize];
@@ -676,7 +803,7 @@ impl Wide8 {
                 // distances are: a box's computed near distance can round past the `t` of a hit
                 // inside it, and a triangle of that box one ulp nearer than the hit so far (a
                 // ray grazing a shared edge) must not be culled.
-                let (mask, tn) = node.intersect(r, tmax * FAR_SCALE);
+                let (mask, tn) = tests.node(node, r, tmax * FAR_SCALE);
                 if mask != 0 {
                     let cnt = mask.count_ones();
                     if cnt == 1 {
@@ -738,8 +865,15 @@ impl Wide8 {
     }
 
     #[inline(always)]
-    fn leaf_closest(&self, p: &Packet, ray: &Ray, r: &RayPre, tmax: &mut f32, best: &mut Hit) {
-        let (scalar, hits) = p.test(r, *tmax);
+    fn leaf_closest<T: Tests>(
+        tests: T,
+        p: &Packet,
+        ray: &Ray,
+        r: &RayPre,
+        tmax: &mut f32,
+        best: &mut Hit,
+    ) {
+        let (scalar, hits) = tests.packet(p, r, *tmax);
         if let Some(h) = hits {
             let mut m = h.mask;
             while m != 0 {
@@ -777,11 +911,17 @@ impl Wide8 {
     /// Whether anything lies strictly inside `(tmin, tmax)`; `ray` must be traceable.
     pub(crate) fn occluded(&self, ray: &Ray) -> bool {
         let r = RayPre::new(ray);
-        self.with_stack(|stack| self.occluded_with(ray, &r, stack))
+        self.with_stack(|stack| self.occluded_with(BUILD, ray, &r, stack))
     }
 
     #[inline(always)]
-    fn occluded_with(&self, ray: &Ray, r: &RayPre, stack: &mut [(u32, f32)]) -> bool {
+    fn occluded_with<T: Tests>(
+        &self,
+        tests: T,
+        ray: &Ray,
+        r: &RayPre,
+        stack: &mut [(u32, f32)],
+    ) -> bool {
         let tmax = ray.tmax;
         let mut sp = 0usize;
         let mut cur = self.root;
@@ -790,7 +930,7 @@ impl Wide8 {
                 let first = ((cur & !LEAF_BIT) >> 2) as usize;
                 let n = (cur & 3) as usize + 1;
                 for p in &self.packets[first..first + n] {
-                    let (scalar, hits) = p.test(r, tmax);
+                    let (scalar, hits) = tests.packet(p, r, tmax);
                     if let Some(h) = hits {
                         let mut m = h.mask;
                         while m != 0 {
@@ -812,7 +952,7 @@ impl Wide8 {
                 }
             } else {
                 let node = &self.nodes[cur as usize];
-                let (mut mask, _) = node.intersect(r, tmax);
+                let (mut mask, _) = tests.node(node, r, tmax);
                 if mask != 0 {
                     if mask & (mask - 1) != 0 {
                         self.prefetch_children(node, mask);
@@ -859,6 +999,90 @@ fn collect_prims(bvh2: &Bvh2, i: usize, out: &mut Vec<u32>) {
         } else {
             stack.push(node.first_index as usize);
             stack.push(node.first_index as usize + 1);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::{Bvh, BvhKind, Layout};
+
+    /// A small deterministic generator (SplitMix64) for the rays and triangles below.
+    struct Mix(u64);
+    impl Mix {
+        fn f(&mut self) -> f32 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+        }
+        fn v(&mut self) -> Vec3 {
+            Vec3::new(self.f(), self.f(), self.f()) * 2.0 - 1.0
+        }
+    }
+
+    #[test]
+    fn portable_and_avx2_tests_give_the_same_bits() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !crate::isa::avx2_fma() {
+                eprintln!("SKIPPED: the processor has no AVX2; only the portable tests can run");
+                return;
+            }
+            let mut g = Mix(7);
+            // Small triangles in the unit cube, the room's walls and blocks (faces in the
+            // planes of boxes), and rays from inside with directions that have zero
+            // components, lie in those planes, or are random.
+            let mut tris = crate::accel::room_triangles();
+            for _ in 0..3000 {
+                let c = g.v();
+                tris.push([c, c + g.v() * 0.1, c + g.v() * 0.1]);
+            }
+            let bvh = Bvh::build(&tris, BvhKind::Wide8);
+            let Layout::Wide8(w) = &bvh.layout else {
+                panic!("not a Wide8 tree")
+            };
+            // SAFETY: the processor has AVX2 and FMA (checked above).
+            let avx2 = unsafe { Avx2::new_unchecked() };
+            let mut stack = w.new_stack();
+            let mut hits = 0;
+            for i in 0..20_000 {
+                let o = if i % 4 == 0 {
+                    Vec3::new(g.f().round() * 2.0 - 1.0, g.v().y, g.v().z)
+                } else {
+                    g.v()
+                };
+                let mut d = g.v();
+                match i % 5 {
+                    0 => d.x = 0.0,
+                    1 => d = Vec3::new(0.0, 0.0, d.z),
+                    _ => {}
+                }
+                let ray = Ray::new(o, d, 0.0, if i % 3 == 0 { 0.7 } else { f32::INFINITY });
+                if !crate::accel::ray_is_traceable(&ray) {
+                    continue;
+                }
+                let r = RayPre::new(&ray);
+                let a = w.intersect_with(Portable, &ray, &r, &mut stack);
+                let b = w.intersect_with(avx2, &ray, &r, &mut stack);
+                assert_eq!(
+                    (a.prim, a.t.to_bits(), a.u.to_bits(), a.v.to_bits()),
+                    (b.prim, b.t.to_bits(), b.u.to_bits(), b.v.to_bits()),
+                    "{ray:?}"
+                );
+                assert_eq!(
+                    w.occluded_with(Portable, &ray, &r, &mut stack),
+                    w.occluded_with(avx2, &ray, &r, &mut stack),
+                    "{ray:?}"
+                );
+                hits += a.is_hit() as u32;
+            }
+            assert!(
+                hits > 5_000,
+                "{hits} hits: the rays should mostly hit something"
+            );
         }
     }
 }

@@ -1,5 +1,5 @@
 //! The packet kernel of `accel::packet` (its module docs), compiled once per lane width: the
-//! module that declares it (`x8`, `x16`) provides the lane vector `F`, its comparison mask `M`
+//! module that declares it (`x8`, `x8avx2`, `x16`) provides the lane vector `F`, its comparison mask `M`
 //! and the lane count `L`.
 
 use std::cell::RefCell;
