@@ -131,7 +131,13 @@ impl Fixed {
         if (b[0] & EXP).max(b[1] & EXP).max(b[2] & EXP) >= self.limit_bits {
             return self.rgb_clamped(b);
         }
-        (b.map(|b| self.unclamped(b)), false)
+        // Not `b.map(…)`: that goes through `core::array::try_map`, which the compiler left out
+        // of line (1.5 % of a Cornell box render's time, `perf`).
+        let [r, g, bl] = b;
+        (
+            [self.unclamped(r), self.unclamped(g), self.unclamped(bl)],
+            false,
+        )
     }
 
     /// One component whose exponent is below the clamping limit, exactly (rounded half away
