@@ -1003,20 +1003,19 @@ fn collect_prims(bvh2: &Bvh2, i: usize, out: &mut Vec<u32>) {
     }
 }
 
-#[cfg(test)]
+// The comparison needs the AVX2 forms, which exist on x86-64 only.
+#[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
     use crate::accel::{Bvh, BvhKind, Layout};
 
-    /// A small deterministic generator (SplitMix64) for the rays and triangles below.
-    struct Mix(u64);
+    /// Deterministic numbers for the rays and triangles below: the renderer's counter-based
+    /// generator, one dimension after the other.
+    struct Mix(crate::rng::SampleKey, u32);
     impl Mix {
         fn f(&mut self) -> f32 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+            self.1 += 1;
+            self.0.uniform(self.1)
         }
         fn v(&mut self) -> Vec3 {
             Vec3::new(self.f(), self.f(), self.f()) * 2.0 - 1.0
@@ -1025,64 +1024,61 @@ mod tests {
 
     #[test]
     fn portable_and_avx2_tests_give_the_same_bits() {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if !crate::isa::avx2_fma() {
-                eprintln!("SKIPPED: the processor has no AVX2; only the portable tests can run");
-                return;
-            }
-            let mut g = Mix(7);
-            // Small triangles in the unit cube, the room's walls and blocks (faces in the
-            // planes of boxes), and rays from inside with directions that have zero
-            // components, lie in those planes, or are random.
-            let mut tris = crate::accel::room_triangles();
-            for _ in 0..3000 {
-                let c = g.v();
-                tris.push([c, c + g.v() * 0.1, c + g.v() * 0.1]);
-            }
-            let bvh = Bvh::build(&tris, BvhKind::Wide8);
-            let Layout::Wide8(w) = &bvh.layout else {
-                panic!("not a Wide8 tree")
-            };
-            // SAFETY: the processor has AVX2 and FMA (checked above).
-            let avx2 = unsafe { Avx2::new_unchecked() };
-            let mut stack = w.new_stack();
-            let mut hits = 0;
-            for i in 0..20_000 {
-                let o = if i % 4 == 0 {
-                    Vec3::new(g.f().round() * 2.0 - 1.0, g.v().y, g.v().z)
-                } else {
-                    g.v()
-                };
-                let mut d = g.v();
-                match i % 5 {
-                    0 => d.x = 0.0,
-                    1 => d = Vec3::new(0.0, 0.0, d.z),
-                    _ => {}
-                }
-                let ray = Ray::new(o, d, 0.0, if i % 3 == 0 { 0.7 } else { f32::INFINITY });
-                if !crate::accel::ray_is_traceable(&ray) {
-                    continue;
-                }
-                let r = RayPre::new(&ray);
-                let a = w.intersect_with(Portable, &ray, &r, &mut stack);
-                let b = w.intersect_with(avx2, &ray, &r, &mut stack);
-                assert_eq!(
-                    (a.prim, a.t.to_bits(), a.u.to_bits(), a.v.to_bits()),
-                    (b.prim, b.t.to_bits(), b.u.to_bits(), b.v.to_bits()),
-                    "{ray:?}"
-                );
-                assert_eq!(
-                    w.occluded_with(Portable, &ray, &r, &mut stack),
-                    w.occluded_with(avx2, &ray, &r, &mut stack),
-                    "{ray:?}"
-                );
-                hits += a.is_hit() as u32;
-            }
-            assert!(
-                hits > 5_000,
-                "{hits} hits: the rays should mostly hit something"
-            );
+        if !crate::isa::avx2_fma() {
+            eprintln!("SKIPPED: the processor has no AVX2; only the portable tests can run");
+            return;
         }
+        let mut g = Mix(crate::rng::SampleKey::new(7, 0, 0), 0);
+        // Small triangles in the unit cube, the room's walls and blocks (faces in the
+        // planes of boxes), and rays from inside with directions that have zero
+        // components, lie in those planes, or are random.
+        let mut tris = crate::accel::room_triangles();
+        for _ in 0..3000 {
+            let c = g.v();
+            tris.push([c, c + g.v() * 0.1, c + g.v() * 0.1]);
+        }
+        let bvh = Bvh::build(&tris, BvhKind::Wide8);
+        let Layout::Wide8(w) = &bvh.layout else {
+            panic!("not a Wide8 tree")
+        };
+        // SAFETY: the processor has AVX2 and FMA (checked above).
+        let avx2 = unsafe { Avx2::new_unchecked() };
+        let mut stack = w.new_stack();
+        let mut hits = 0;
+        for i in 0..20_000 {
+            let o = if i % 4 == 0 {
+                Vec3::new(g.f().round() * 2.0 - 1.0, g.v().y, g.v().z)
+            } else {
+                g.v()
+            };
+            let mut d = g.v();
+            match i % 5 {
+                0 => d.x = 0.0,
+                1 => d = Vec3::new(0.0, 0.0, d.z),
+                _ => {}
+            }
+            let ray = Ray::new(o, d, 0.0, if i % 3 == 0 { 0.7 } else { f32::INFINITY });
+            if !crate::accel::ray_is_traceable(&ray) {
+                continue;
+            }
+            let r = RayPre::new(&ray);
+            let a = w.intersect_with(Portable, &ray, &r, &mut stack);
+            let b = w.intersect_with(avx2, &ray, &r, &mut stack);
+            assert_eq!(
+                (a.prim, a.t.to_bits(), a.u.to_bits(), a.v.to_bits()),
+                (b.prim, b.t.to_bits(), b.u.to_bits(), b.v.to_bits()),
+                "{ray:?}"
+            );
+            assert_eq!(
+                w.occluded_with(Portable, &ray, &r, &mut stack),
+                w.occluded_with(avx2, &ray, &r, &mut stack),
+                "{ray:?}"
+            );
+            hits += a.is_hit() as u32;
+        }
+        assert!(
+            hits > 5_000,
+            "{hits} hits: the rays should mostly hit something"
+        );
     }
 }
