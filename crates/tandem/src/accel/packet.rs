@@ -231,6 +231,8 @@ mod f8 {
                 unsafe { F8(_mm256_cmp_ps::<_CMP_LE_OQ>(self.0, b.0)) }
             }
             /// Lanes `a != b`, ordered (false for NaN).
+            // Not `x != y`, which is true for NaN (clippy's `double_comparisons` suggests it).
+            #[allow(clippy::double_comparisons)]
             #[inline(always)]
             pub(crate) fn ne(self, b: F8) -> F8 {
                 unsafe { F8(_mm256_cmp_ps::<_CMP_NEQ_OQ>(self.0, b.0)) }
@@ -374,11 +376,14 @@ mod f8 {
                 map2(self, b, |x, y| mask(x <= y))
             }
             /// Lanes `a != b`, ordered (false for NaN).
+            // Not `x != y`, which is true for NaN (clippy's `double_comparisons` suggests it).
+            #[allow(clippy::double_comparisons)]
             #[inline(always)]
             pub(crate) fn ne(self, b: F8) -> F8 {
                 map2(self, b, |x, y| mask(x < y || x > y))
             }
             /// Lanes `a == b` or unordered (true for NaN).
+            #[allow(clippy::double_comparisons)]
             #[inline(always)]
             pub(crate) fn eq_or_nan(self, b: F8) -> F8 {
                 map2(self, b, |x, y| mask(!(x < y || x > y)))
