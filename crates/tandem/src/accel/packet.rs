@@ -231,8 +231,6 @@ mod f8 {
                 unsafe { F8(_mm256_cmp_ps::<_CMP_LE_OQ>(self.0, b.0)) }
             }
             /// Lanes `a != b`, ordered (false for NaN).
-            // Not `x != y`, which is true for NaN (clippy's `double_comparisons` suggests it).
-            #[allow(clippy::double_comparisons)]
             #[inline(always)]
             pub(crate) fn ne(self, b: F8) -> F8 {
                 unsafe { F8(_mm256_cmp_ps::<_CMP_NEQ_OQ>(self.0, b.0)) }
