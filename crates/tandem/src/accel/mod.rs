@@ -477,23 +477,13 @@ impl Bvh {
 /// Closest hits of a batch through the Wide8 tree.
 #[inline(always)]
 fn wide_closest(w: &wide::Wide8, rays: &[Ray], hits: &mut [Hit]) {
-    let mut stack = w.new_stack();
-    for (r, h) in rays.iter().zip(hits.iter_mut()) {
-        *h = if ray_is_traceable(r) {
-            w.intersect_in(r, &mut stack)
-        } else {
-            Hit::MISS
-        };
-    }
+    w.closest_batch(rays, hits)
 }
 
 /// Occlusion answers of a batch through the Wide8 tree.
 #[inline(always)]
 fn wide_occluded(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
-    let mut stack = w.new_stack();
-    for (r, o) in rays.iter().zip(out.iter_mut()) {
-        *o = (ray_is_traceable(r) && w.occluded_in(r, &mut stack)) as u32;
-    }
+    w.occluded_batch(rays, out)
 }
 
 /// [`wide_closest`] compiled with AVX2 and FMA and walking with the AVX2 node and packet tests,
@@ -503,15 +493,7 @@ fn wide_occluded(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
 #[target_feature(enable = "avx2,fma")]
 fn wide_closest_avx2(w: &wide::Wide8, rays: &[Ray], hits: &mut [Hit]) {
     // SAFETY: this function runs only where the processor has AVX2 and FMA.
-    let avx2 = unsafe { wide::Avx2::new_unchecked() };
-    let mut stack = w.new_stack();
-    for (r, h) in rays.iter().zip(hits.iter_mut()) {
-        *h = if ray_is_traceable(r) {
-            w.intersect_in_avx2(avx2, r, &mut stack)
-        } else {
-            Hit::MISS
-        };
-    }
+    w.closest_batch_avx2(unsafe { wide::Avx2::new_unchecked() }, rays, hits)
 }
 
 /// [`wide_occluded`] compiled with AVX2 and FMA, with the AVX2 tests.
@@ -519,11 +501,7 @@ fn wide_closest_avx2(w: &wide::Wide8, rays: &[Ray], hits: &mut [Hit]) {
 #[target_feature(enable = "avx2,fma")]
 fn wide_occluded_avx2(w: &wide::Wide8, rays: &[Ray], out: &mut [u32]) {
     // SAFETY: as in `wide_closest_avx2`.
-    let avx2 = unsafe { wide::Avx2::new_unchecked() };
-    let mut stack = w.new_stack();
-    for (r, o) in rays.iter().zip(out.iter_mut()) {
-        *o = (ray_is_traceable(r) && w.occluded_in_avx2(avx2, r, &mut stack)) as u32;
-    }
+    w.occluded_batch_avx2(unsafe { wide::Avx2::new_unchecked() }, rays, out)
 }
 
 /// Tests one triangle for the obvhs traversals, keeping the closest hit in `best` and `r.tmax`;

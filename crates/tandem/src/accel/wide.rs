@@ -736,40 +736,58 @@ impl Wide8 {
     }
 
     /// A traversal stack for this tree, to reuse across rays.
-    pub(crate) fn new_stack(&self) -> Vec<(u32, f32)> {
+    fn new_stack(&self) -> Vec<(u32, f32)> {
         vec![(0u32, 0f32); self.depth * (W - 1) + 1]
     }
 
-    /// Closest hit reusing `stack` (from [`Wide8::new_stack`]) with the build's tests; `ray`
-    /// must be traceable.
+    /// Closest hits of a batch with the build's tests (untraceable rays miss).
     #[inline(always)]
-    pub(crate) fn intersect_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> Hit {
-        let r = RayPre::new(ray);
-        self.intersect_with(BUILD, ray, &r, stack)
+    pub(crate) fn closest_batch(&self, rays: &[Ray], hits: &mut [Hit]) {
+        self.closest_batch_with(BUILD, rays, hits)
     }
 
-    /// [`Wide8::intersect_in`] with the AVX2 tests, for a caller compiled with AVX2.
+    /// [`Wide8::closest_batch`] with the AVX2 tests, for a caller compiled with AVX2.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    pub(crate) fn intersect_in_avx2(&self, avx2: Avx2, ray: &Ray, stack: &mut [(u32, f32)]) -> Hit {
-        let r = RayPre::new(ray);
-        self.intersect_with(avx2, ray, &r, stack)
+    pub(crate) fn closest_batch_avx2(&self, avx2: Avx2, rays: &[Ray], hits: &mut [Hit]) {
+        self.closest_batch_with(avx2, rays, hits)
     }
 
-    /// Occlusion reusing `stack` (from [`Wide8::new_stack`]) with the build's tests; `ray`
-    /// must be traceable.
+    /// Occlusion answers (1 occluded) of a batch with the build's tests.
     #[inline(always)]
-    pub(crate) fn occluded_in(&self, ray: &Ray, stack: &mut [(u32, f32)]) -> bool {
-        let r = RayPre::new(ray);
-        self.occluded_with(BUILD, ray, &r, stack)
+    pub(crate) fn occluded_batch(&self, rays: &[Ray], out: &mut [u32]) {
+        self.occluded_batch_with(BUILD, rays, out)
     }
 
-    /// [`Wide8::occluded_in`] with the AVX2 tests, for a caller compiled with AVX2.
+    /// [`Wide8::occluded_batch`] with the AVX2 tests, for a caller compiled with AVX2.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    pub(crate) fn occluded_in_avx2(&self, avx2: Avx2, ray: &Ray, stack: &mut [(u32, f32)]) -> bool {
-        let r = RayPre::new(ray);
-        self.occluded_with(avx2, ray, &r, stack)
+    pub(crate) fn occluded_batch_avx2(&self, avx2: Avx2, rays: &[Ray], out: &mut [u32]) {
+        self.occluded_batch_with(avx2, rays, out)
+    }
+
+    /// The batch loop of closest hits: one stack for the whole batch.
+    #[inline(always)]
+    fn closest_batch_with<T: Tests>(&self, tests: T, rays: &[Ray], hits: &mut [Hit]) {
+        let mut stack = self.new_stack();
+        for (ray, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = if super::ray_is_traceable(ray) {
+                self.intersect_with(tests, ray, &RayPre::new(ray), &mut stack)
+            } else {
+                Hit::MISS
+            };
+        }
+    }
+
+    /// The batch loop of occlusion answers.
+    #[inline(always)]
+    fn occluded_batch_with<T: Tests>(&self, tests: T, rays: &[Ray], out: &mut [u32]) {
+        let mut stack = self.new_stack();
+        for (ray, o) in rays.iter().zip(out.iter_mut()) {
+            *o = (super::ray_is_traceable(ray)
+                && self.occluded_with(tests, ray, &RayPre::new(ray), &mut stack))
+                as u32;
+        }
     }
 
     /// Closest hit; `ray` must be traceable (see `ray_is_traceable`).
