@@ -516,7 +516,12 @@ fn bvh_matches_brute_force_on_random_soup() {
         "soup",
         &tris,
         &rays,
-        &[BuildPreset::Fast, BuildPreset::Medium, BuildPreset::Slow],
+        &[
+            BuildPreset::Sah,
+            BuildPreset::Fast,
+            BuildPreset::Medium,
+            BuildPreset::Slow,
+        ],
     );
 }
 
@@ -537,7 +542,7 @@ fn bvh_matches_brute_force_on_bunny() {
         "bunny",
         &tris,
         &rays,
-        &[BuildPreset::Medium, BuildPreset::Slow],
+        &[BuildPreset::Sah, BuildPreset::Medium, BuildPreset::Slow],
     );
 }
 

@@ -48,7 +48,7 @@ pub struct ConvergeArgs {
     pub modes: Vec<String>,
     /// A setting to vary, `KEY=V1,V2,...` (repeatable; every combination runs): max_depth,
     /// rr_depth (0 = off), connections, pool, wave_size, waves, bvh (wide8, bvh2, cwbvh),
-    /// bvh_build (fast, medium, slow), threads.
+    /// bvh_build (sah, fast, medium, slow), threads.
     #[arg(long = "vary", value_name = "KEY=V1,V2")]
     pub vary: Vec<String>,
     /// The first step's samples per pixel (both halves); each further step doubles the count.

@@ -40,8 +40,9 @@ pub struct TraceArgs {
     /// CPU BVH layout: wide8 (default), cwbvh or bvh2.
     #[arg(long, default_value = "wide8")]
     pub bvh: BvhKind,
-    /// obvhs build preset: fast, medium or slow.
-    #[arg(long, default_value = "medium")]
+    /// How the binary BVH is built: sah (Tandem's binned SAH, the renderer's default) or obvhs's
+    /// PLOC presets fast, medium or slow (pre-splits).
+    #[arg(long, default_value = "sah")]
     pub preset: BuildPreset,
     /// With wide8: scenes of at most this many triangles are traced by packets of eight rays (sixteen with AVX-512)
     /// against every triangle instead of walking the tree (0: never).

@@ -12,8 +12,7 @@
 use std::time::{Duration, Instant};
 
 use obvhs::bvh2::Bvh2;
-use obvhs::BvhBuildParams;
-use tandem::accel::{BuildPreset, Bvh};
+use tandem::accel::Bvh;
 
 use crate::layout::{Bvh2Node, GpuTriangle, BVH2_MAX_LEAF, BVH2_REF_INDEX, BVH2_REF_SHIFT};
 
@@ -43,14 +42,6 @@ pub enum Bvh2Error {
     },
 }
 
-fn params(preset: BuildPreset) -> BvhBuildParams {
-    match preset {
-        BuildPreset::Fast => BvhBuildParams::fast_build(),
-        BuildPreset::Medium => BvhBuildParams::medium_build(),
-        BuildPreset::Slow => BvhBuildParams::slow_build(),
-    }
-}
-
 fn reference(count: u32, index: usize) -> u32 {
     (count << BVH2_REF_SHIFT) | index as u32
 }
@@ -58,34 +49,15 @@ fn reference(count: u32, index: usize) -> u32 {
 /// Builds the binary BVH of `bvh`'s hittable triangles and lays it out for the GPU.
 pub fn build(bvh: &Bvh) -> Result<Bvh2Scene, Bvh2Error> {
     let start = Instant::now();
-    // The hittable triangles once each (pre-split presets repeat some in CWBVH order), keeping
-    // the caller's index of each.
-    let mut seen = vec![false; bvh.input_count()];
-    let mut verts = Vec::new();
-    let mut prims = Vec::new();
-    for (t, &i) in bvh.triangles_bvh_order().iter().zip(bvh.original_indices()) {
-        if !std::mem::replace(&mut seen[i as usize], true) {
-            verts.push(*t);
-            prims.push(i);
-        }
-    }
+    // The hittable triangles once each, with the caller's index of each.
+    let (prims, verts) = bvh.hittable_triangles();
     if verts.is_empty() {
         return Ok(Bvh2Scene {
             build: start.elapsed(),
             ..Default::default()
         });
     }
-    let src: Vec<obvhs::triangle::Triangle> = verts
-        .iter()
-        .map(|t| obvhs::triangle::Triangle {
-            v0: t[0].into(),
-            v1: t[1].into(),
-            v2: t[2].into(),
-        })
-        .collect();
-    let mut core = Duration::ZERO;
-    let b2 =
-        obvhs::bvh2::builder::build_bvh2_from_tris(&src, params(bvh.options().preset), &mut core);
+    let b2 = tandem::accel::collapsed_bvh2(&verts, bvh.options().preset);
     let mut out = relayout(&b2, &verts, &prims)?;
     out.build = start.elapsed();
     Ok(out)

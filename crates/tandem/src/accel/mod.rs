@@ -1,8 +1,10 @@
 //! The CPU acceleration structure: a BVH over the scene's triangles, traversed in the calling
 //! thread.
 //!
-//! The hierarchy is built by obvhs (PLOC plus reinsertion, optionally with pre-splits). From that
-//! one binary build come three traversable layouts, chosen by [`BvhKind`]:
+//! The binary hierarchy is built top-down with the binned surface-area heuristic (the `sah`
+//! module; [`BuildPreset::Sah`], the default) or by obvhs (PLOC plus reinsertion, optionally
+//! with pre-splits: the other presets). From that one binary build come three traversable
+//! layouts, chosen by [`BvhKind`]:
 //!
 //! - [`BvhKind::Wide8`] (the default): Tandem's own 8-wide BVH with exact float boxes in
 //!   structure-of-arrays form and leaves of up to eight triangles packed for SIMD, tested with the
@@ -10,8 +12,10 @@
 //! - [`BvhKind::Cwbvh`]: obvhs's compressed wide BVH8 traversed by obvhs.
 //! - [`BvhKind::Bvh2`]: obvhs's binary BVH (collapsed leaves) traversed by obvhs.
 //!
-//! The CWBVH nodes are always built, whatever the kind: a GPU tracer uploads
-//! [`Bvh::cwbvh_nodes`] with [`Bvh::triangles_bvh_order`] as they are.
+//! A GPU tracer uploads the CWBVH nodes ([`Bvh::cwbvh_nodes`] with
+//! [`Bvh::triangles_bvh_order`]) as they are. With the other layouts they are built the first
+//! time they are asked for (the same binary build again, over the hittable triangles the layout
+//! holds), so a CPU-only render neither spends the time nor holds the memory.
 //!
 //! Every layout reports the caller's *original* triangle index. Triangles that are degenerate
 //! (zero area) or have non-finite vertices are left out of the hierarchy, so they are never hit;
@@ -19,9 +23,11 @@
 
 mod huge;
 mod packet;
+mod sah;
 mod simd;
 pub mod wide;
 
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use glam::Vec3;
@@ -60,14 +66,19 @@ impl std::str::FromStr for BvhKind {
     }
 }
 
-/// How much effort the obvhs build spends (its `fast_build`, `medium_build`, `slow_build`
-/// presets). `Slow` pre-splits large triangles, so a triangle can sit in several leaves.
+/// How the binary hierarchy is built: Tandem's top-down binned SAH build (the default), or one
+/// of obvhs's PLOC presets (`fast_build`, `medium_build`, `slow_build`). `Slow` pre-splits
+/// large triangles, so a triangle can sit in several leaves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BuildPreset {
+    /// Top-down binned surface-area heuristic, 32 slabs per axis (the `sah` module): on the
+    /// generated city, whose wall and ground triangles are large among many small ones, it
+    /// traced the path tracer's rays 1.8× as fast as PLOC (`docs/performance.md`).
+    #[default]
+    Sah,
     /// obvhs `fast_build`.
     Fast,
     /// obvhs `medium_build`.
-    #[default]
     Medium,
     /// obvhs `slow_build` (pre-splits).
     Slow,
@@ -77,19 +88,23 @@ impl std::str::FromStr for BuildPreset {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
+            "sah" => Ok(BuildPreset::Sah),
             "fast" => Ok(BuildPreset::Fast),
             "medium" => Ok(BuildPreset::Medium),
             "slow" => Ok(BuildPreset::Slow),
             _ => Err(format!(
-                "unknown build preset `{s}`: expected fast, medium or slow"
+                "unknown build preset `{s}`: expected sah, fast, medium or slow"
             )),
         }
     }
 }
 
 impl BuildPreset {
+    /// The obvhs parameters of the preset (for `Sah`, those of its leaf collapse and
+    /// reinsertion after the collapse: `medium_build`'s).
     fn params(self) -> BvhBuildParams {
         match self {
+            BuildPreset::Sah => BvhBuildParams::medium_build(),
             BuildPreset::Fast => BvhBuildParams::fast_build(),
             BuildPreset::Medium => BvhBuildParams::medium_build(),
             BuildPreset::Slow => BvhBuildParams::slow_build(),
@@ -102,7 +117,7 @@ impl BuildPreset {
 pub struct BvhOptions {
     /// The layout traversed on the CPU.
     pub kind: BvhKind,
-    /// The obvhs build preset.
+    /// How the binary hierarchy is built.
     pub preset: BuildPreset,
     /// With [`BvhKind::Wide8`], scenes of at most this many hittable triangles answer batches of
     /// closest-hit and occlusion queries ([`Bvh::intersect_batch`], [`Bvh::occluded_batch`]) by
@@ -141,13 +156,41 @@ enum Layout {
     Wide8(wide::Wide8),
 }
 
-/// A BVH over a triangle soup with triangles reordered into leaf order.
-pub struct Bvh {
+/// The CWBVH with its triangles in leaf order, as a GPU uploads them.
+struct CwbvhArrays {
     cwbvh: CwBvh,
     /// Triangles in CWBVH leaf order.
     tris: Vec<[Vec3; 3]>,
     /// For each CWBVH-order triangle, its index in the caller's array.
     original: Vec<u32>,
+}
+
+impl CwbvhArrays {
+    /// The CWBVH of `tris` (the hittable triangles; `valid[i]` is the caller's index of
+    /// `tris[i]`), built from `bvh2`, their binary tree.
+    fn new(bvh2: &Bvh2, tris: &[[Vec3; 3]], valid: &[u32], params: &BvhBuildParams) -> Self {
+        let cwbvh = bvh2_to_cwbvh(bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false);
+        let order = &cwbvh.primitive_indices;
+        CwbvhArrays {
+            tris: order.iter().map(|&i| tris[i as usize]).collect(),
+            original: order.iter().map(|&i| valid[i as usize]).collect(),
+            cwbvh,
+        }
+    }
+
+    fn empty() -> Self {
+        CwbvhArrays {
+            cwbvh: CwBvh::default(),
+            tris: Vec::new(),
+            original: Vec::new(),
+        }
+    }
+}
+
+/// A BVH over a triangle soup with triangles reordered into leaf order.
+pub struct Bvh {
+    /// The CWBVH: built with the BVH for [`BvhKind::Cwbvh`], else on first request.
+    cwbvh: OnceLock<CwbvhArrays>,
     layout: Layout,
     /// Every hittable triangle, for packet tracing of small scenes (see
     /// [`BvhOptions::packet_triangles`]).
@@ -216,9 +259,7 @@ impl Bvh {
             .collect();
         if valid.is_empty() {
             return Bvh {
-                cwbvh: CwBvh::default(),
-                tris: Vec::new(),
-                original: Vec::new(),
+                cwbvh: OnceLock::from(CwbvhArrays::empty()),
                 layout: Layout::Empty,
                 packet: None,
                 options,
@@ -226,45 +267,20 @@ impl Bvh {
                 build_time: start.elapsed(),
             };
         }
-        let src: Vec<BvhTriangle> = valid
-            .iter()
-            .map(|&i| {
-                let t = &triangles[i as usize];
-                BvhTriangle {
-                    v0: t[0].into(),
-                    v1: t[1].into(),
-                    v2: t[2].into(),
-                }
-            })
-            .collect();
+        let hittable: Vec<[Vec3; 3]> = valid.iter().map(|&i| triangles[i as usize]).collect();
         let params = options.preset.params();
-        let bvh2 = build_binary(&src, &params);
+        let bvh2 = build_binary(&hittable, options.preset);
 
-        let cwbvh = bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false);
-        let original: Vec<u32> = cwbvh
-            .primitive_indices
-            .iter()
-            .map(|&i| valid[i as usize])
-            .collect();
-        let tris = original.iter().map(|&i| triangles[i as usize]).collect();
-
+        let cwbvh = OnceLock::new();
         let layout = match options.kind {
-            BvhKind::Cwbvh => Layout::Cwbvh,
+            BvhKind::Cwbvh => {
+                let _ = cwbvh.set(CwbvhArrays::new(&bvh2, &hittable, &valid, &params));
+                Layout::Cwbvh
+            }
             BvhKind::Wide8 => Layout::Wide8(wide::Wide8::from_bvh2(&bvh2, triangles, &valid)),
             BvhKind::Bvh2 => {
                 let mut b = bvh2;
-                obvhs::bvh2::leaf_collapser::collapse(
-                    &mut b,
-                    params.max_prims_per_leaf.clamp(1, 255),
-                    params.collapse_traversal_cost,
-                );
-                let mut opt = obvhs::bvh2::reinsertion::ReinsertionOptimizer::default();
-                opt.run(
-                    &mut b,
-                    params.reinsertion_batch_ratio
-                        * params.post_collapse_reinsertion_batch_ratio_multiplier,
-                    None,
-                );
+                collapse_leaves(&mut b, &params);
                 let original: Vec<u32> = b
                     .primitive_indices
                     .iter()
@@ -286,8 +302,6 @@ impl Bvh {
         };
         Bvh {
             cwbvh,
-            tris,
-            original,
             layout,
             packet,
             options,
@@ -296,7 +310,8 @@ impl Bvh {
         }
     }
 
-    /// Wall time the build took (binary build, CWBVH conversion and the CPU layout).
+    /// Wall time the build took (binary build and the CPU layout; with [`BvhKind::Cwbvh`], the
+    /// CWBVH conversion, which other layouts do on first request).
     pub fn build_time(&self) -> Duration {
         self.build_time
     }
@@ -311,32 +326,80 @@ impl Bvh {
         self.input_count
     }
 
+    /// The CWBVH, built now if it was not built with the BVH.
+    fn cwbvh(&self) -> &CwbvhArrays {
+        self.cwbvh.get_or_init(|| {
+            // The hittable triangles in the caller's order, as the build saw them, so the
+            // binary tree is the one the layout was derived from.
+            let (valid, tris) = self.hittable_triangles();
+            if tris.is_empty() {
+                return CwbvhArrays::empty();
+            }
+            let bvh2 = build_binary(&tris, self.options.preset);
+            CwbvhArrays::new(&bvh2, &tris, &valid, &self.options.preset.params())
+        })
+    }
+
+    /// The hittable triangles (those the hierarchy holds), in the order the caller passed them:
+    /// each one's index in the caller's array, and its vertices.
+    pub fn hittable_triangles(&self) -> (Vec<u32>, Vec<[Vec3; 3]>) {
+        let mut held = self.held_triangles();
+        held.sort_unstable_by_key(|&(i, _)| i);
+        held.dedup_by_key(|&mut (i, _)| i);
+        held.into_iter().unzip()
+    }
+
+    /// The caller's index and vertices of every triangle the CPU layout holds (a triangle can
+    /// appear more than once).
+    fn held_triangles(&self) -> Vec<(u32, [Vec3; 3])> {
+        match &self.layout {
+            Layout::Empty => Vec::new(),
+            Layout::Wide8(w) => w.triangles(),
+            Layout::Bvh2(b) => b
+                .original
+                .iter()
+                .copied()
+                .zip(b.tris.iter().copied())
+                .collect(),
+            Layout::Cwbvh => {
+                let c = self.cwbvh.get().expect("built with the BVH");
+                c.original
+                    .iter()
+                    .copied()
+                    .zip(c.tris.iter().copied())
+                    .collect()
+            }
+        }
+    }
+
     /// The obvhs CWBVH8 nodes, `repr(C)` and `Pod`, for upload to a GPU as they are. Empty
-    /// when no triangle is hittable.
+    /// when no triangle is hittable. Unless the BVH was built as [`BvhKind::Cwbvh`], the first
+    /// call builds them (as long as the binary build again).
     pub fn cwbvh_nodes(&self) -> &[obvhs::cwbvh::node::CwBvhNode] {
-        &self.cwbvh.nodes
+        &self.cwbvh().cwbvh.nodes
     }
 
     /// Triangles in CWBVH order: leaf primitive indices of [`Bvh::cwbvh_nodes`] index this array
     /// directly. With the `Slow` preset (pre-splits) a triangle can appear more than once.
+    /// Builds the CWBVH as [`Bvh::cwbvh_nodes`] does.
     pub fn triangles_bvh_order(&self) -> &[[Vec3; 3]] {
-        &self.tris
+        &self.cwbvh().tris
     }
 
     /// For each entry of [`Bvh::triangles_bvh_order`], the index of the triangle the caller
     /// passed to [`Bvh::build`].
     pub fn original_indices(&self) -> &[u32] {
-        &self.original
+        &self.cwbvh().original
     }
 
     /// Number of triangle references in the CWBVH leaves (can exceed the hittable triangle
-    /// count with pre-splits).
+    /// count with pre-splits). Builds the CWBVH as [`Bvh::cwbvh_nodes`] does.
     pub fn triangle_count(&self) -> usize {
-        self.tris.len()
+        self.cwbvh().tris.len()
     }
 
-    /// Bytes held by the CPU traversal layout (nodes plus triangles), not counting the CWBVH
-    /// kept for upload.
+    /// Bytes held by the CPU traversal layout (nodes plus triangles), not counting a CWBVH
+    /// built for upload.
     pub fn layout_bytes(&self) -> usize {
         match &self.layout {
             Layout::Empty => 0,
@@ -346,9 +409,10 @@ impl Bvh {
                     + b.original.len() * 4
             }
             Layout::Cwbvh => {
-                self.cwbvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
-                    + self.tris.len() * 36
-                    + self.original.len() * 4
+                let c = self.cwbvh();
+                c.cwbvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
+                    + c.tris.len() * 36
+                    + c.original.len() * 4
             }
             Layout::Wide8(w) => {
                 w.memory_bytes() + self.packet.as_ref().map_or(0, |p| p.memory_bytes())
@@ -361,7 +425,7 @@ impl Bvh {
         match &self.layout {
             Layout::Empty => 0,
             Layout::Bvh2(b) => b.bvh2.nodes.len(),
-            Layout::Cwbvh => self.cwbvh.nodes.len(),
+            Layout::Cwbvh => self.cwbvh().cwbvh.nodes.len(),
             Layout::Wide8(w) => w.node_count(),
         }
     }
@@ -375,13 +439,14 @@ impl Bvh {
             Layout::Empty => Hit::MISS,
             Layout::Wide8(w) => w.intersect(ray),
             Layout::Cwbvh => {
+                let c = self.cwbvh();
                 let pre = WatertightRay::new(ray);
                 let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
                 let mut rh = RayHit::none();
                 let mut best = Hit::MISS;
                 let mut r = *ray;
-                self.cwbvh.ray_traverse(bray, &mut rh, |_, id| {
-                    closest_candidate(&pre, &mut r, &self.tris[id], self.original[id], &mut best)
+                c.cwbvh.ray_traverse(bray, &mut rh, |_, id| {
+                    closest_candidate(&pre, &mut r, &c.tris[id], c.original[id], &mut best)
                 });
                 best
             }
@@ -408,10 +473,11 @@ impl Bvh {
             Layout::Empty => false,
             Layout::Wide8(w) => w.occluded(ray),
             Layout::Cwbvh => {
+                let c = self.cwbvh();
                 let pre = WatertightRay::new(ray);
                 let bray = BvhRay::new(ray.o().into(), ray.d().into(), ray.tmin, ray.tmax);
-                !self.cwbvh.ray_traverse_miss(bray, |_, id| {
-                    pre.intersect(ray, &self.tris[id])
+                !c.cwbvh.ray_traverse_miss(bray, |_, id| {
+                    pre.intersect(ray, &c.tris[id])
                         .map_or(f32::INFINITY, |h| h.t)
                 })
             }
@@ -533,9 +599,57 @@ fn closest_candidate(
     }
 }
 
-/// The obvhs binary build (PLOC, optional pre-splits, reinsertion) with one primitive per leaf,
-/// before any leaf collapse: the common source of every layout.
-fn build_binary(tris: &[BvhTriangle], params: &BvhBuildParams) -> Bvh2 {
+/// The binary BVH of `tris` built with `preset`, its leaves collapsed to at most eight
+/// triangles where obvhs's traversal cost says so and reinserted again (obvhs's
+/// `build_bvh2_from_tris` with this module's builders): the layout [`BvhKind::Bvh2`] traverses
+/// and a GPU's binary layout starts from. Leaves index `primitive_indices`, which index `tris`.
+pub fn collapsed_bvh2(tris: &[[Vec3; 3]], preset: BuildPreset) -> Bvh2 {
+    let mut b = build_binary(tris, preset);
+    if !b.nodes.is_empty() {
+        collapse_leaves(&mut b, &preset.params());
+    }
+    b
+}
+
+/// obvhs's leaf collapse and the reinsertion after it.
+fn collapse_leaves(b: &mut Bvh2, params: &BvhBuildParams) {
+    obvhs::bvh2::leaf_collapser::collapse(
+        b,
+        params.max_prims_per_leaf.clamp(1, 255),
+        params.collapse_traversal_cost,
+    );
+    obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(
+        b,
+        params.reinsertion_batch_ratio * params.post_collapse_reinsertion_batch_ratio_multiplier,
+        None,
+    );
+}
+
+/// The binary build of `preset` over `tris` (hittable triangles) with one primitive per leaf,
+/// before any leaf collapse: the common source of every layout. Leaves index `tris`.
+fn build_binary(tris: &[[Vec3; 3]], preset: BuildPreset) -> Bvh2 {
+    if preset == BuildPreset::Sah {
+        let mut refs: Vec<sah::Reference> = tris
+            .iter()
+            .enumerate()
+            .map(|(i, t)| sah::Reference {
+                min: t[0].min(t[1]).min(t[2]).into(),
+                max: t[0].max(t[1]).max(t[2]).into(),
+                index: i as u32,
+            })
+            .collect();
+        return sah::build(&mut refs);
+    }
+    let params = preset.params();
+    let tris: Vec<BvhTriangle> = tris
+        .iter()
+        .map(|t| BvhTriangle {
+            v0: t[0].into(),
+            v1: t[1].into(),
+            v2: t[2].into(),
+        })
+        .collect();
+    let tris = &tris[..];
     use obvhs::ploc::PlocBuilder;
     let mut bvh2 = if params.pre_split {
         let mut largest_half_area = 0.0f32;

@@ -710,6 +710,22 @@ impl Wide8 {
         out
     }
 
+    /// The caller's index and vertices of every triangle in the leaves, leaf by leaf (with
+    /// pre-splits a triangle appears once per leaf it is in).
+    pub(crate) fn triangles(&self) -> Vec<(u32, [Vec3; 3])> {
+        let mut out = Vec::with_capacity(self.packets.len() * P);
+        for p in self.packets.iter() {
+            for lane in 0..P {
+                // Unused lanes repeat the packet's last triangle.
+                if lane > 0 && p.id[lane] == p.id[lane - 1] {
+                    continue;
+                }
+                out.push((p.id[lane], p.triangle(lane)));
+            }
+        }
+        out
+    }
+
     /// Number of wide nodes.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
