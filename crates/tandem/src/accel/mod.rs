@@ -277,7 +277,10 @@ impl Bvh {
                 let _ = cwbvh.set(CwbvhArrays::new(&bvh2, &hittable, &valid, &params));
                 Layout::Cwbvh
             }
-            BvhKind::Wide8 => Layout::Wide8(wide::Wide8::from_bvh2(&bvh2, triangles, &valid)),
+            BvhKind::Wide8 => {
+                drop(hittable);
+                Layout::Wide8(wide::Wide8::from_bvh2(bvh2, triangles, &valid))
+            }
             BvhKind::Bvh2 => {
                 let mut b = bvh2;
                 collapse_leaves(&mut b, &params);

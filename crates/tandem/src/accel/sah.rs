@@ -4,7 +4,8 @@
 //! The input is a list of references: a box and the primitive it stands for (a whole triangle,
 //! or one piece of a pre-split triangle). Each node bins its references' centroids into
 //! [`BINS`] slabs along each axis, sweeps the slab boundaries for the least
-//! `A_left · N_left + A_right · N_right`, and partitions the references at the best boundary;
+//! `A_left · N_left + A_right · N_right`, and partitions the references at the best boundary
+//! (nodes of at most [`SWEEP`] references sort them per axis and sweep every boundary instead);
 //! the recursion goes down to one reference per leaf, since the layouts decide their own leaves
 //! from the finished tree (`wide::Wide8::from_bvh2`'s bottom-up cost, obvhs's leaf collapse).
 //! References whose centroids coincide are split in half by count. Subtrees of more than
@@ -90,11 +91,11 @@ struct Bins {
 }
 
 impl Bins {
-    fn new() -> Box<Bins> {
-        Box::new(Bins {
+    fn new() -> Bins {
+        Bins {
             bounds: [[Bounds::EMPTY; BINS]; 3],
             count: [[0; BINS]; 3],
-        })
+        }
     }
 
     fn merge(&mut self, o: &Bins) {
@@ -317,6 +318,9 @@ fn subtree(
 /// part (at least one, at most `n − 1`) and the bounds of both parts.
 fn split(refs: &mut [Reference], bounds: &Bounds) -> (usize, Bounds, Bounds) {
     let n = refs.len();
+    if n <= SWEEP {
+        return sweep(refs);
+    }
     let binner = Binner::new(&bounds.centroids);
     let bins = if n > PARALLEL_BINNING {
         use rayon::prelude::*;
@@ -351,6 +355,54 @@ fn split(refs: &mut [Reference], bounds: &Bounds) -> (usize, Bounds, Bounds) {
     }
     // Every centroid in one slab of every axis (coincident centroids): halve by count.
     let mid = n / 2;
+    (mid, bounds_of(&refs[..mid]), bounds_of(&refs[mid..]))
+}
+
+/// Nodes of at most this many references are split by the exact sweep ([`sweep`]) instead of
+/// bins: about as fast there (the bins' 6 KB would be cleared for a handful of references), and
+/// exact.
+const SWEEP: usize = 32;
+
+/// The exact SAH split of a small node: per axis, the references sorted by centroid and every
+/// boundary between them evaluated. Reorders `refs` into the chosen order.
+fn sweep(refs: &mut [Reference]) -> (usize, Bounds, Bounds) {
+    let n = refs.len();
+    debug_assert!((2..=SWEEP).contains(&n));
+    let mut best = (f32::INFINITY, 0usize, n / 2);
+    let mut orders = [[0u8; SWEEP]; 3];
+    for (a, order) in orders.iter_mut().enumerate() {
+        let order = &mut order[..n];
+        for (i, o) in order.iter_mut().enumerate() {
+            *o = i as u8;
+        }
+        order.sort_unstable_by(|&x, &y| {
+            refs[x as usize].centroid()[a].total_cmp(&refs[y as usize].centroid()[a])
+        });
+        let mut right = [0.0f32; SWEEP];
+        let mut acc = Aabb::INVALID;
+        for k in (1..n).rev() {
+            let r = &refs[order[k] as usize];
+            acc.min = acc.min.min(r.min);
+            acc.max = acc.max.max(r.max);
+            right[k] = acc.half_area() * (n - k) as f32;
+        }
+        let mut acc = Aabb::INVALID;
+        for k in 1..n {
+            let r = &refs[order[k - 1] as usize];
+            acc.min = acc.min.min(r.min);
+            acc.max = acc.max.max(r.max);
+            let cost = acc.half_area() * k as f32 + right[k];
+            if cost < best.0 {
+                best = (cost, a, k);
+            }
+        }
+    }
+    let (_, axis, mid) = best;
+    let mut sorted = [refs[0]; SWEEP];
+    for (k, &i) in orders[axis][..n].iter().enumerate() {
+        sorted[k] = refs[i as usize];
+    }
+    refs.copy_from_slice(&sorted[..n]);
     (mid, bounds_of(&refs[..mid]), bounds_of(&refs[mid..]))
 }
 

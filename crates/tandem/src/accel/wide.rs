@@ -519,8 +519,17 @@ impl PacketHits {
 
 impl Wide8 {
     /// Derives the wide layout from an obvhs binary BVH whose primitive indices index `valid`,
-    /// which in turn holds indices into the caller's `triangles`.
-    pub(crate) fn from_bvh2(bvh2: &Bvh2, triangles: &[[Vec3; 3]], valid: &[u32]) -> Wide8 {
+    /// which in turn holds indices into the caller's `triangles`. The binary tree is dropped
+    /// before the arrays move to their final (huge-page) memory, so the two copies of the wide
+    /// arrays never coexist with it: at 10 million triangles that is about a gigabyte less at
+    /// the build's peak.
+    pub(crate) fn from_bvh2(bvh2: Bvh2, triangles: &[[Vec3; 3]], valid: &[u32]) -> Wide8 {
+        let w = Self::build(&bvh2, triangles, valid);
+        drop(bvh2);
+        w.finish()
+    }
+
+    fn build(bvh2: &Bvh2, triangles: &[[Vec3; 3]], valid: &[u32]) -> Builder {
         let n = bvh2.nodes.len();
         // Pre-order list of binary nodes, then bottom-up counts and SAH costs.
         let mut order = Vec::with_capacity(n);
@@ -570,7 +579,7 @@ impl Wide8 {
         if leaf[0] {
             collect_prims(bvh2, 0, &mut prims);
             w.root = w.push_leaf(&prims, triangles, valid);
-            return w.finish();
+            return w;
         }
         w.nodes.push(empty_node());
         // (binary node, wide node index, depth) still to fill.
@@ -613,7 +622,7 @@ impl Wide8 {
             }
             w.nodes[wi] = out;
         }
-        w.finish()
+        w
     }
 }
 
