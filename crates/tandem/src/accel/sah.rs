@@ -486,6 +486,26 @@ mod tests {
     }
 
     #[test]
+    fn huge_and_flat_extents_build_valid_trees() {
+        // Boxes near f32::MAX (their extents overflow to infinity, so areas are infinite or
+        // NaN), all flat in one axis, and more than the sweep's node size with one centroid.
+        let mut boxes = Vec::new();
+        for i in 0..200 {
+            let x = (i as f32 - 100.0) * 3.0e36;
+            boxes.push((
+                Vec3A::new(x, -3.0e38, 0.0),
+                Vec3A::new(x + 1.0e36, 3.0e38, 0.0),
+            ));
+        }
+        for i in 0..100 {
+            boxes.push((Vec3A::splat(-1.0 - i as f32), Vec3A::splat(1.0 + i as f32)));
+        }
+        let mut refs = refs_of(&boxes);
+        let bvh = build(&mut refs);
+        check(&bvh, &refs_of(&boxes));
+    }
+
+    #[test]
     fn one_and_two_references() {
         let mut one = refs_of(&[(Vec3A::ZERO, Vec3A::ONE)]);
         let bvh = build(&mut one);
