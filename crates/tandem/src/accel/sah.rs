@@ -436,7 +436,8 @@ mod tests {
                 let p = bvh.primitive_indices[node.first_index as usize] as usize;
                 assert!(!seen[p]);
                 seen[p] = true;
-                let r = refs.iter().find(|r| r.index as usize == p).unwrap();
+                let r = &refs[p];
+                assert_eq!(r.index as usize, p);
                 assert_eq!(node.aabb().min, r.min);
                 assert_eq!(node.aabb().max, r.max);
             } else {
@@ -461,7 +462,7 @@ mod tests {
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         let mut boxes = Vec::new();
-        for _ in 0..20_000 {
+        for _ in 0..70_000 {
             let c = Vec3A::new(next(), next(), next()) * 100.0;
             let e = Vec3A::new(next(), next(), next());
             boxes.push((c - e, c + e));
@@ -479,10 +480,21 @@ mod tests {
         let original = refs.clone();
         let bvh = build(&mut refs);
         check(&bvh, &original);
-        // The same tree again (positions do not depend on task scheduling).
+        // The same tree on one thread (positions do not depend on task scheduling; 71,100
+        // references take the parallel binning and the parallel subtrees).
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
         let mut again = refs_of(&boxes);
-        let bvh2 = build(&mut again);
+        let bvh2 = one.install(|| build(&mut again));
         assert_eq!(bvh.primitive_indices, bvh2.primitive_indices);
+        for (a, b) in bvh.nodes.iter().zip(&bvh2.nodes) {
+            assert_eq!(
+                (a.aabb(), a.prim_count, a.first_index),
+                (b.aabb(), b.prim_count, b.first_index)
+            );
+        }
     }
 
     #[test]
