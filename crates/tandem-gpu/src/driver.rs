@@ -205,7 +205,10 @@ impl<'a> SceneArrays<'a> {
     fn new(bvh: &'a Bvh, layout: GpuLayout) -> Result<SceneArrays<'a>, GpuError> {
         let (nodes, node_size, node_count, mut tris, depth, max_depth, build) = match layout {
             GpuLayout::Cwbvh => {
+                // The `Bvh` builds its CWBVH on this first request unless it is its CPU layout.
+                let start = std::time::Instant::now();
                 let nodes = bvh.cwbvh_nodes();
+                let build = start.elapsed();
                 let tris: Vec<GpuTriangle> = bvh
                     .triangles_bvh_order()
                     .iter()
@@ -222,7 +225,7 @@ impl<'a> SceneArrays<'a> {
                     tris,
                     bvh_depth(nodes),
                     STACK_SIZE,
-                    std::time::Duration::ZERO,
+                    build,
                 )
             }
             GpuLayout::Bvh2 => {

@@ -234,7 +234,8 @@ pub struct SceneInfo {
     pub triangle_bindings: usize,
     /// Depth of the hierarchy as the kernel walks it (root = 1).
     pub depth: usize,
-    /// Time spent building the layout on the CPU (zero for the CWBVH, which the [`Bvh`] holds).
+    /// Time spent building the layout on the CPU (for the CWBVH, the [`Bvh`]'s conversion on
+    /// first request; about zero when the `Bvh` was built as `BvhKind::Cwbvh`).
     pub build: Duration,
 }
 
