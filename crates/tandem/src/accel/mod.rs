@@ -903,6 +903,93 @@ mod tests {
         }
     }
 
+    /// Mean nodes visited (boxes entered) per closest-hit ray when the binary tree `b` of
+    /// `tris` (one triangle per leaf) is walked nearer child first, culling boxes beyond the
+    /// closest hit so far: the traversal work a tree costs for these rays.
+    fn nodes_per_ray(b: &Bvh2, tris: &[[Vec3; 3]], rays: &[Ray]) -> f64 {
+        let entry = |n: &obvhs::bvh2::node::Bvh2Node, o: Vec3, inv: Vec3, tmax: f32| {
+            let lo = (Vec3::from(n.aabb().min) - o) * inv;
+            let hi = (Vec3::from(n.aabb().max) - o) * inv;
+            let near = lo.min(hi).max_element().max(0.0);
+            let far = lo.max(hi).min_element().min(tmax);
+            (near <= far).then_some(near)
+        };
+        let mut visits = 0usize;
+        for ray in rays {
+            let pre = WatertightRay::new(ray);
+            let (o, inv) = (ray.o(), ray.d().recip());
+            let mut r = *ray;
+            let mut stack = vec![(0usize, 0.0f32)];
+            while let Some((i, d)) = stack.pop() {
+                if d > r.tmax {
+                    continue;
+                }
+                visits += 1;
+                let n = &b.nodes[i];
+                if n.is_leaf() {
+                    let tri = &tris[b.primitive_indices[n.first_index as usize] as usize];
+                    if let Some(h) = pre.intersect(&r, tri) {
+                        r.tmax = h.t;
+                    }
+                    continue;
+                }
+                let (c0, c1) = (n.first_index as usize, n.first_index as usize + 1);
+                let e0 = entry(&b.nodes[c0], o, inv, r.tmax);
+                let e1 = entry(&b.nodes[c1], o, inv, r.tmax);
+                match (e0, e1) {
+                    (Some(a), Some(b)) if a <= b => stack.extend([(c1, b), (c0, a)]),
+                    (Some(a), Some(b)) => stack.extend([(c0, a), (c1, b)]),
+                    (Some(a), None) => stack.push((c0, a)),
+                    (None, Some(b)) => stack.push((c1, b)),
+                    (None, None) => {}
+                }
+            }
+        }
+        visits as f64 / rays.len() as f64
+    }
+
+    /// The reason the SAH build is the default: on the generated city (large façade, roof and
+    /// ground triangles among small window boxes) camera rays over the town enter far fewer
+    /// boxes of its tree than of PLOC's (measured at 2 · 10⁵ triangles: 19.9 against 31.3 nodes
+    /// per ray; docs/performance.md: at 10⁶ the path tracer's rays visited 6.0 wide nodes each
+    /// instead of 11.9 and traced 1.9× as fast).
+    #[test]
+    fn camera_rays_over_the_city_enter_fewer_boxes_of_the_sah_tree() {
+        let city = crate::scene::generate::city::generate(200_000, 1).expect("generates");
+        let tris: Vec<[Vec3; 3]> = city
+            .mesh
+            .positions
+            .iter()
+            .copied()
+            .filter(triangle_is_hittable)
+            .collect();
+        // A 64 × 48 pinhole from the generator's own view, 60° wide.
+        let (eye, at) = city.view;
+        let w = (at - eye).normalize();
+        let u = w.cross(Vec3::Y).normalize();
+        let v = u.cross(w);
+        let half = (30.0f32).to_radians().tan();
+        let rays: Vec<Ray> = (0..48 * 64)
+            .map(|i| {
+                let (x, y) = ((i % 64) as f32 + 0.5, (i / 64) as f32 + 0.5);
+                let dx = (2.0 * x / 64.0 - 1.0) * half;
+                let dy = (1.0 - 2.0 * y / 48.0) * half * 0.75;
+                Ray::new(eye, (w + dx * u + dy * v).normalize(), 0.0, f32::INFINITY)
+            })
+            .collect();
+        let sah = build_binary(&tris, BuildPreset::Sah);
+        let ploc = build_binary(&tris, BuildPreset::Medium);
+        let (ts, tp) = (
+            nodes_per_ray(&sah, &tris, &rays),
+            nodes_per_ray(&ploc, &tris, &rays),
+        );
+        eprintln!(
+            "city of {} triangles: {ts:.1} nodes per camera ray in the SAH tree, {tp:.1} in PLOC's",
+            tris.len()
+        );
+        assert!(ts < 0.8 * tp, "SAH {ts} against PLOC {tp}");
+    }
+
     #[test]
     fn presplit_builds_report_original_indices() {
         // Long thin triangles get pre-split by the slow preset.
