@@ -127,14 +127,15 @@ impl Binner {
         }
     }
 
+    /// The slab of centroid `c` along `axis`.
+    #[inline(always)]
+    fn bin(&self, c: Vec3A, axis: usize) -> usize {
+        (((c[axis] - self.lo[axis]) * self.scale[axis]).max(0.0) as usize).min(BINS - 1)
+    }
+
     #[inline(always)]
     fn bins(&self, c: Vec3A) -> [usize; 3] {
-        let b = ((c - self.lo) * self.scale).max(Vec3A::ZERO);
-        [
-            (b.x as usize).min(BINS - 1),
-            (b.y as usize).min(BINS - 1),
-            (b.z as usize).min(BINS - 1),
-        ]
+        [self.bin(c, 0), self.bin(c, 1), self.bin(c, 2)]
     }
 
     fn fill(&self, refs: &[Reference], bins: &mut Bins) {
@@ -268,48 +269,30 @@ fn subtree(
     let (left_refs, right_refs) = refs.split_at_mut(mid);
     let left_below_index = below_index + 2;
     let right_below_index = left_below_index + left_below.len();
+    let mut left_task = || {
+        subtree(
+            left_refs,
+            offset,
+            left,
+            &mut left_node[0],
+            left_below,
+            left_below_index,
+        )
+    };
+    let mut right_task = || {
+        subtree(
+            right_refs,
+            offset + mid,
+            right,
+            &mut right_node[0],
+            right_below,
+            right_below_index,
+        )
+    };
     let (dl, dr) = if n > PARALLEL {
-        rayon::join(
-            || {
-                subtree(
-                    left_refs,
-                    offset,
-                    left,
-                    &mut left_node[0],
-                    left_below,
-                    left_below_index,
-                )
-            },
-            || {
-                subtree(
-                    right_refs,
-                    offset + mid,
-                    right,
-                    &mut right_node[0],
-                    right_below,
-                    right_below_index,
-                )
-            },
-        )
+        rayon::join(left_task, right_task)
     } else {
-        (
-            subtree(
-                left_refs,
-                offset,
-                left,
-                &mut left_node[0],
-                left_below,
-                left_below_index,
-            ),
-            subtree(
-                right_refs,
-                offset + mid,
-                right,
-                &mut right_node[0],
-                right_below,
-                right_below_index,
-            ),
-        )
+        (left_task(), right_task())
     };
     1 + dl.max(dr)
 }
@@ -343,7 +326,7 @@ fn split(refs: &mut [Reference], bounds: &Bounds) -> (usize, Bounds, Bounds) {
         // Two-pointer partition: references whose slab is left of `s.bin` first.
         let (mut i, mut j) = (0usize, n);
         while i < j {
-            if binner.bins(refs[i].centroid())[s.axis] < s.bin {
+            if binner.bin(refs[i].centroid(), s.axis) < s.bin {
                 i += 1;
             } else {
                 j -= 1;
