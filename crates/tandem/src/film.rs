@@ -692,8 +692,110 @@ pub struct OwnSums<'a> {
     fixed: Fixed,
     sums: Vec<Block>,
     splats: Vec<Block>,
+    /// Adds whose block was prefetched and that wait for it to arrive ([`Delayed`]).
+    delayed: Delayed,
     light_paths: u64,
     clamped: u64,
+}
+
+/// How many adds a writer's own sums hold back after prefetching their blocks. A pixel's
+/// block is usually not in cache when its sample ends (a pass visits a tile again only after
+/// the whole image: 64 bytes per pixel, 4 MiB at 256²), and splats land anywhere on the film:
+/// the read-modify-write of the block was three quarters of `add_sample` and nine tenths of
+/// `record_splat` in `perf` profiles (path tracing the diffuse Cornell box, two-way path
+/// tracing the sphere box). Adding each value `DELAY` adds later, after a prefetch, hides that
+/// latency; the adds are integer (wrapping) additions, so their order does not change a bit.
+const DELAY: usize = 16;
+
+/// An add waiting in [`Delayed`]: the fixed-point value, the pixel, and whether it is a splat.
+#[derive(Clone, Copy, Debug, Default)]
+struct PendingAdd {
+    v: [i128; 3],
+    pixel: u32,
+    splat: bool,
+}
+
+/// A ring of the last [`DELAY`] adds: `len` entries, the oldest at `next` once it is full.
+#[derive(Debug)]
+struct Delayed {
+    entries: [PendingAdd; DELAY],
+    next: usize,
+    len: usize,
+}
+
+impl Default for Delayed {
+    fn default() -> Self {
+        Delayed {
+            entries: [PendingAdd::default(); DELAY],
+            next: 0,
+            len: 0,
+        }
+    }
+}
+
+/// Asks the processor to bring `block`'s cache line in (a hint: it never faults and changes
+/// nothing else).
+#[inline(always)]
+fn prefetch(block: &Block) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch of any address is only a hint; this one is a valid reference.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(
+            (block as *const Block).cast::<i8>(),
+            std::arch::x86_64::_MM_HINT_T0,
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = block;
+}
+
+/// Adds `v` to `block`'s sums and one to its count.
+#[inline(always)]
+fn add_to(block: &mut Block, v: [i128; 3]) {
+    for (acc, v) in block.sum.iter_mut().zip(v) {
+        *acc = acc.wrapping_add(v);
+    }
+    block.count += 1;
+}
+
+impl OwnSums<'_> {
+    /// Prefetches the block of `add` and holds it back, adding the oldest held add when
+    /// [`DELAY`] are waiting.
+    #[inline(always)]
+    fn push(&mut self, add: PendingAdd) {
+        let blocks = if add.splat { &self.splats } else { &self.sums };
+        prefetch(&blocks[add.pixel as usize]);
+        let slot = self.delayed.next;
+        if self.delayed.len == DELAY {
+            let old = self.delayed.entries[slot];
+            self.apply(old);
+        } else {
+            self.delayed.len += 1;
+        }
+        self.delayed.entries[slot] = add;
+        self.delayed.next = (slot + 1) % DELAY;
+    }
+
+    #[inline(always)]
+    fn apply(&mut self, add: PendingAdd) {
+        let blocks = if add.splat {
+            &mut self.splats
+        } else {
+            &mut self.sums
+        };
+        add_to(&mut blocks[add.pixel as usize], add.v);
+    }
+
+    /// Adds every held add.
+    fn drain(&mut self) {
+        let len = std::mem::take(&mut self.delayed.len);
+        let first = (self.delayed.next + DELAY - len) % DELAY;
+        for k in 0..len {
+            let add = self.delayed.entries[(first + k) % DELAY];
+            self.apply(add);
+        }
+        self.delayed.next = 0;
+    }
 }
 
 impl<'a> FilmWriter<'a> {
@@ -710,6 +812,7 @@ impl<'a> FilmWriter<'a> {
             fixed: film.fixed,
             sums: zeroed_blocks(film.pixels.len()),
             splats: Vec::new(),
+            delayed: Delayed::default(),
             light_paths: 0,
             clamped: 0,
         })
@@ -723,11 +826,11 @@ impl<'a> FilmWriter<'a> {
             FilmWriter::Own(own) => {
                 let (v, clamped) = own.fixed.rgb(l);
                 own.clamped += clamped as u64;
-                let s = &mut own.sums[pixel as usize];
-                for (acc, v) in s.sum.iter_mut().zip(v) {
-                    *acc = acc.wrapping_add(v);
-                }
-                s.count += 1;
+                own.push(PendingAdd {
+                    v,
+                    pixel,
+                    splat: false,
+                });
             }
         }
     }
@@ -748,11 +851,11 @@ impl<'a> FilmWriter<'a> {
                 }
                 let (v, clamped) = own.fixed.rgb(l);
                 own.clamped += clamped as u64;
-                let s = &mut own.splats[i];
-                for (acc, v) in s.sum.iter_mut().zip(v) {
-                    *acc = acc.wrapping_add(v);
-                }
-                s.count += 1;
+                own.push(PendingAdd {
+                    v,
+                    pixel: i as u32,
+                    splat: true,
+                });
                 true
             }
         }
@@ -772,6 +875,7 @@ impl<'a> FilmWriter<'a> {
         let FilmWriter::Own(own) = self else {
             return;
         };
+        own.drain();
         let film = own.film;
         let merge = |to: &[AtomicBlock], from: &mut [Block]| {
             for (p, s) in to.iter().zip(from.iter_mut()) {
