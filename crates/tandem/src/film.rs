@@ -678,6 +678,9 @@ pub fn peak_radiance(scene: &Scene) -> f32 {
 /// locked read-modify-writes per sample (two limbs per channel and the count; fewer when a high
 /// limb has nothing to add), each of which stalls the core, at the price of 64 bytes per pixel per
 /// worker, and as much again for splats once the worker splats.
+// One writer per worker, made once and kept where it is: the own variant's ring of held adds
+// (about 1 KiB) is cheaper in place than behind a pointer on every add.
+#[allow(clippy::large_enum_variant)]
 pub enum FilmWriter<'a> {
     /// Atomic adds into the film.
     Shared(&'a Film),
