@@ -750,6 +750,51 @@ fn cbdpt_with_a_small_pool_and_three_connections_agrees_with_pt() {
 }
 
 #[test]
+fn twoway_with_one_light_path_per_pixel_or_an_odd_share_agrees_with_pt() {
+    // The default traces a light subpath for a quarter of the pixels (the other tests run it);
+    // one per pixel has the lens connections' count at 1, and an odd share (583 of 2304) a
+    // count the weights must carry exactly, or the caustic-free box would show the bias.
+    for (pool, label) in [
+        (
+            48 * 48,
+            "scenes/cornell-box.toml, twoway, one light path per pixel",
+        ),
+        (
+            48 * 48 / 4 + 7,
+            "scenes/cornell-box.toml, twoway, 583 light paths per sample index",
+        ),
+    ] {
+        let mut scene = shipped_cornell_box(48, 16, 8);
+        scene.settings.pool = pool;
+        assert_agrees_with_pt_at(&scene, IntegratorKind::TwoWay, 8, 12, 8, 0.04, label);
+    }
+}
+
+#[test]
+fn twoway_counts_only_the_light_paths_it_traces() {
+    // Splats are normalised by the light paths traced: a quarter of the work items' (rounded
+    // up per sample index), all of them with one per pixel.
+    let light_paths = |scene: &Scene| {
+        let shading = tandem::interaction::ShadingScene::new(scene);
+        let film = tandem::film::Film::new(scene.settings.width, scene.settings.height);
+        let bvh = tandem::accel::Bvh::build(&scene.mesh.positions, Default::default());
+        let tracer = tandem::tracer::CpuTracer::new(bvh);
+        let control = tandem::integrator::RenderControl::default();
+        let settings = &scene.settings;
+        tandem::integrator::render(&shading, settings, &tracer, &film, &options(), &control);
+        film.light_paths()
+    };
+    let mut scene = with(&shipped_cornell_box(10, 3, 4), IntegratorKind::TwoWay);
+    assert_eq!(
+        light_paths(&scene),
+        3 * 25,
+        "a quarter of 100 pixels, 3 samples each"
+    );
+    scene.settings.pool = 1000;
+    assert_eq!(light_paths(&scene), 3 * 100, "at most one per pixel");
+}
+
+#[test]
 fn cbdpt_image_does_not_depend_on_threads_tiles_or_waves() {
     // The pool is a function of the sample index, so the stages' split over workers, waves and
     // tiles changes no bit.

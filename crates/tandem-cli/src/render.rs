@@ -639,7 +639,9 @@ pub struct Overrides {
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(1..=RenderSettings::MAX_CONNECTIONS as i64))]
     pub connections: Option<u32>,
     /// cbdpt: light subpaths in the pool of each sample index, 0 to 1048576; 0 (the default)
-    /// takes one per four pixels, at most 65536 (overrides the scene file's render.pool).
+    /// takes one per four pixels, at most 65536. twoway: light subpaths traced per sample
+    /// index, at most one per pixel; 0 (the default) takes one per four pixels (overrides the
+    /// scene file's render.pool).
     #[arg(long, value_parser = RangedI64ValueParser::<u32>::new().range(0..=RenderSettings::MAX_POOL as i64))]
     pub pool: Option<u32>,
 }

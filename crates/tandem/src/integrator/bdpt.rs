@@ -200,6 +200,9 @@ struct Slot {
     vertices: u32,
     /// Connections to the pixel sum in flight.
     pending: u32,
+    /// Whether the work item traces a light subpath ([`traces_light_path`]; only for
+    /// [`Stage::Full`]).
+    light_path: bool,
 }
 
 impl Slot {
@@ -211,6 +214,7 @@ impl Slot {
         radiance: Vec3::ZERO,
         vertices: 0,
         pending: 0,
+        light_path: false,
     };
 }
 
@@ -306,9 +310,37 @@ struct Counts {
     lens: f32,
 }
 
+/// Whether the work item of `pixel` (of any sample index) in a `bdpt` or `twoway` render
+/// traces a light subpath: always for `bdpt`; for `twoway`, the pixels `p` where
+/// `⌊(p + 1)·L/N⌋ > ⌊p·L/N⌋` (`L` = [`RenderSettings::two_way_light_paths`](crate::scene::RenderSettings::two_way_light_paths),
+/// `N` pixels): exactly `L` per sample index, spread evenly over the image so that every tile
+/// traces its share. (Which pixels does not matter otherwise: a light subpath is keyed by its
+/// work item and splats anywhere.)
+#[inline]
+fn traces_light_path(ctx: &RenderContext, pixel: u32) -> bool {
+    let s = ctx.settings;
+    !two_way(ctx) || selected(pixel, s.two_way_light_paths(), s.pixels())
+}
+
+/// Whether pixel `p` of `n` is one of the `l` that `⌊(p + 1)·l/n⌋ > ⌊p·l/n⌋` picks (all of
+/// them when `l ≥ n`).
+#[inline(always)]
+fn selected(p: u32, l: u64, n: u64) -> bool {
+    let p = p as u64;
+    l >= n || (p + 1) * l / n > p * l / n
+}
+
 impl Counts {
     fn of(ctx: &RenderContext) -> Counts {
         let s = ctx.settings;
+        if two_way(ctx) {
+            // `L` light subpaths per sample index: `L / N` per eye sample of a pixel (one where
+            // every work item traces one, which changes no bit).
+            return Counts {
+                connections: 1.0,
+                lens: (s.two_way_light_paths() as f64 / s.pixels() as f64) as f32,
+            };
+        }
         if s.integrator == IntegratorKind::Combinatorial {
             let pixels = s.width as u64 * s.height as u64;
             Counts {
@@ -559,7 +591,7 @@ fn finish_sample(s: &mut Slot, out: &mut Out) {
     record_sample(
         out.film, out.source, out.stats, s.pixel, s.sample, s.radiance,
     );
-    if matches!(out.stage, Stage::Full) {
+    if matches!(out.stage, Stage::Full) && s.light_path {
         out.finished += 1;
     }
     s.phase = Phase::Empty;
@@ -589,6 +621,13 @@ fn start_sample(
         if matches!(out.stage, Stage::PoolEye(_)) {
             start_eye(s, slot, ctx, out);
             return;
+        }
+        if matches!(out.stage, Stage::Full) {
+            s.light_path = traces_light_path(ctx, pixel);
+            if !s.light_path {
+                start_eye(s, slot, ctx, out);
+                return;
+            }
         }
         if emit(s, slot, ctx, out) {
             return;
@@ -1155,5 +1194,38 @@ fn escaped(s: &mut Slot, dir: Vec3, counts: Counts, ctx: &RenderContext) {
         if let Some(si) = ctx.strategies {
             si.add_at_pixel(0, path.depth + 1, s.pixel, path.beta * le * w, w);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::selected;
+
+    #[test]
+    fn two_way_picks_exactly_its_light_paths_per_sample_index_spread_evenly() {
+        for (n, l) in [
+            (1u64, 1u64),
+            (7, 3),
+            (100, 25),
+            (2304, 583),
+            (65536, 16384),
+            (10, 10),
+        ] {
+            let picked: Vec<u32> = (0..n as u32).filter(|&p| selected(p, l, n)).collect();
+            assert_eq!(picked.len() as u64, l, "{l} of {n}");
+            // Evenly: any run of n / l consecutive pixels holds at least one (rounded up).
+            let gap = n.div_ceil(l) as u32;
+            for w in picked.windows(2) {
+                assert!(
+                    w[1] - w[0] <= gap,
+                    "{l} of {n}: gap {} > {gap}",
+                    w[1] - w[0]
+                );
+            }
+        }
+        assert!(
+            (0..50).all(|p| selected(p, 80, 50)),
+            "more than one per pixel: all"
+        );
     }
 }

@@ -340,13 +340,22 @@ pub struct RenderSettings {
     /// Combinatorial BDPT only: the light subpaths of the pool each eye vertex is joined to
     /// (`render.connections`, 1 to [`RenderSettings::MAX_CONNECTIONS`]).
     pub connections: u32,
-    /// Combinatorial BDPT only: the light subpaths in the pool of each sample index
-    /// (`render.pool`, at most [`RenderSettings::MAX_POOL`]); 0 takes one per four pixels, at
-    /// most [`RenderSettings::DEFAULT_MAX_POOL`] ([`RenderSettings::pool_paths`]).
+    /// Combinatorial BDPT and two-way path tracing: the light subpaths of each sample index
+    /// (`render.pool`, at most [`RenderSettings::MAX_POOL`]). For `cbdpt` the pool shared by
+    /// that index's eye subpaths, 0 taking one per four pixels, at most
+    /// [`RenderSettings::DEFAULT_MAX_POOL`] ([`RenderSettings::pool_paths`]); for `twoway` the
+    /// work items of that index that trace a light subpath beside their eye subpath, at most
+    /// one per pixel, 0 taking one per four pixels
+    /// ([`RenderSettings::two_way_light_paths`]).
     pub pool: u32,
 }
 
 impl RenderSettings {
+    /// The image's pixel count.
+    pub fn pixels(&self) -> u64 {
+        self.width as u64 * self.height as u64
+    }
+
     /// The light subpaths in each pool of combinatorial BDPT: [`RenderSettings::pool`], or
     /// where that is 0 one per four pixels (at least one), at most
     /// [`RenderSettings::DEFAULT_MAX_POOL`] (the default measured best,
@@ -358,6 +367,21 @@ impl RenderSettings {
             (self.width as u64 * self.height as u64)
                 .div_ceil(4)
                 .min(Self::DEFAULT_MAX_POOL as u64) as u32
+        }
+    }
+
+    /// The light subpaths two-way path tracing traces per sample index:
+    /// [`RenderSettings::pool`], at most one per pixel, or where that is 0 one per four pixels
+    /// (at least one). A quarter reached a given error in 0.66× the time of one per pixel on
+    /// CornellBox-Sphere and 0.70× on CornellBox-Original (`docs/performance.md`): a light
+    /// subpath and its lens connections cost about as much as an eye subpath, and the eye
+    /// subpaths' light samples already find most of what the others would.
+    pub fn two_way_light_paths(&self) -> u64 {
+        let pixels = self.pixels();
+        if self.pool > 0 {
+            (self.pool as u64).min(pixels)
+        } else {
+            pixels.div_ceil(4)
         }
     }
 }
