@@ -161,11 +161,12 @@ def write_material_objs(obj_path, outdir):
     return out
 
 
-def bsdf_dict(mtl):
+def bsdf_dict(mtl, glass_ior=None):
     """Tandem's MTL mapping (docs/scene-format.md) in Mitsuba terms: illum 3, 5, 8 a perfect
     mirror of reflectance Ks (1 where Ks is zero); illum 4, 6, 7, 9 a smooth dielectric of index
-    Ni; everything else a two-sided diffuse of reflectance Kd (the Cornell boxes have no
-    glossy Ks on other models)."""
+    Ni (or `glass_ior` where given, as a Tandem `[materials.NAME] ior` override); everything else
+    a two-sided diffuse of reflectance Kd (the Cornell boxes have no glossy Ks on other
+    models)."""
     illum = mtl["illum"]
     if illum in (3, 5, 8):
         ks = mtl["Ks"] if any(x > 0 for x in mtl["Ks"]) else [1.0, 1.0, 1.0]
@@ -175,14 +176,15 @@ def bsdf_dict(mtl):
             "specular_reflectance": {"type": "rgb", "value": ks},
         }
     if illum in (4, 6, 7, 9):
-        return {"type": "dielectric", "int_ior": mtl["Ni"], "ext_ior": 1.0}
+        ior = mtl["Ni"] if glass_ior is None else glass_ior
+        return {"type": "dielectric", "int_ior": ior, "ext_ior": 1.0}
     return {
         "type": "twosided",
         "material": {"type": "diffuse", "reflectance": {"type": "rgb", "value": mtl["Kd"]}},
     }
 
 
-def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA):
+def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA, glass_ior=None):
     """The Mitsuba scene dictionary (call after mi.set_variant)."""
     T = mi.ScalarTransform4f
     d = {
@@ -217,7 +219,7 @@ def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA):
             "type": "obj",
             "filename": fn,
             "face_normals": True,  # never interpolate normals: flat, geometric normal
-            "bsdf": bsdf_dict(mtl),
+            "bsdf": bsdf_dict(mtl, glass_ior),
         }
         if any(x > 0 for x in ke):
             shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": ke}}
@@ -225,11 +227,25 @@ def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA):
     return d
 
 
+def camera_of(args):
+    """CAMERA with the command line's field of view and image size."""
+    return dict(CAMERA, fov_y_degrees=args.fov, width=args.size, height=args.size)
+
+
 def load_scene(args, max_depth, rr_depth):
     import mitsuba as mi
 
     tmp = tempfile.mkdtemp(prefix="cornell-mi-")
-    return mi.load_dict(scene_dict(mi, args.obj, tmp, max_depth=max_depth, rr_depth=rr_depth))
+    d = scene_dict(
+        mi,
+        args.obj,
+        tmp,
+        max_depth=max_depth,
+        rr_depth=rr_depth,
+        camera=camera_of(args),
+        glass_ior=args.glass_ior,
+    )
+    return mi.load_dict(d)
 
 
 def set_variant(name):
@@ -351,7 +367,8 @@ def cmd_render(args):
             "light, emitting toward -y (the side of (p1-p0)x(p2-p0)); no environment."
         ),
         "scene": os.path.basename(args.obj),
-        "camera": CAMERA,
+        "camera": camera_of(args),
+        "glass_ior": args.glass_ior,
         "settings": {
             "variant": args.variant,
             "integrator": "path",
@@ -403,7 +420,7 @@ def cmd_bench(args):
     import drjit as dr
 
     scene = load_scene(args, args.max_depth, args.rr_depth)
-    w, h = CAMERA["width"], CAMERA["height"]
+    w = h = args.size
     res = {
         "variant": args.variant,
         "threads": dr.thread_count(),
@@ -492,6 +509,18 @@ def main():
         p.add_argument("obj", help="path to CornellBox-Original.obj")
         p.add_argument("--max-depth", type=int, default=8)
         p.add_argument("--rr-depth", type=int, default=100)
+        p.add_argument(
+            "--fov",
+            type=float,
+            default=CAMERA["fov_y_degrees"],
+            help="vertical field of view, degrees (the peers' convention of issue 12: 39.3077)",
+        )
+        p.add_argument("--size", type=int, default=CAMERA["width"], help="image width = height")
+        p.add_argument(
+            "--glass-ior",
+            type=float,
+            help="index of refraction of every dielectric (default: the MTL's Ni; issue 12: 1.5)",
+        )
 
     p = sub.add_parser("check")
     common(p)
