@@ -63,6 +63,7 @@ have_data() {
 if [ "$what" = scenes ] || [ "$what" = all ]; then
   study cornell-box "$here/scenes/cornell-box.toml" 128 128 pt pt,lt,twoway,bdpt,cbdpt
   study cornell-box-dof "$here/scenes/cornell-box-dof.toml" 128 128 pt pt,lt,twoway,bdpt
+  study cornell-box-hidden-light "$here/scenes/cornell-box-hidden-light.toml" 128 128 bdpt pt,lt,twoway,bdpt,cbdpt
   if have_data cornell-box/CornellBox-Original.obj; then
     study cornell-original "$here/tests/scenes/cornell-original-mitsuba.toml" 128 128 pt pt,lt,twoway,bdpt,cbdpt
     study cornell-sphere "$here/tests/scenes/cornell-sphere-mitsuba.toml" 128 128 bdpt pt,twoway,bdpt,cbdpt

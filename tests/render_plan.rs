@@ -17,6 +17,13 @@ const SHIPPED: &[(&str, &[&str], IntegratorKind)] = &[
         IntegratorKind::Path,
     ),
     (
+        // A baffle under the light: the camera's surfaces see 4 % of it directly, so bdpt
+        // (43x sooner than pt to 1e-3).
+        "scenes/cornell-box-hidden-light.toml",
+        &["area lights"],
+        IntegratorKind::Bidirectional,
+    ),
+    (
         "scenes/courtyard.toml",
         &["lights at infinity", "glossy surfaces", "delta surfaces"],
         IntegratorKind::Path,
@@ -53,8 +60,24 @@ fn check(path: &std::path::Path, on: &[&str], pick: IntegratorKind) {
     for e in &effects {
         assert!(!e.why.is_empty() && !e.cost.is_empty(), "{e:?}");
     }
-    assert_eq!(plan.choose_integrator().0, pick, "{}", path.display());
-    assert_eq!(IntegratorKind::Auto.resolve(&plan), pick);
+    // The light-reach probe through a CPU tracer, as a render makes it through its own.
+    let shading = tandem::interaction::ShadingScene::new(&scene);
+    let tracer = tandem::tracer::CpuTracer::new(tandem::accel::Bvh::build(
+        &scene.mesh.positions,
+        tandem::accel::BvhKind::default(),
+    ));
+    let reach = tandem::plan::LightReach::measure(&shading, &scene.settings, &tracer);
+    let share = reach.map_or(1.0, |r| r.share);
+    eprintln!("{}: light reach {share:.3}", path.display());
+    // Far from the threshold either way, so a tracer's grazing ray cannot flip the choice.
+    let threshold = tandem::plan::HIDDEN_LIGHT_REACH;
+    assert!(
+        share < 0.5 * threshold || share > 2.0 * threshold,
+        "{}: light reach {share} near the threshold {threshold}",
+        path.display()
+    );
+    assert_eq!(plan.choose_integrator(reach).0, pick, "{}", path.display());
+    assert_eq!(IntegratorKind::Auto.resolve(&plan, reach), pick);
 }
 
 #[test]

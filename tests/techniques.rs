@@ -713,16 +713,41 @@ fn a_constant_environment_map_renders_as_the_uniform_dome() {
 fn auto_runs_the_technique_the_plan_picks() {
     // The diffuse box has no caustic path: the path tracer. The hard-case room has glass among
     // diffuse walls lit by area lights: two-way path tracing, the very same image.
+    // (The light-reach probe's grid is laid in fractions of the image, so the small render
+    // probes the directions of the full-size one.)
     let boxed = with(&shipped_cornell_box(16, 2, 8), IntegratorKind::Auto);
     let (_, stats) = render_cpu(&boxed, &options());
     assert_eq!(stats.integrator, IntegratorKind::Path);
     let room = hard_cases_scene(6, IntegratorKind::Auto);
     let plan = tandem::interaction::ShadingScene::new(&room).plan;
-    assert_eq!(plan.choose_integrator().0, IntegratorKind::TwoWay);
+    assert_eq!(plan.choose_integrator(None).0, IntegratorKind::TwoWay);
+    // Its camera sits inside a glass sphere: the light-reach probe follows the glass to the
+    // room's walls, which see their lights.
+    let tracer = tandem::tracer::CpuTracer::new(tandem::accel::Bvh::build(
+        &room.mesh.positions,
+        tandem::accel::BvhKind::default(),
+    ));
+    let shading = tandem::interaction::ShadingScene::new(&room);
+    let reach = tandem::plan::LightReach::measure(&shading, &room.settings, &tracer).unwrap();
+    assert!(reach.share > 0.2 && reach.samples > 1000, "{reach:?}");
     let (auto, stats) = render_cpu(&room, &options());
     assert_eq!(stats.integrator, IntegratorKind::TwoWay);
     let (twoway, _) = render_cpu(&with(&room, IntegratorKind::TwoWay), &options());
     assert_eq!(auto, twoway);
+    // The box with a baffle under its light: the render's own light-reach probe sees the light
+    // hidden from what the camera sees, so bdpt, the very same image.
+    let path = tandem::testdata::repo_root().join("scenes/cornell-box-hidden-light.toml");
+    let mut hidden = tandem::scene::load(&path).expect("the shipped hidden-light box loads");
+    (hidden.settings.width, hidden.settings.height) = (24, 24);
+    hidden.settings.spp = 2;
+    let hidden = with(&hidden, IntegratorKind::Auto);
+    let (auto, stats) = render_cpu(&hidden, &options());
+    assert_eq!(stats.integrator, IntegratorKind::Bidirectional);
+    let (bdpt, _) = render_cpu(&with(&hidden, IntegratorKind::Bidirectional), &options());
+    assert_eq!(auto, bdpt);
+    // ... and the plan alone, without the probe, would have picked pt.
+    let plan = tandem::interaction::ShadingScene::new(&hidden).plan;
+    assert_eq!(plan.choose_integrator(None).0, IntegratorKind::Path);
     assert_eq!(
         IntegratorKind::from_name("auto"),
         Some(IntegratorKind::Auto)

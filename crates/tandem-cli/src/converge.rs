@@ -426,7 +426,16 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
                         || scene.source.display().to_string(),
                         |n| n.to_string_lossy().into_owned(),
                     );
-                    let technique_name = technique.resolve(&shading.plan).name();
+                    let reach = (technique == IntegratorKind::Auto)
+                        .then(|| {
+                            tandem::plan::LightReach::measure(
+                                &shading,
+                                &settings,
+                                tracer.as_tracer(),
+                            )
+                        })
+                        .flatten();
+                    let technique_name = technique.resolve(&shading.plan, reach).name();
                     eprintln!("{scene_name} {technique_name} {mode_name} {settings_text} ({note})");
                     let rows = measure(
                         &shading,

@@ -219,8 +219,22 @@ pub fn run(args: InfoArgs) -> Result<()> {
         s.seed,
         integrator(s.integrator)
     );
-    // What `auto` runs (or would run) for this scene, and why.
-    let (k, why) = shading.plan.choose_integrator();
+    // What `auto` runs (or would run) for this scene, and why: the plan and the light-reach
+    // probe through a CPU tracer (the render's own tracer in a render).
+    let tracer = tandem::tracer::CpuTracer::new(tandem::accel::Bvh::build(
+        &scene.mesh.positions,
+        tandem::accel::BvhKind::default(),
+    ));
+    let reach = tandem::plan::LightReach::measure(&shading, s, &tracer);
+    if let Some(r) = reach {
+        println!(
+            "  light reach        {:.1} % of {} light samples from the first surfaces the camera \
+             sees reach the light unoccluded",
+            100.0 * r.share,
+            r.samples
+        );
+    }
+    let (k, why) = shading.plan.choose_integrator(reach);
     println!("  auto picks         {}: {why}", integrator(k));
     for w in &scene.warnings {
         println!("  warning: {w}");

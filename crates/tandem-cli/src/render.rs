@@ -252,7 +252,13 @@ pub fn run(args: RenderArgs) -> Result<Finished> {
     let mut settings = scene.settings.clone();
     let film = Film::with_peak(settings.width, settings.height, peak_radiance(&scene));
     let strategies = match &args.strategies {
-        Some(dir) => Some(strategy_images(dir, &args, &shading, &settings)?),
+        Some(dir) => Some(strategy_images(
+            dir,
+            &args,
+            &shading,
+            &settings,
+            tracer.as_tracer(),
+        )?),
         None => None,
     };
     let time_limit = args.settings.time.map(Duration::from_secs_f64);
@@ -813,10 +819,14 @@ fn strategy_images(
     args: &RenderArgs,
     shading: &ShadingScene,
     settings: &RenderSettings,
+    tracer: &dyn tandem::tracer::Tracer,
 ) -> Result<Arc<tandem::integrator::strategies::StrategyImages>> {
     use tandem::integrator::strategies::StrategyImages;
     use tandem::scene::IntegratorKind;
-    let kind = settings.integrator.resolve(&shading.plan);
+    let reach = (settings.integrator == IntegratorKind::Auto)
+        .then(|| tandem::plan::LightReach::measure(shading, settings, tracer))
+        .flatten();
+    let kind = settings.integrator.resolve(&shading.plan, reach);
     if !matches!(
         kind,
         IntegratorKind::Bidirectional | IntegratorKind::TwoWay | IntegratorKind::Combinatorial

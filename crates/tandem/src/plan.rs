@@ -155,19 +155,39 @@ impl RenderPlan {
         self.area_lights > 0 || !self.environments.is_empty()
     }
 
-    /// The technique `render.integrator = "auto"` runs for this plan, and why.
+    /// The technique `render.integrator = "auto"` runs for this plan, and why; `reach` is
+    /// [`LightReach::measure`]'s answer for the scene (`None` where it was not measured, or
+    /// where nothing emits).
     ///
-    /// Where delta surfaces (mirror, glass) cover at least [`CAUSTIC_DELTA_PER_MILLE`] of the
+    /// Where the surfaces the camera sees receive under [`HIDDEN_LIGHT_REACH`] of their light
+    /// samples unoccluded (a light behind a baffle or around a corner), the image is lit by
+    /// interreflection, which eye paths find only where a bounce happens to sample the path to
+    /// the light, and light subpaths carry from the light: bidirectional path tracing, 43×
+    /// sooner than pt to 10⁻³ on `scenes/cornell-box-hidden-light.toml` (`docs/accuracy.md`;
+    /// light tracing was 1.6× sooner still there, but cannot show a mirror or glass seen
+    /// directly, and bdpt holds its strategies).
+    ///
+    /// Otherwise, where delta surfaces (mirror, glass) cover at least [`CAUSTIC_DELTA_PER_MILLE`] of the
     /// area among diffuse or glossy ones, and any light shines, caustic paths (light → specular
     /// → diffuse → eye) carry a visible share of the image; eye paths find them only by chance,
     /// light subpaths sample them: two-way path tracing. Measured (`docs/accuracy.md`, relMSE at
     /// equal CPU time): 1.8× ahead of pt on CornellBox-Sphere (13 % delta area, area light) and
     /// 3.7× on spheres-map (2.4 %, an environment map), while pt stays 1.5× ahead on the
     /// courtyard (0.3 % of water under the sky) and 2–3× ahead on the diffuse Cornell boxes.
-    pub fn choose_integrator(&self) -> (crate::scene::IntegratorKind, &'static str) {
+    pub fn choose_integrator(
+        &self,
+        reach: Option<LightReach>,
+    ) -> (crate::scene::IntegratorKind, &'static str) {
         use crate::scene::IntegratorKind;
         let delta = self.mirror || self.dielectric;
-        if delta
+        if self.has_lights() && reach.is_some_and(|r| r.share < HIDDEN_LIGHT_REACH) {
+            (
+                IntegratorKind::Bidirectional,
+                "the surfaces the camera sees receive under 10 % of their light samples \
+                 unoccluded: the light arrives by interreflection, which light subpaths carry \
+                 (bdpt 43x sooner than pt on cornell-box-hidden-light, docs/accuracy.md)",
+            )
+        } else if delta
             && (self.diffuse || self.glossy)
             && self.has_lights()
             && self.delta_area_per_mille >= CAUSTIC_DELTA_PER_MILLE
@@ -192,6 +212,150 @@ impl RenderPlan {
                  (docs/accuracy.md)",
             )
         }
+    }
+}
+
+/// The share of unoccluded light samples ([`LightReach::share`]) under which `auto` chooses
+/// bidirectional path tracing: the hidden-light box measures 0.037 (its walls' strips above
+/// the baffle see the light at grazing angles), the other shipped scenes 0.40 (the courtyard)
+/// to 0.89, the effect test scenes 0.22 and more (`tandem info`, `tests/render_plan.rs`).
+pub const HIDDEN_LIGHT_REACH: f32 = 0.1;
+
+/// How much of the light the surfaces the camera sees receive straight from the lights: the
+/// share of next-event light samples from the first hits of a grid of camera rays that reach
+/// the light unoccluded, among those that would contribute if nothing were in the way.
+///
+/// A probe of [`LightReach::GRID`]² camera rays through pixel centres, followed through up
+/// to [`LightReach::DELTA_BOUNCES`] mirror and glass bounces, and [`LightReach::SAMPLES`]
+/// light samples at each first non-delta hit, weighted by their direct-light estimates
+/// (so a wall's grazing view of a light counts for little), drawn from a fixed key
+/// (not the render's seed, so the choice does not depend on it): a batch or two per bounce
+/// through the render's own tracer, about a millisecond. CPU and GPU tracers can disagree on
+/// a grazing ray or two, which moves the share by well under a per cent: the choice flips
+/// only for a scene within that of [`HIDDEN_LIGHT_REACH`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightReach {
+    /// Unoccluded samples over contributing samples, in `[0, 1]`; 0 where no sample would
+    /// contribute (every light faces away from what the camera sees).
+    pub share: f32,
+    /// Light samples that would contribute if unoccluded (the share's denominator).
+    pub samples: u32,
+}
+
+impl LightReach {
+    /// Camera rays per side of the probe's grid.
+    pub const GRID: u32 = 32;
+    /// Light samples per first hit.
+    pub const SAMPLES: u32 = 4;
+    /// Mirror and glass bounces a probe ray follows to reach a surface that samples lights
+    /// (a camera behind a window, inside a glass sphere, looking into a mirror).
+    pub const DELTA_BOUNCES: u32 = 4;
+
+    /// Probes `scene` as the camera of `settings` sees it, through `tracer`; `None` where the
+    /// scene has no light.
+    pub fn measure(
+        scene: &crate::interaction::ShadingScene,
+        settings: &crate::scene::RenderSettings,
+        tracer: &dyn crate::tracer::Tracer,
+    ) -> Option<LightReach> {
+        use crate::bsdf::TransportMode;
+        use crate::geometry::spawn::spawn_ray;
+        use crate::light::LightContext;
+        use crate::rng::SampleKey;
+        use crate::tracer::RayBatch;
+        if !scene.plan.has_lights() {
+            return None;
+        }
+        let film = scene
+            .scene
+            .camera
+            .film_rays(settings.width, settings.height);
+        let mut rays = RayBatch::default();
+        for j in 0..Self::GRID {
+            for i in 0..Self::GRID {
+                let x = (i as f32 + 0.5) / Self::GRID as f32 * settings.width as f32;
+                let y = (j as f32 + 0.5) / Self::GRID as f32 * settings.height as f32;
+                rays.closest.push(film.generate(x, y));
+            }
+        }
+        let mut shadow = RayBatch::default();
+        // Each sample's direct-light estimate (luminance of f·cos·L / pdf, times the weight of
+        // the mirror and glass bounces before it).
+        let mut estimates = Vec::new();
+        let mut weights = vec![1.0f32; rays.closest.len()];
+        let mut keys: Vec<u32> = (0..rays.closest.len() as u32).collect();
+        for bounce in 0..=Self::DELTA_BOUNCES {
+            tracer.trace(&mut rays);
+            let mut next = RayBatch::default();
+            let (mut next_weights, mut next_keys) = (Vec::new(), Vec::new());
+            for (k, (ray, hit)) in rays.closest.iter().zip(&rays.hits).enumerate() {
+                if !hit.is_hit() {
+                    continue;
+                }
+                let sp = scene.surface(hit);
+                let key = SampleKey::new(0, keys[k], bounce);
+                let wo = -ray.d();
+                if sp.scatter.bsdf.is_delta() {
+                    // Seen through a mirror or glass: follow it (one lobe, chosen at random).
+                    if let Some((wi, weight, _)) = sp.scatter.sample(
+                        wo,
+                        key.uniform(0),
+                        key.uniform2(1),
+                        TransportMode::Radiance,
+                    ) {
+                        next.closest.push(spawn_ray(sp.p, sp.p_error, sp.ng, wi));
+                        next_weights.push(weights[k] * crate::light::luminance(weight));
+                        next_keys.push(keys[k]);
+                    }
+                    continue;
+                }
+                let here = LightContext {
+                    p: sp.p,
+                    p_error: sp.p_error,
+                    n: sp.scatter.frame.n,
+                    ng: sp.ng,
+                };
+                for s in 0..Self::SAMPLES {
+                    let Some(ls) =
+                        scene
+                            .lights
+                            .sample(&here, key.uniform(3 + 3 * s), key.uniform2(4 + 3 * s))
+                    else {
+                        continue;
+                    };
+                    let (f, _) = sp.scatter.eval_cos_pdf(wo, ls.wi, TransportMode::Radiance);
+                    let c =
+                        weights[k] * crate::light::luminance(f * ls.radiance) / ls.pdf_solid_angle;
+                    if ls.pdf_solid_angle > 0.0 && c > 0.0 && c.is_finite() {
+                        shadow.shadow.push(ls.shadow_ray(&here));
+                        estimates.push(c as f64);
+                    }
+                }
+            }
+            if next.closest.is_empty() {
+                break;
+            }
+            (rays, weights, keys) = (next, next_weights, next_keys);
+        }
+        let samples = shadow.shadow.len() as u32;
+        let all: f64 = estimates.iter().sum();
+        if samples == 0 || all <= 0.0 {
+            return Some(LightReach {
+                share: 0.0,
+                samples,
+            });
+        }
+        tracer.trace(&mut shadow);
+        let reached: f64 = estimates
+            .iter()
+            .zip(&shadow.occluded)
+            .filter(|(_, &o)| o == 0)
+            .map(|(c, _)| c)
+            .sum();
+        Some(LightReach {
+            share: (reached / all) as f32,
+            samples,
+        })
     }
 }
 

@@ -413,8 +413,9 @@ pub fn render(
     // `auto` becomes the technique the plan picks; nothing below sees it.
     let resolved;
     let settings = if settings.integrator == IntegratorKind::Auto {
+        let reach = crate::plan::LightReach::measure(scene, settings, tracer);
         resolved = RenderSettings {
-            integrator: settings.integrator.resolve(&scene.plan),
+            integrator: settings.integrator.resolve(&scene.plan, reach),
             ..settings.clone()
         };
         &resolved
@@ -926,7 +927,10 @@ pub fn replay_path(
             height: settings.height,
         });
     }
-    let kind = settings.integrator.resolve(&scene.plan);
+    let reach = (settings.integrator == IntegratorKind::Auto)
+        .then(|| crate::plan::LightReach::measure(scene, settings, tracer))
+        .flatten();
+    let kind = settings.integrator.resolve(&scene.plan, reach);
     if kind != IntegratorKind::Path {
         return Err(ReplayError::Technique(kind));
     }

@@ -304,11 +304,16 @@ impl IntegratorKind {
 }
 
 impl IntegratorKind {
-    /// The technique that runs for a scene with render plan `plan`: this one, or for
-    /// [`IntegratorKind::Auto`] the plan's choice.
-    pub fn resolve(self, plan: &crate::plan::RenderPlan) -> IntegratorKind {
+    /// The technique that runs for a scene with render plan `plan` and light reach `reach`
+    /// ([`crate::plan::LightReach::measure`]): this one, or for [`IntegratorKind::Auto`] the
+    /// plan's choice.
+    pub fn resolve(
+        self,
+        plan: &crate::plan::RenderPlan,
+        reach: Option<crate::plan::LightReach>,
+    ) -> IntegratorKind {
         match self {
-            IntegratorKind::Auto => plan.choose_integrator().0,
+            IntegratorKind::Auto => plan.choose_integrator(reach).0,
             k => k,
         }
     }
