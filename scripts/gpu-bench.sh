@@ -93,6 +93,13 @@ run() {
         { "$m/tandem" bench --modes cpu,hybrid --gpu-layout cwbvh scenes/cornell-box.toml &&
           "$m/tandem" bench --modes hybrid --gpu-layout bvh2 scenes/cornell-box.toml; } 2>&1 |
             tee "$out/tandem-bench.txt" || true
+        # Issue 12: cbdpt against bdpt (and pt, twoway) in both modes. Hybrid renders the same
+        # samples as CPU-only (tested bit for bit), so the error per sample is the CPU-only
+        # one of docs/performance.md and equal-time error follows from these speeds.
+        echo "== tandem bench: techniques, cpu vs hybrid"
+        "$m/tandem" bench --modes cpu,hybrid --integrators pt,twoway,bdpt,cbdpt --spp 8 \
+            scenes/cornell-box.toml scenes/cornell-box-hidden-light.toml 2>&1 |
+            tee "$out/tandem-bench-techniques.txt" || true
     else
         echo "== tandem bench skipped: no bundled tandem with --gpu-layout (run prepare)"
     fi
