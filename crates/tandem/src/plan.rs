@@ -252,7 +252,8 @@ impl LightReach {
     pub const DELTA_BOUNCES: u32 = 4;
 
     /// Probes `scene` as the camera of `settings` sees it, through `tracer`; `None` where the
-    /// scene has no light.
+    /// scene has no light or the probe's rays meet no surface that samples lights (they all
+    /// escape, or end in mirrors and glass).
     pub fn measure(
         scene: &crate::interaction::ShadingScene,
         settings: &crate::scene::RenderSettings,
@@ -283,6 +284,8 @@ impl LightReach {
         // the mirror and glass bounces before it).
         let mut estimates = Vec::new();
         let mut weights = vec![1.0f32; rays.closest.len()];
+        // First non-delta hits: none means the camera sees nothing the probe can judge.
+        let mut surfaces = 0u32;
         let mut keys: Vec<u32> = (0..rays.closest.len() as u32).collect();
         for bounce in 0..=Self::DELTA_BOUNCES {
             tracer.trace(&mut rays);
@@ -309,6 +312,7 @@ impl LightReach {
                     }
                     continue;
                 }
+                surfaces += 1;
                 let here = LightContext {
                     p: sp.p,
                     p_error: sp.p_error,
@@ -336,6 +340,9 @@ impl LightReach {
                 break;
             }
             (rays, weights, keys) = (next, next_weights, next_keys);
+        }
+        if surfaces == 0 {
+            return None;
         }
         let samples = shadow.shadow.len() as u32;
         let all: f64 = estimates.iter().sum();
@@ -738,5 +745,73 @@ mod tests {
         s.materials[0] = m;
         s.mesh.uvs.clear();
         assert!(!RenderPlan::new(&s).textures);
+    }
+
+    /// A floor at y = 0 under a light facing down at y = 2, the camera above looking down at
+    /// the floor between them; with `baffle`, a grey square between the light and the floor.
+    fn lit_floor(baffle: bool) -> Scene {
+        let quad = |c: Vec3, a: Vec3, b: Vec3| {
+            [
+                [c - a - b, c + a - b, c + a + b],
+                [c - a - b, c + a + b, c - a + b],
+            ]
+        };
+        let (x, z) = (Vec3::X, Vec3::Z);
+        let mut positions = Vec::new();
+        let mut material = Vec::new();
+        // The floor faces up ((p1 − p0) × (p2 − p0) = +y with a = z, b = x).
+        positions.extend(quad(Vec3::ZERO, 3.0 * z, 3.0 * x));
+        material.extend([0, 0]);
+        // The light faces down.
+        positions.extend(quad(2.0 * Vec3::Y, 0.5 * x, 0.5 * z));
+        material.extend([1, 1]);
+        if baffle {
+            positions.extend(quad(1.9 * Vec3::Y, 2.5 * x, 2.5 * z));
+            material.extend([0, 0]);
+        }
+        let grey = Material::lambertian("grey", Vec3::splat(0.5));
+        let lamp = Material::lambertian("lamp", Vec3::splat(0.5)).with_emission(Vec3::ONE);
+        let mut s = scene(positions, vec![grey, lamp], material);
+        // Under the baffle, looking at the floor from the side.
+        s.camera = Camera::look_at(Vec3::new(0.0, 1.0, 2.9), Vec3::ZERO, Vec3::Y, 60.0).unwrap();
+        s
+    }
+
+    fn reach(s: &Scene) -> Option<LightReach> {
+        let shading = crate::interaction::ShadingScene::new(s);
+        let tracer = crate::tracer::CpuTracer::new(crate::accel::Bvh::build(
+            &s.mesh.positions,
+            crate::accel::BvhKind::default(),
+        ));
+        LightReach::measure(&shading, &s.settings, &tracer)
+    }
+
+    #[test]
+    fn light_reach_is_the_share_of_direct_light_that_arrives() {
+        use crate::scene::IntegratorKind;
+        let open = reach(&lit_floor(false)).unwrap();
+        assert!(open.share > 0.99 && open.samples > 1000, "{open:?}");
+        let plan = RenderPlan::new(&lit_floor(false));
+        assert_eq!(plan.choose_integrator(Some(open)).0, IntegratorKind::Path);
+        let hidden = reach(&lit_floor(true)).unwrap();
+        assert!(hidden.share < 0.01 && hidden.samples > 1000, "{hidden:?}");
+        assert_eq!(
+            plan.choose_integrator(Some(hidden)).0,
+            IntegratorKind::Bidirectional
+        );
+        // Looking away from everything: nothing to judge.
+        let mut away = lit_floor(false);
+        away.camera = Camera::look_at(
+            Vec3::new(0.0, 1.0, 2.9),
+            Vec3::new(0.0, 1.0, 9.0),
+            Vec3::Y,
+            60.0,
+        )
+        .unwrap();
+        assert_eq!(reach(&away), None);
+        // No light at all: nothing to reach.
+        let mut dark = lit_floor(false);
+        dark.materials[1] = Material::lambertian("lamp", Vec3::splat(0.5));
+        assert_eq!(reach(&dark), None);
     }
 }
