@@ -60,24 +60,70 @@ fn check(path: &std::path::Path, on: &[&str], pick: IntegratorKind) {
     for e in &effects {
         assert!(!e.why.is_empty() && !e.cost.is_empty(), "{e:?}");
     }
-    // The light-reach probe through a CPU tracer, as a render makes it through its own.
-    let shading = tandem::interaction::ShadingScene::new(&scene);
+    let reach = probe(&scene, path);
+    assert_eq!(plan.choose_integrator(reach).0, pick, "{}", path.display());
+    assert_eq!(IntegratorKind::Auto.resolve(&plan, reach), pick);
+}
+
+/// The light-reach probe through a CPU tracer, as a render makes it through its own; checks
+/// that its two measures are far from their thresholds either way, so that a tracer's grazing
+/// ray cannot flip the choice.
+fn probe(scene: &tandem::scene::Scene, path: &std::path::Path) -> Option<tandem::plan::LightReach> {
+    let shading = tandem::interaction::ShadingScene::new(scene);
     let tracer = tandem::tracer::CpuTracer::new(tandem::accel::Bvh::build(
         &scene.mesh.positions,
         tandem::accel::BvhKind::default(),
     ));
     let reach = tandem::plan::LightReach::measure(&shading, &scene.settings, &tracer);
-    let share = reach.map_or(1.0, |r| r.share);
-    eprintln!("{}: light reach {share:.3}", path.display());
-    // Far from the threshold either way, so a tracer's grazing ray cannot flip the choice.
-    let threshold = tandem::plan::HIDDEN_LIGHT_REACH;
-    assert!(
-        share < 0.5 * threshold || share > 2.0 * threshold,
-        "{}: light reach {share} near the threshold {threshold}",
-        path.display()
-    );
-    assert_eq!(plan.choose_integrator(reach).0, pick, "{}", path.display());
-    assert_eq!(IntegratorKind::Auto.resolve(&plan, reach), pick);
+    if let Some(r) = reach {
+        eprintln!(
+            "{}: light reach {:.3}, mirrors and glass seen {:.4}",
+            path.display(),
+            r.share,
+            r.delta_seen
+        );
+        for (value, threshold, what) in [
+            (r.share, tandem::plan::HIDDEN_LIGHT_REACH, "light reach"),
+            (
+                r.delta_seen,
+                tandem::plan::CAUSTIC_DELTA_SEEN,
+                "mirrors and glass seen",
+            ),
+        ] {
+            assert!(
+                value < 0.5 * threshold || value > 2.0 * threshold,
+                "{}: {what} {value} near the threshold {threshold}",
+                path.display()
+            );
+        }
+    }
+    reach
+}
+
+/// Mirrors and glass count for `auto` where the camera's surfaces see them: the box with five
+/// spheres of glass, mirror and gloss behind its back wall (13 % of its area, met by no path)
+/// is rendered by pt, like the same box without them; one small glass or mirror sphere in
+/// view is enough for two-way path tracing (measured 1.7x and 3.2x sooner than pt,
+/// docs/accuracy.md).
+#[test]
+fn mirrors_and_glass_count_where_the_camera_s_surfaces_see_them() {
+    let root = tandem::testdata::repo_root().join("tests/scenes/effects");
+    for (name, pick) in [
+        ("hidden-all.toml", IntegratorKind::Path),
+        ("hidden-plain.toml", IntegratorKind::Path),
+        ("visible-glass.toml", IntegratorKind::TwoWay),
+        ("visible-mirror.toml", IntegratorKind::TwoWay),
+    ] {
+        let path = root.join(name);
+        let scene = tandem::scene::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let plan = tandem::plan::RenderPlan::new(&scene);
+        let reach = probe(&scene, &path);
+        assert_eq!(plan.choose_integrator(reach).0, pick, "{name}");
+    }
+    // By area alone (no probe), the hidden spheres would have picked two-way.
+    let scene = tandem::scene::load(&root.join("hidden-all.toml")).unwrap();
+    let plan = tandem::plan::RenderPlan::new(&scene);
+    assert_eq!(plan.choose_integrator(None).0, IntegratorKind::TwoWay);
 }
 
 #[test]

@@ -233,6 +233,11 @@ pub fn run(args: InfoArgs) -> Result<()> {
             100.0 * r.share,
             r.samples
         );
+        println!(
+            "  mirrors, glass     {:.1} % of the directions those surfaces scatter to meet a \
+             mirror or glass first",
+            100.0 * r.delta_seen
+        );
     }
     let (k, why) = shading.plan.choose_integrator(reach);
     println!("  auto picks         {}: {why}", integrator(k));

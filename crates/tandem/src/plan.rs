@@ -167,19 +167,24 @@ impl RenderPlan {
     /// light tracing was 1.6× sooner still there, but cannot show a mirror or glass seen
     /// directly, and bdpt holds its strategies).
     ///
-    /// Otherwise, where delta surfaces (mirror, glass) cover at least [`CAUSTIC_DELTA_PER_MILLE`] of the
-    /// area among diffuse or glossy ones, and any light shines, caustic paths (light → specular
-    /// → diffuse → eye) carry a visible share of the image; eye paths find them only by chance,
-    /// light subpaths sample them: two-way path tracing. Measured (`docs/accuracy.md`, relMSE at
-    /// equal CPU time): 1.8× ahead of pt on CornellBox-Sphere (13 % delta area, area light) and
-    /// 3.7× on spheres-map (2.4 %, an environment map), while pt stays 1.5× ahead on the
-    /// courtyard (0.3 % of water under the sky) and 2–3× ahead on the diffuse Cornell boxes.
+    /// Otherwise, where mirrors or glass meet at least [`CAUSTIC_DELTA_SEEN`] of the
+    /// directions the camera's surfaces scatter to ([`LightReach::delta_seen`]; without a probe,
+    /// where they cover at least [`CAUSTIC_DELTA_PER_MILLE`] of the area among diffuse or
+    /// glossy ones), and any light shines, caustic paths (light → specular → diffuse → eye)
+    /// carry a visible share of the image; eye paths find them only by chance, light subpaths
+    /// sample them: two-way path tracing. Measured (`docs/accuracy.md`, relMSE at equal CPU
+    /// time): twoway 2.5× ahead of pt on CornellBox-Sphere (12 % of those directions meet the
+    /// spheres), 3.7× on spheres-map (7.5 %), 3.2× and 1.7× on the effect scenes with one small
+    /// mirror or glass sphere (1.2 %, 0.7 %), while pt stays 1.5× ahead on the courtyard (0.1 %:
+    /// its water) and on boxes whose mirrors and glass no path meets (0 %, though they are 13 %
+    /// of the area in `tests/scenes/effects/hidden-all.toml`).
     pub fn choose_integrator(
         &self,
         reach: Option<LightReach>,
     ) -> (crate::scene::IntegratorKind, &'static str) {
         use crate::scene::IntegratorKind;
         let delta = self.mirror || self.dielectric;
+        let lit_delta = delta && (self.diffuse || self.glossy) && self.has_lights();
         if self.has_lights() && reach.is_some_and(|r| r.share < HIDDEN_LIGHT_REACH) {
             (
                 IntegratorKind::Bidirectional,
@@ -187,18 +192,30 @@ impl RenderPlan {
                  unoccluded: the light arrives by interreflection, which light subpaths carry \
                  (bdpt 43x sooner than pt on cornell-box-hidden-light, docs/accuracy.md)",
             )
-        } else if delta
-            && (self.diffuse || self.glossy)
-            && self.has_lights()
-            && self.delta_area_per_mille >= CAUSTIC_DELTA_PER_MILLE
-        {
+        } else if let (true, Some(r)) = (lit_delta, reach) {
+            if r.delta_seen >= CAUSTIC_DELTA_SEEN {
+                (
+                    IntegratorKind::TwoWay,
+                    "mirrors or glass meet at least 0.3 % of the directions the camera's \
+                     surfaces scatter to: caustic paths, which light subpaths sample (1.7-3.7x \
+                     sooner than pt, docs/accuracy.md)",
+                )
+            } else {
+                (
+                    IntegratorKind::Path,
+                    "mirrors or glass meet under 0.3 % of the directions the camera's surfaces \
+                     scatter to: too few caustic paths to pay for light subpaths (pt 1.5x ahead \
+                     on the courtyard, docs/accuracy.md)",
+                )
+            }
+        } else if lit_delta && self.delta_area_per_mille >= CAUSTIC_DELTA_PER_MILLE {
             (
                 IntegratorKind::TwoWay,
                 "mirrors or glass cover at least 1 % of the lit diffuse and glossy surfaces: \
                  caustic paths, which light subpaths sample (1.8-3.7x sooner than pt, \
                  docs/accuracy.md)",
             )
-        } else if delta && (self.diffuse || self.glossy) && self.has_lights() {
+        } else if lit_delta {
             (
                 IntegratorKind::Path,
                 "mirrors or glass cover under 1 % of the surface area: too few caustic paths to \
@@ -223,7 +240,8 @@ pub const HIDDEN_LIGHT_REACH: f32 = 0.1;
 
 /// How much of the light the surfaces the camera sees receive straight from the lights: the
 /// share of next-event light samples from the first hits of a grid of camera rays that reach
-/// the light unoccluded, among those that would contribute if nothing were in the way.
+/// the light unoccluded, among those that would contribute if nothing were in the way; and how
+/// much of what those surfaces scatter to is a mirror or glass ([`LightReach::delta_seen`]).
 ///
 /// A probe of [`LightReach::GRID`]² camera rays through pixel centres, followed through up
 /// to [`LightReach::DELTA_BOUNCES`] mirror and glass bounces, and [`LightReach::SAMPLES`]
@@ -238,6 +256,10 @@ pub struct LightReach {
     /// Unoccluded samples over contributing samples, in `[0, 1]`; 0 where no sample would
     /// contribute (every light faces away from what the camera sees).
     pub share: f32,
+    /// The share of directions scattered from the same hits (by their BSDFs) whose first hit
+    /// is a mirror or smooth glass: how much of what the camera's surfaces see can bring
+    /// them caustics.
+    pub delta_seen: f32,
     /// Light samples that would contribute if unoccluded (the share's denominator).
     pub samples: u32,
 }
@@ -335,6 +357,17 @@ impl LightReach {
                         estimates.push(c as f64);
                     }
                 }
+                // Where the surface scatters to: does it see mirrors or glass?
+                for s in 0..Self::SAMPLES {
+                    if let Some((wi, _, _)) = sp.scatter.sample(
+                        wo,
+                        key.uniform(20 + 3 * s),
+                        key.uniform2(21 + 3 * s),
+                        TransportMode::Radiance,
+                    ) {
+                        shadow.closest.push(spawn_ray(sp.p, sp.p_error, sp.ng, wi));
+                    }
+                }
             }
             if next.closest.is_empty() {
                 break;
@@ -350,9 +383,16 @@ impl LightReach {
             return Some(LightReach {
                 share: 0.0,
                 samples,
+                delta_seen: 0.0,
             });
         }
         tracer.trace(&mut shadow);
+        let delta_hits = shadow
+            .hits
+            .iter()
+            .filter(|h| h.is_hit() && scene.surface(h).scatter.bsdf.is_delta())
+            .count();
+        let delta_seen = delta_hits as f32 / shadow.hits.len().max(1) as f32;
         let reached: f64 = estimates
             .iter()
             .zip(&shadow.occluded)
@@ -362,12 +402,19 @@ impl LightReach {
         Some(LightReach {
             share: (reached / all) as f32,
             samples,
+            delta_seen,
         })
     }
 }
 
-/// The share of the non-emitting surface area, in thousandths, that delta surfaces must cover
-/// for `auto` to choose two-way path tracing: between the courtyard's 3 (pt ahead) and
+/// The share of the directions the camera's surfaces scatter to that must meet a mirror or
+/// glass ([`LightReach::delta_seen`]) for `auto` to choose two-way path tracing: between the
+/// courtyard's 0.001 (pt ahead) and the effect scene with one small glass sphere's 0.007
+/// (two-way ahead), `docs/accuracy.md`.
+pub const CAUSTIC_DELTA_SEEN: f32 = 0.003;
+
+/// Without a probe ([`LightReach`]): the share of the non-emitting surface area, in
+/// thousandths, that delta surfaces must cover for `auto` to choose two-way path tracing: between the courtyard's 3 (pt ahead) and
 /// spheres-map's 24 (two-way ahead), `docs/accuracy.md`.
 pub const CAUSTIC_DELTA_PER_MILLE: u32 = 10;
 
