@@ -28,33 +28,71 @@ fn hybrid_cornell_box_equals_cpu_render() {
     scene.settings.max_depth = 8;
     scene.settings.rr_depth = None;
     let bvh = Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
-    let gpu = match GpuTracer::new(
-        Arc::clone(&bvh),
+    let Some(gpu) = gpu_tracer(&bvh) else {
+        return;
+    };
+    let cpu = CpuTracer::shared(Arc::clone(&bvh));
+    for integrator in IntegratorKind::ALL {
+        scene.settings.integrator = integrator;
+        compare(&scene, &cpu, &gpu, &options());
+    }
+}
+
+/// `auto` probes the scene through the render's own tracer (the light-reach probe of the
+/// render plan): on the box with a hidden light both tracers lead it to bdpt, and the images
+/// agree as for bdpt.
+#[test]
+fn hybrid_auto_picks_what_the_cpu_render_picks() {
+    let path = tandem::testdata::repo_root().join("scenes/cornell-box-hidden-light.toml");
+    let mut scene = tandem::scene::load(&path).expect("the shipped hidden-light box loads");
+    (scene.settings.width, scene.settings.height) = (48, 48);
+    scene.settings.spp = 4;
+    scene.settings.integrator = IntegratorKind::Auto;
+    let bvh = Arc::new(Bvh::build(&scene.mesh.positions, BvhKind::default()));
+    let Some(gpu) = gpu_tracer(&bvh) else {
+        return;
+    };
+    let cpu = CpuTracer::shared(Arc::clone(&bvh));
+    for tracer in [&cpu as &dyn Tracer, &gpu] {
+        let (_, stats) = render_with(&scene, tracer, &options());
+        assert_eq!(
+            stats.integrator,
+            IntegratorKind::Bidirectional,
+            "{}",
+            tracer.name()
+        );
+    }
+    compare(&scene, &cpu, &gpu, &options());
+}
+
+/// The GPU tracer over `bvh` (lavapipe allowed), or `None` after a loud skip where no adapter
+/// exists (a failure under `TANDEM_REQUIRE_GPU=1`).
+fn gpu_tracer(bvh: &Arc<Bvh>) -> Option<GpuTracer> {
+    match GpuTracer::new(
+        Arc::clone(bvh),
         GpuOptions {
             allow_software: true,
             ..GpuOptions::default()
         },
     ) {
-        Ok(g) => g,
+        Ok(g) => Some(g),
         Err(e @ (GpuError::NoAdapter { .. } | GpuError::SoftwareOnly { .. })) => {
             let msg = format!("SKIPPED: no GPU adapter ({e})");
             if std::env::var("TANDEM_REQUIRE_GPU").is_ok_and(|v| v == "1") {
                 panic!("{msg}; TANDEM_REQUIRE_GPU=1 makes this a failure");
             }
             eprintln!("{msg}");
-            return;
+            None
         }
         Err(e) => panic!("GpuTracer::new failed: {e}"),
-    };
-    let cpu = CpuTracer::shared(Arc::clone(&bvh));
-    let options = RenderOptions {
+    }
+}
+
+fn options() -> RenderOptions {
+    RenderOptions {
         threads: 2,
         wave_size: 2048,
         ..RenderOptions::default()
-    };
-    for integrator in IntegratorKind::ALL {
-        scene.settings.integrator = integrator;
-        compare(&scene, &cpu, &gpu, &options);
     }
 }
 
