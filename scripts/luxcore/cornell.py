@@ -58,7 +58,6 @@ def _load_mitsuba_helpers():
 
 
 mc = _load_mitsuba_helpers()
-CAMERA = mc.CAMERA
 GRID = mc.GRID
 
 ENGINES = ("BIDIRCPU", "PATHCPU")
@@ -245,11 +244,6 @@ def to_properties(lux, d):
     return props
 
 
-def camera_of(args):
-    """CAMERA with the command line's field of view and image size."""
-    return dict(CAMERA, fov_y_degrees=args.fov, width=args.size, height=args.size)
-
-
 # --------------------------------------------------------------------------------------------
 # Rendering
 # --------------------------------------------------------------------------------------------
@@ -365,7 +359,7 @@ def settings_of(args, lux):
 
 def cmd_render(args):
     lux = import_pyluxcore(args.verbose)
-    scene = build_scene(lux, args.obj, camera_of(args), args.glass_ior)
+    scene = build_scene(lux, args.obj, mc.camera_of(args), args.glass_ior)
     imgs, runs = [], []
     for k in range(args.passes):
         img, run = render_once(lux, scene, args, args.spp, args.seed + k)
@@ -397,7 +391,7 @@ def cmd_render(args):
         "image_mean_rgb": mean_img.mean(axis=(0, 1)).tolist(),
         "runs": runs,
         "settings": settings_of(args, lux),
-        "camera": camera_of(args),
+        "camera": mc.camera_of(args),
     }
     if args.json:
         with open(args.json, "w") as f:
@@ -451,7 +445,7 @@ def reference_json(args, imgs, runs, summary):
 
 def cmd_bench(args):
     lux = import_pyluxcore(args.verbose)
-    scene = build_scene(lux, args.obj, camera_of(args), args.glass_ior)
+    scene = build_scene(lux, args.obj, mc.camera_of(args), args.glass_ior)
     res = {
         "settings": settings_of(args, lux),
         "resolution": [args.size, args.size],
@@ -512,18 +506,7 @@ def main():
             default=100,
             help="depth where Russian roulette starts (above --max-depth: none)",
         )
-        p.add_argument(
-            "--fov",
-            type=float,
-            default=CAMERA["fov_y_degrees"],
-            help="vertical field of view, degrees (the peers' convention of issue 12: 39.3077)",
-        )
-        p.add_argument("--size", type=int, default=CAMERA["width"], help="image width = height")
-        p.add_argument(
-            "--glass-ior",
-            type=float,
-            help="index of refraction of every dielectric (default: the MTL's Ni; issue 12: 1.5)",
-        )
+        mc.add_camera_arguments(p)
         p.add_argument(
             "--poll",
             type=float,

@@ -227,6 +227,23 @@ def scene_dict(mi, obj_path, tmpdir, max_depth=8, rr_depth=100, camera=CAMERA, g
     return d
 
 
+def add_camera_arguments(p):
+    """--fov, --size and --glass-ior, which `camera_of` and `bsdf_dict` read (also used by
+    ../luxcore/cornell.py)."""
+    p.add_argument(
+        "--fov",
+        type=float,
+        default=CAMERA["fov_y_degrees"],
+        help="vertical field of view, degrees (the peers' convention of issue 12: 39.3077)",
+    )
+    p.add_argument("--size", type=int, default=CAMERA["width"], help="image width = height")
+    p.add_argument(
+        "--glass-ior",
+        type=float,
+        help="index of refraction of every dielectric (default: the MTL's Ni; issue 12: 1.5)",
+    )
+
+
 def camera_of(args):
     """CAMERA with the command line's field of view and image size."""
     return dict(CAMERA, fov_y_degrees=args.fov, width=args.size, height=args.size)
@@ -509,18 +526,7 @@ def main():
         p.add_argument("obj", help="path to CornellBox-Original.obj")
         p.add_argument("--max-depth", type=int, default=8)
         p.add_argument("--rr-depth", type=int, default=100)
-        p.add_argument(
-            "--fov",
-            type=float,
-            default=CAMERA["fov_y_degrees"],
-            help="vertical field of view, degrees (the peers' convention of issue 12: 39.3077)",
-        )
-        p.add_argument("--size", type=int, default=CAMERA["width"], help="image width = height")
-        p.add_argument(
-            "--glass-ior",
-            type=float,
-            help="index of refraction of every dielectric (default: the MTL's Ni; issue 12: 1.5)",
-        )
+        add_camera_arguments(p)
 
     p = sub.add_parser("check")
     common(p)

@@ -426,16 +426,8 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
                         || scene.source.display().to_string(),
                         |n| n.to_string_lossy().into_owned(),
                     );
-                    let reach = (technique == IntegratorKind::Auto)
-                        .then(|| {
-                            tandem::plan::LightReach::measure(
-                                &shading,
-                                &settings,
-                                tracer.as_tracer(),
-                            )
-                        })
-                        .flatten();
-                    let technique_name = technique.resolve(&shading.plan, reach).name();
+                    let technique_name =
+                        tandem::plan::technique(&shading, &settings, tracer.as_tracer()).name();
                     eprintln!("{scene_name} {technique_name} {mode_name} {settings_text} ({note})");
                     let rows = measure(
                         &shading,

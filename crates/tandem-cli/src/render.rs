@@ -823,10 +823,7 @@ fn strategy_images(
 ) -> Result<Arc<tandem::integrator::strategies::StrategyImages>> {
     use tandem::integrator::strategies::StrategyImages;
     use tandem::scene::IntegratorKind;
-    let reach = (settings.integrator == IntegratorKind::Auto)
-        .then(|| tandem::plan::LightReach::measure(shading, settings, tracer))
-        .flatten();
-    let kind = settings.integrator.resolve(&shading.plan, reach);
+    let kind = tandem::plan::technique(shading, settings, tracer);
     if !matches!(
         kind,
         IntegratorKind::Bidirectional | IntegratorKind::TwoWay | IntegratorKind::Combinatorial

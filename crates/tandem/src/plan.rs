@@ -232,6 +232,22 @@ impl RenderPlan {
     }
 }
 
+/// The technique a render of `scene` with `settings` runs: `settings.integrator`, or for
+/// `auto` the plan's choice with the light-reach probe through `tracer` (which runs only then).
+pub fn technique(
+    scene: &crate::interaction::ShadingScene,
+    settings: &crate::scene::RenderSettings,
+    tracer: &dyn crate::tracer::Tracer,
+) -> crate::scene::IntegratorKind {
+    match settings.integrator {
+        crate::scene::IntegratorKind::Auto => {
+            let reach = LightReach::measure(scene, settings, tracer);
+            scene.plan.choose_integrator(reach).0
+        }
+        k => k,
+    }
+}
+
 /// The share of unoccluded light samples ([`LightReach::share`]) under which `auto` chooses
 /// bidirectional path tracing: the hidden-light box measures 0.037 (its walls' strips above
 /// the baffle see the light at grazing angles), the other shipped scenes 0.40 (the courtyard)

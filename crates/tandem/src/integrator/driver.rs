@@ -413,9 +413,8 @@ pub fn render(
     // `auto` becomes the technique the plan picks; nothing below sees it.
     let resolved;
     let settings = if settings.integrator == IntegratorKind::Auto {
-        let reach = crate::plan::LightReach::measure(scene, settings, tracer);
         resolved = RenderSettings {
-            integrator: settings.integrator.resolve(&scene.plan, reach),
+            integrator: crate::plan::technique(scene, settings, tracer),
             ..settings.clone()
         };
         &resolved
@@ -927,10 +926,7 @@ pub fn replay_path(
             height: settings.height,
         });
     }
-    let reach = (settings.integrator == IntegratorKind::Auto)
-        .then(|| crate::plan::LightReach::measure(scene, settings, tracer))
-        .flatten();
-    let kind = settings.integrator.resolve(&scene.plan, reach);
+    let kind = crate::plan::technique(scene, settings, tracer);
     if kind != IntegratorKind::Path {
         return Err(ReplayError::Technique(kind));
     }
