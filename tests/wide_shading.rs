@@ -1,7 +1,9 @@
 //! The staged wave's lane kernels (`integrator::path`, eight lanes and, where the processor has
 //! AVX-512, sixteen) compute the generic per-lane code's image bit for bit, with the same rays
 //! traced, on every scene: all-diffuse ones and scenes that mix diffuse vertices with mirrors,
-//! glass, shading normals and an environment, whose diffuse vertices still run in lanes.
+//! glass, shading normals and an environment, whose diffuse vertices still run in lanes. The
+//! bidirectional wave's eye-vertex kernel (`integrator::bdpt`) does the same for `twoway`,
+//! `bdpt` and `cbdpt`.
 
 mod common;
 
@@ -11,7 +13,9 @@ use common::*;
 use glam::Vec3;
 use tandem::integrator::{RenderOptions, RenderStats};
 use tandem::isa::{self, Isa};
-use tandem::scene::{Camera, Environment, Material, Mesh, RenderSettings, Scene, SurfaceModel};
+use tandem::scene::{
+    Camera, Environment, IntegratorKind, Material, Mesh, RenderSettings, Scene, SurfaceModel,
+};
 
 fn run(
     scene: &Scene,
@@ -377,4 +381,63 @@ fn cornell_box_sphere_lanes_equal_generic() {
     };
     let stats = assert_kernels_agree(&scene, 512, 2);
     assert!(stats.totals.lane_vertices > 0 && stats.totals.generic_vertices > 0);
+}
+
+/// The bidirectional techniques' eye vertices on Lambertian surfaces run in lanes; the image,
+/// the rays and the vertex counts are the generic code's, on all-diffuse and mixed scenes
+/// (glass, an environment, shading normals on some triangles), at every depth limit, with
+/// roulette, and in waves that leave lanes empty.
+#[test]
+fn bidirectional_lanes_equal_generic() {
+    let techniques = [
+        IntegratorKind::TwoWay,
+        IntegratorKind::Bidirectional,
+        IntegratorKind::Combinatorial,
+    ];
+    for integrator in techniques {
+        for (max_depth, rr, wave) in [
+            (8, None, 256),
+            (5, Some(2), 13),
+            (2, None, 64),
+            (1, None, 64),
+        ] {
+            let scene = procedural_room(RenderSettings {
+                integrator,
+                ..settings(max_depth, rr)
+            });
+            let stats = assert_kernels_agree(&scene, wave, 2);
+            if max_depth > 1 {
+                assert!(
+                    stats.totals.lane_vertices > 0,
+                    "{integrator:?}, depth {max_depth}: no eye vertex in lanes"
+                );
+            }
+        }
+        let mut mixed = procedural_room(RenderSettings {
+            integrator,
+            ..settings(6, Some(3))
+        });
+        mixed.materials.push(glass_material("glass"));
+        let glass = mixed.materials.len() as u32 - 1;
+        let sphere = 10..10 + icosphere(Vec3::new(0.3, 0.45, -0.2), 0.45, 2, false).len();
+        for t in sphere.clone() {
+            mixed.mesh.material[t] = glass;
+        }
+        mixed.environments = vec![Environment::Uniform {
+            radiance: Vec3::new(0.5, 0.6, 0.9),
+        }];
+        // Tilted normals on the back wall and the floor only: groups mix smooth and flat lanes.
+        let tilted = tilted_normals(&mixed.mesh.positions);
+        mixed.mesh.normals = (0..mixed.mesh.len())
+            .map(|t| {
+                if t < 4 {
+                    tilted[t]
+                } else {
+                    [mixed.mesh.geometric_normal(t); 3]
+                }
+            })
+            .collect();
+        let stats = assert_kernels_agree(&mixed, 256, 2);
+        assert!(stats.totals.lane_vertices > 0 && stats.totals.generic_vertices > 0);
+    }
 }

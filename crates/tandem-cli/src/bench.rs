@@ -353,7 +353,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let base = &results[0].stats;
     println!(
         "shading: {}",
-        crate::render::shading_note(base.lanes, base.wide_shading, Some(&base.totals))
+        crate::render::shading_note(
+            base.lanes,
+            base.wide_shading,
+            Some(&base.totals),
+            base.integrator
+        )
     );
     let several_scenes = prepared.len() > 1;
     let several_shadings = shading_variants.len() > 1;

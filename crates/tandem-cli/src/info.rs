@@ -263,7 +263,8 @@ pub fn run(args: InfoArgs) -> Result<()> {
         crate::render::shading_note(
             tandem::integrator::path::lanes(tandem::isa::active()),
             true,
-            None
+            None,
+            tandem::scene::IntegratorKind::Path
         )
     );
     println!("effects (on or off, why, and what runs for them):");

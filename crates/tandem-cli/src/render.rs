@@ -185,9 +185,21 @@ fn default_out(scene: &Path) -> PathBuf {
 
 /// How paths were shaded, in words: `lanes` paths per group with the instruction set of the hot
 /// loops, and which kernels shaded the vertices (from a render's totals, when there is one).
-pub fn shading_note(lanes: usize, lane_kernels: bool, totals: Option<&WorkerStats>) -> String {
+/// For the bidirectional techniques a group holds eye vertices, and light vertices count among
+/// the generic ones.
+pub fn shading_note(
+    lanes: usize,
+    lane_kernels: bool,
+    totals: Option<&WorkerStats>,
+    integrator: tandem::scene::IntegratorKind,
+) -> String {
+    use tandem::scene::IntegratorKind;
     let isa = tandem::isa::active().name();
-    let head = format!("{lanes} paths per group ({isa})");
+    let unit = match integrator {
+        IntegratorKind::Path | IntegratorKind::Auto => "paths",
+        _ => "eye vertices",
+    };
+    let head = format!("{lanes} {unit} per group ({isa})");
     if !lane_kernels {
         return format!("{head}, every vertex by the generic per-lane code (--scalar-shading)");
     }
@@ -742,7 +754,12 @@ fn print_summary(
     match stats.integrator {
         tandem::scene::IntegratorKind::Path | tandem::scene::IntegratorKind::Auto => println!(
             "  shading: {}",
-            shading_note(stats.lanes, stats.wide_shading, Some(&stats.totals))
+            shading_note(
+                stats.lanes,
+                stats.wide_shading,
+                Some(&stats.totals),
+                stats.integrator
+            )
         ),
         tandem::scene::IntegratorKind::LightTracing => println!(
             "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
@@ -750,11 +767,22 @@ fn print_summary(
         ),
         tandem::scene::IntegratorKind::Bidirectional
         | tandem::scene::IntegratorKind::TwoWay
-        | tandem::scene::IntegratorKind::Combinatorial => println!(
-            "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
-            t.shadow_rays as f64 / t.samples.max(1) as f64,
-            t.splats, t.splats_outside, t.nonfinite_splats
-        ),
+        | tandem::scene::IntegratorKind::Combinatorial => {
+            println!(
+                "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite)",
+                t.shadow_rays as f64 / t.samples.max(1) as f64,
+                t.splats, t.splats_outside, t.nonfinite_splats
+            );
+            println!(
+                "  shading: {}",
+                shading_note(
+                    stats.lanes,
+                    stats.wide_shading,
+                    Some(&stats.totals),
+                    stats.integrator
+                )
+            );
+        }
     }
     let pixels = scene.settings.width as u64 * scene.settings.height as u64;
     println!("  {}", stop_sentence(stop, stats, pixels));

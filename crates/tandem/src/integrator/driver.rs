@@ -567,6 +567,7 @@ fn worker(
                 kind.size,
                 ctx.settings.max_depth,
                 k == IntegratorKind::TwoWay,
+                kind.isa,
             )),
         })
         .collect();
@@ -596,6 +597,7 @@ fn worker(
             Wave::Light(w) => w.advance(ctx, batch, &mut source, &mut film, &mut stats),
             Wave::Bidirectional(w) => w.advance(
                 ctx,
+                kind.shading,
                 &mut Stage::Full,
                 batch,
                 &mut source,
@@ -757,7 +759,7 @@ fn pool_worker(
     };
     let mut q = tracer.queue();
     let mut wave: Vec<BdptWave> = (0..waves)
-        .map(|_| BdptWave::new(kind.size, ctx.settings.max_depth, false))
+        .map(|_| BdptWave::new(kind.size, ctx.settings.max_depth, false, kind.isa))
         .collect();
     let wait = || barrier.wait().is_leader();
     loop {
@@ -773,6 +775,7 @@ fn pool_worker(
             let mut source = SampleSource::new(&queues.0, control);
             run_stage(
                 ctx,
+                kind.shading,
                 &mut wave,
                 &mut *q,
                 &mut stage,
@@ -798,6 +801,7 @@ fn pool_worker(
             let mut source = SampleSource::new(&queues.1, control);
             run_stage(
                 ctx,
+                kind.shading,
                 &mut wave,
                 &mut *q,
                 &mut stage,
@@ -831,8 +835,10 @@ fn pool_worker(
 
 /// Runs `waves` through one stage of combinatorial BDPT until `source` has no more work and
 /// every ray is answered.
+#[allow(clippy::too_many_arguments)]
 fn run_stage(
     ctx: &RenderContext,
+    shading: Shading,
     waves: &mut [BdptWave],
     q: &mut dyn TraceQueue,
     stage: &mut Stage,
@@ -853,7 +859,7 @@ fn run_stage(
         r
     } {
         let t = Instant::now();
-        let next = waves[tag].advance(ctx, stage, batch, source, film, stats);
+        let next = waves[tag].advance(ctx, shading, stage, batch, source, film, stats);
         stats.shade_time += t.elapsed();
         submit(q, tag, next, stats);
     }

@@ -19,6 +19,7 @@
 
 pub mod bdpt;
 pub mod context;
+mod diffuse_lanes;
 pub mod driver;
 pub mod light_tracing;
 pub mod path;

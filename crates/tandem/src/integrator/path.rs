@@ -48,15 +48,18 @@
 // Lane loops index several lane arrays at once; iterators would hide that.
 #![allow(clippy::needless_range_loop)]
 
-use glam::{Vec2, Vec3};
-use std::f32::consts::FRAC_1_PI;
+use glam::Vec3;
 
 use super::context::RenderContext;
+use super::diffuse_lanes::{
+    lambertian_eval, sample_lambertian, sample_lights, shading_frame, texture_albedo, ShadingLanes,
+    SurfaceLanes,
+};
 use super::driver::{record_sample, SampleSource, WorkerStats};
 use super::path_log::{
     bsdf_kind, EmitterHit, LightSampleLog, NoLog, PathEnd, Recorder, ScatterLog, SurfaceLog,
 };
-use crate::bsdf::{clamp_unit, Bsdf, TransportMode};
+use crate::bsdf::{Bsdf, TransportMode};
 use crate::film::FilmWriter;
 use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes, spawn_ray};
 use crate::geometry::{Hit, Ray};
@@ -65,7 +68,7 @@ use crate::isa::{self, Isa};
 use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx, MAX_GATHER_ELEMENTS};
 use crate::light::LightContext;
 use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
-use crate::sampling::{cosine_hemisphere, power_heuristic, power_heuristic_lanes, Frame};
+use crate::sampling::{power_heuristic, power_heuristic_lanes};
 use crate::tracer::RayBatch;
 
 const NONE: u32 = u32::MAX;
@@ -86,11 +89,11 @@ pub enum VertexKernel {
 #[derive(Clone, Debug)]
 pub struct MaterialLanes {
     /// Per material: the [`VertexKernel`] as its discriminant.
-    kernel: Vec<[u32; 1]>,
+    pub(super) kernel: Vec<[u32; 1]>,
     /// Lambertian albedo per material (zero for the others).
-    albedo: Vec<[f32; 3]>,
+    pub(super) albedo: Vec<[f32; 3]>,
     /// Emitted radiance per material (`ShadingScene::emission`).
-    emission: Vec<[f32; 3]>,
+    pub(super) emission: Vec<[f32; 3]>,
 }
 
 impl MaterialLanes {
@@ -354,12 +357,6 @@ struct Sink<'s, 'a, 'f> {
 #[inline(always)]
 fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
     array(|l| f32::from_bits(b[l]))
-}
-
-/// Lanes where `v` is finite keep it; the others become zero (`bsdf::finite_or_zero`).
-#[inline(always)]
-fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
-    Vx::<N>::select(v.is_finite(), v, Vx::<N>::ZERO)
 }
 
 /// Shades every group of a wave.
@@ -694,82 +691,6 @@ fn record_surface<R: Recorder>(
     });
 }
 
-/// The albedo of textured material `material` at barycentrics `(b1, b2)` of triangle `prim`,
-/// as `ShadingScene::surface` builds it (`Bsdf::lambertian` of the texture's colour).
-#[inline(never)]
-fn texture_albedo(scene: &ShadingScene, prim: u32, material: u32, b1: f32, b2: f32) -> Vec3 {
-    let h = Hit {
-        prim,
-        t: 0.0,
-        u: b1,
-        v: b2,
-    };
-    scene
-        .materials
-        .texture_colour(scene.scene, &h, material)
-        .map_or(Vec3::ZERO, clamp_unit)
-}
-
-/// The lanes' surface points, as the Lambertian kernel reads them (passed by value: a reference
-/// to it was copied field by field through the stack).
-#[derive(Clone, Copy)]
-struct SurfaceLanes<const N: usize> {
-    p: Vx<N>,
-    p_error: Vx<N>,
-    /// The unit geometric normal that rays are spawned along (`SurfacePoint::ng`).
-    ng: Vx<N>,
-    wo: Vx<N>,
-    albedo: Vx<N>,
-}
-
-/// What `SurfaceScatter` holds of its frame, per lane: the shading normal `n` (the frame's z)
-/// and the geometric normal `ng` its side tests use.
-#[derive(Clone, Copy)]
-struct ShadingLanes<const N: usize> {
-    n: Vx<N>,
-    ng: Vx<N>,
-}
-
-/// glam's `Vec3::normalize_or` per lane: `v · (1 / |v|)` where that reciprocal is finite and
-/// positive, else `fallback`.
-#[inline(always)]
-fn normalize_or<const N: usize>(v: Vx<N>, fallback: Vx<N>) -> Vx<N> {
-    let rcp = 1.0 / v.dot(v).sqrt();
-    Vx::select(
-        rcp.is_finite() & rcp.gt(Fx::splat(0.0)),
-        v.scale(rcp),
-        fallback,
-    )
-}
-
-/// The shading frames of `ShadingScene::surface` and `SurfaceScatter::new` per lane, from the
-/// vertex normals `n` at barycentrics `(b1, b2)` and the unit geometric normal `ng`.
-#[inline(always)]
-fn shading_frame<const N: usize>(
-    n: &[Vx<N>; 3],
-    b1: Fx<N>,
-    b2: Fx<N>,
-    ng: Vx<N>,
-) -> ShadingLanes<N> {
-    // `ShadingScene::surface`: the interpolated normal, or `ng` where it cannot be normalised.
-    let b0 = 1.0 - b1 - b2;
-    let ns = n[0].scale(b0) + n[1].scale(b1) + n[2].scale(b2);
-    let ns = normalize_or(ns, ng);
-    let ns = Vx::select(ns.is_finite(), ns, ng);
-    // `SurfaceScatter::new`: both normalised again; a shading normal that is zero, not finite
-    // or perpendicular to the geometric one falls back to it.
-    let ng = normalize_or(ng, Vx::ZERO);
-    let n = normalize_or(ns, Vx::ZERO);
-    let bad = !n.is_finite() | n.is_zero() | n.dot(ng).abs().lt(Fx::splat(1e-6));
-    let n = Vx::select(bad, ng, n);
-    // ... and the geometric normal of the side tests turns to the shading normal's side.
-    let against = n.dot(ng).lt(Fx::splat(0.0));
-    ShadingLanes {
-        n,
-        ng: Vx::select(against, -ng, ng),
-    }
-}
-
 /// The Lambertian lane kernel on the lanes `on` of `g`: next-event estimation and BSDF sampling
 /// as [`generic_lane`] does them for a Lambertian surface, lane by lane
 /// the same operations. Pushes the lanes' shadow and extension rays; returns the lanes that
@@ -797,14 +718,7 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool, R: Recorder>(
     // The cosines against the shading normal (`Frame::to_local(..).z`) and the geometric one
     // of the side tests: `so`, `go` for `wo`; `si`, `gi` for each sampled direction.
     // (Without shading normals both are the same product, computed once.)
-    let cosines = |w: Vx<N>| {
-        if NORMALS {
-            (w.dot(frame.n), w.dot(frame.ng))
-        } else {
-            let c = w.dot(ng);
-            (c, c)
-        }
-    };
+    let cosines = |w: Vx<N>| frame.cosines::<NORMALS>(w);
     let (so, go) = cosines(wo);
 
     // Random numbers (every lane: a branch-free loop the compiler vectorises), then the light
@@ -821,119 +735,23 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool, R: Recorder>(
     } else {
         zero
     };
-    let mut area_ok = Mx::<N>::NONE;
-    let mut infinite = Mx::<N>::NONE;
-    let mut choice = [0u32; N];
-    let mut lp = [Vx::<N>::ZERO; 3];
-    let (mut ln, mut le) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
-    let (mut l_area, mut l_pick) = (zero, zero);
-    let all_lights = lights.lights();
-    let area_lights = lights.area_lights();
-    for l in 0..N {
-        // Every lane picks (a pure function of its number); lanes that are off are masked.
-        // (Copied lane by lane: sixteen-column gathers of the light rows measured slower.)
-        // The area lights are the first entries of `lights()`.
-        if let Some((k, pick)) = lights.choose(u_light.0[l]) {
-            l_pick.0[l] = pick;
-            choice[l] = k as u32;
-            if let Some(light) = area_lights.get(k) {
-                area_ok.set(l, true);
-                for j in 0..3 {
-                    lp[j].set(l, light.p[j]);
-                }
-                ln.set(l, light.n);
-                le.set(l, light.radiance);
-                l_area.0[l] = light.area;
-            } else {
-                infinite.set(l, true);
-            }
-        }
-    }
-    infinite = infinite & on;
 
-    // Next-event estimation: the point on the light (`AreaLight::sample_li`), f·cos and the
-    // BSDF density (`SurfaceScatter::eval_cos_pdf` for a Lambertian surface), the MIS weight.
-    let su = u_l1.sqrt();
-    let (q, q_error) = barycentric_point_lanes(&lp, su * (1.0 - u_l2), su * u_l2);
-    let to_light = q - p;
-    let dist2 = to_light.dot(to_light);
-    let mut wi = to_light.div_scalar(dist2.sqrt());
-    let cos_l = -wi.dot(ln);
-    let mut pdf_light = (dist2 / (l_area * cos_l)) * l_pick;
-    // Lanes that chose a light at infinity: its own sampling, lane by lane (as rare as those
-    // lights' share of the power).
-    let mut infinite_ok = Mx::<N>::NONE;
-    for l in infinite.bits() {
-        let ctx_l = LightContext {
-            p: p.get(l),
-            p_error: p_error.get(l),
-            n: frame.n.get(l),
-            ng: ng.get(l),
-        };
-        let u = Vec2::new(u_l1.0[l], u_l2.0[l]);
-        if let Some(s) = all_lights[choice[l] as usize].sample_li(&ctx_l, u) {
-            infinite_ok.set(l, true);
-            wi.set(l, s.wi);
-            le.set(l, s.radiance);
-            pdf_light.0[l] = s.pdf_solid_angle * l_pick.0[l];
-        }
-    }
+    // Next-event estimation: the point on the light, f·cos and the BSDF density, the MIS
+    // weight.
+    let ls = sample_lights(on, &s, frame.n, lights, u_light, [u_l1, u_l2]);
+    let (wi, le, pdf_light) = (ls.wi, ls.radiance, ls.pdf);
     let (si, gi) = cosines(wi);
-    let same_side = (so * si).gt(zero);
-    let f = finite_or_zero(Vx::<N>::select(
-        same_side,
-        albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
-        Vx::<N>::ZERO,
-    ));
-    let both_sides_ok = (go * so).gt(zero) & (gi * si).gt(zero);
-    let f = Vx::<N>::select(
-        both_sides_ok,
-        finite_or_zero(f.scale(si.abs())),
-        Vx::<N>::ZERO,
-    );
-    let pdf_bsdf = Fx::<N>::select(same_side, si.abs().max(zero) * FRAC_1_PI, zero);
-    let pdf_bsdf = Fx::<N>::select(pdf_bsdf.is_finite() & pdf_bsdf.gt(zero), pdf_bsdf, zero);
+    let (f, pdf_bsdf) = lambertian_eval(albedo, (so, go), (si, gi));
     let weight = power_heuristic_lanes(pdf_light, pdf_bsdf);
     let contribution = (g.throughput * f * le).scale(weight / pdf_light);
-    let light_ok = infinite_ok | (area_ok & dist2.gt(zero) & !cos_l.le(zero));
-    let nee = on & light_ok & !f.is_zero() & pdf_light.gt(zero) & !contribution.is_zero();
-    let shadow_o = offset_ray_origin_lanes(p, p_error, ng, Vx::select(infinite_ok, wi, q - p));
-    let shadow_to = offset_ray_origin_lanes(q, q_error, ln, shadow_o - q);
-    let shadow_d = Vx::select(infinite_ok, wi, shadow_to - shadow_o);
+    let infinite_ok = ls.infinite_ok;
+    let nee = on & ls.ok & !f.is_zero() & pdf_light.gt(zero) & !contribution.is_zero();
+    let (shadow_o, shadow_d) = (ls.shadow_o, ls.shadow_d);
 
-    // The next direction: cosine-weighted on the side of `wo`, in the shading frame
-    // (`Frame::from_normal`, `Lambertian::sample`, `SurfaceScatter::sample`).
-    // A lane loop over the scalar frame: the compiler vectorises it (branch-free).
-    let (mut fs, mut ft) = (Vx::<N>::ZERO, Vx::<N>::ZERO);
-    for l in 0..N {
-        let f = Frame::from_normal(frame.n.get(l));
-        fs.set(l, f.s);
-        ft.set(l, f.t);
-    }
-    let mut local = Vx::<N>::ZERO;
-    for l in 0..N {
-        local.set(l, cosine_hemisphere(Vec2::new(u_d1.0[l], u_d2.0[l])));
-    }
-    local.z = Fx::<N>::select(so.lt(zero), -local.z, local.z);
-    let pdf = local.z.abs().max(zero) * FRAC_1_PI;
-    let f_sample = albedo.scale(Fx::<N>::splat(FRAC_1_PI));
-    let dir = fs.scale(local.x) + ft.scale(local.y) + frame.n.scale(local.z);
-    let gi = if NORMALS {
-        dir.dot(frame.ng)
-    } else {
-        dir.dot(ng)
-    };
-    let sample_weight = f_sample.scale(local.z.abs()).div_scalar(pdf);
-    let mut cont = on
-        & so.abs().gt(zero)
-        & pdf.is_finite()
-        & local.is_finite()
-        & f_sample.is_finite()
-        & (go * so).gt(zero)
-        & (gi * local.z).gt(zero)
-        & pdf.gt(zero)
-        & dir.is_finite()
-        & sample_weight.is_finite();
+    // The next direction.
+    let next = sample_lambertian::<N, NORMALS>(&frame, albedo, (so, go), [u_d1, u_d2]);
+    let (dir, pdf, f_sample, sample_weight) = (next.wi, next.pdf, next.f, next.weight);
+    let mut cont = on & next.ok;
     let mut throughput = g.throughput * sample_weight;
     // (Only the recorder reads these two; a render drops them.)
     let sampled = cont;
@@ -950,7 +768,7 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool, R: Recorder>(
     }
     if R::ON {
         for l in on.bits() {
-            if (area_ok | infinite).get(l) {
+            if ls.ok.get(l) {
                 rec.light_sample(LightSampleLog {
                     wi: wi.get(l),
                     radiance: le.get(l),
@@ -971,7 +789,7 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool, R: Recorder>(
             rec.scatter(ScatterLog {
                 wi: dir.get(l),
                 f: f_sample.get(l),
-                cos: local.z.0[l].abs(),
+                cos: next.local_z.0[l].abs(),
                 pdf: pdf.0[l],
                 delta: false,
                 weight: sample_weight.get(l),

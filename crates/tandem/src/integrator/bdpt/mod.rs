@@ -67,14 +67,18 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use glam::{Vec2, Vec3};
 
+mod lanes;
+
 use super::context::RenderContext;
 use super::driver::{record_sample, SampleSource, WorkerStats};
 use super::light_tracing::ray_to_lens;
+use super::path::{self, Shading};
 use crate::bsdf::TransportMode;
 use crate::film::FilmWriter;
 use crate::geometry::spawn::{spawn_ray, spawn_ray_to};
 use crate::geometry::{Hit, Ray};
 use crate::interaction::SurfacePoint;
+use crate::isa::{self, Isa};
 use crate::light::{LightContext, LightPoint};
 use crate::rng::{EyeDims, LightDims, SampleKey};
 use crate::scene::IntegratorKind;
@@ -358,6 +362,8 @@ impl Counts {
 
 /// A wave of bidirectional samples.
 pub struct BdptWave {
+    /// Lanes of the eye-vertex lane kernel (8 or 16).
+    lanes: usize,
     slots: Vec<Slot>,
     /// `capacity` vertices per slot.
     vertices: Vec<LightVertex>,
@@ -412,7 +418,10 @@ impl BdptWave {
     ///
     /// For two-way path tracing (`two_way`) the slots store no light vertices, so the state per
     /// sample is fixed whatever the depth limit.
-    pub fn new(capacity: usize, max_depth: u32, two_way: bool) -> Self {
+    ///
+    /// The eye-vertex lane kernel is sixteen lanes wide for [`Isa::Avx512`] where the processor
+    /// has it, eight otherwise ([`path::lanes`]).
+    pub fn new(capacity: usize, max_depth: u32, two_way: bool, isa: Isa) -> Self {
         let per_slot = if two_way {
             0
         } else {
@@ -438,6 +447,7 @@ impl BdptWave {
             depth: 0,
         };
         BdptWave {
+            lanes: path::lanes(isa),
             slots: vec![Slot::EMPTY; slots],
             vertices: vec![empty; slots * per_slot],
             capacity: per_slot,
@@ -500,16 +510,43 @@ impl BdptWave {
     }
 
     /// Applies the answered connections of the traced `batch`, shades its hits, ends and
-    /// starts samples, and returns the next batch.
+    /// starts samples, and returns the next batch. With `shading.lane_kernels` the eye
+    /// vertices on Lambertian surfaces are shaded [`BdptWave::lanes`] at a time (the same
+    /// image).
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn advance(
         &mut self,
         ctx: &RenderContext,
+        shading: Shading,
         stage: &mut Stage,
         batch: RayBatch,
         source: &mut SampleSource,
         film: &mut FilmWriter,
         stats: &mut WorkerStats,
     ) -> RayBatch {
+        let args = (ctx, shading, stage, batch, source, film, stats);
+        match self.lanes {
+            // SAFETY: sixteen lanes are chosen only where the processor has AVX-512
+            // (`path::lanes`).
+            16 => unsafe { advance_avx512::<16>(self, args) },
+            // SAFETY: the AVX2 copy runs only where the processor has AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            _ if !cfg!(target_feature = "avx2") && isa::avx2_fma() => unsafe {
+                advance_avx2::<8>(self, args)
+            },
+            _ => self.advance_lanes::<8>(args),
+        }
+    }
+
+    /// Lanes per group of the eye-vertex lane kernel.
+    pub fn lanes(&self) -> usize {
+        self.lanes
+    }
+
+    /// [`BdptWave::advance`] with the lane kernel `N` lanes wide.
+    #[inline(always)]
+    fn advance_lanes<const N: usize>(&mut self, args: AdvanceArgs) -> RayBatch {
+        let (ctx, shading, stage, batch, source, film, stats) = args;
         debug_assert_eq!(batch.shadow.len(), self.connections.len());
         debug_assert_eq!(batch.closest.len(), self.ray_slot.len());
         let mut next = self.begin_batch();
@@ -525,6 +562,8 @@ impl BdptWave {
             finished: 0,
         };
         let cap = self.capacity;
+        let mut lane_rays = [0u32; N];
+        let mut queued = 0;
         for (c, &occluded) in self.connections.iter().zip(&batch.occluded) {
             if c.slot == SPLAT {
                 if occluded == 0 {
@@ -564,24 +603,84 @@ impl BdptWave {
                         start_sample(s, store, slot, ctx, &mut out);
                     }
                 }
-                Phase::Eye => {
-                    if !eye_vertex(s, store, slot, ray, hit, ctx, &mut out) {
-                        if s.pending > 0 {
-                            s.phase = Phase::Draining;
-                        } else {
-                            finish_sample(s, &mut out);
-                            start_sample(s, store, slot, ctx, &mut out);
-                        }
+                // The lane kernel takes the eye vertices `N` at a time (it sends every vertex
+                // it does not shade to `eye_step`).
+                Phase::Eye if shading.lane_kernels => {
+                    lane_rays[queued] = j as u32;
+                    queued += 1;
+                    if queued == N {
+                        lanes::shade_eye_vertices(
+                            &mut self.slots,
+                            &mut self.vertices,
+                            cap,
+                            &self.ray_slot,
+                            (&lane_rays, N),
+                            &batch,
+                            ctx,
+                            shading.materials,
+                            &mut out,
+                        );
+                        queued = 0;
                     }
                 }
+                Phase::Eye => eye_step(s, store, slot, ray, hit, ctx, &mut out),
                 Phase::Empty | Phase::Draining => debug_assert!(false, "a ray of an idle slot"),
             }
+        }
+        if queued > 0 {
+            lanes::shade_eye_vertices(
+                &mut self.slots,
+                &mut self.vertices,
+                cap,
+                &self.ray_slot,
+                (&lane_rays, queued),
+                &batch,
+                ctx,
+                shading.materials,
+                &mut out,
+            );
         }
         out.commit();
         self.end_batch();
         self.spare = batch;
         next
     }
+}
+
+/// What [`BdptWave::advance`] passes on to its copies.
+type AdvanceArgs<'x, 'c, 'm, 'p, 'a, 'f> = (
+    &'x RenderContext<'c>,
+    Shading<'m>,
+    &'x mut Stage<'p>,
+    RayBatch,
+    &'x mut SampleSource<'a>,
+    &'x mut FilmWriter<'f>,
+    &'x mut WorkerStats,
+);
+
+/// [`BdptWave::advance`] compiled with AVX-512, so that each sixteen-lane loop is one 512-bit
+/// instruction. Elsewhere than on x86-64 it is the portable code (no sixteen-lane wave is
+/// built there).
+///
+/// # Safety
+/// On x86-64 the processor must have AVX-512 F, VL, BW and DQ ([`isa::detected`]).
+#[cfg_attr(
+    target_arch = "x86_64",
+    target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")
+)]
+unsafe fn advance_avx512<const N: usize>(w: &mut BdptWave, args: AdvanceArgs) -> RayBatch {
+    w.advance_lanes::<N>(args)
+}
+
+/// [`BdptWave::advance`] compiled with AVX2 and FMA, for builds that do not enable them (a
+/// dependent crate's, see [`crate::isa`]). Same operations, same image.
+///
+/// # Safety
+/// The processor must have AVX2 and FMA ([`isa::avx2_fma`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn advance_avx2<const N: usize>(w: &mut BdptWave, args: AdvanceArgs) -> RayBatch {
+    w.advance_lanes::<N>(args)
 }
 
 /// The pixel sample of slot `s` goes to the film; its light path is counted (where the work
@@ -826,6 +925,7 @@ fn light_vertex(
     if !arrive(&mut s.path, sp.p, wo.dot(sp.ng).abs()) {
         return false;
     }
+    out.stats.generic_vertices += 1;
     let key = SampleKey::light(settings.seed, s.pixel, s.sample);
     let dims = LightDims::vertex(s.path.depth);
     let path = s.path;
@@ -942,6 +1042,118 @@ fn start_eye(s: &mut Slot, slot: usize, ctx: &RenderContext, out: &mut Out) {
     out.trace(ray, slot);
 }
 
+/// `s = 0`: the eye subpath `path` of slot `s` found emitter triangle `prim` along `-wo`, which
+/// sends `le` back: added to the pixel sum, weighted against light sampling and the light
+/// subpaths that start on that emitter.
+#[inline]
+fn emitter_hit(
+    s: &mut Slot,
+    path: &Subpath,
+    le: Vec3,
+    prim: u32,
+    wo: Vec3,
+    counts: Counts,
+    ctx: &RenderContext,
+) {
+    let lights = &ctx.scene.lights;
+    let depth = path.depth;
+    let w = if depth == 1 {
+        1.0
+    } else {
+        match lights.area_light_of(prim) {
+            Some((k, pick)) => {
+                let (pdf_pos, pdf_dir) = lights.lights()[k].pdf_le(wo);
+                // (`d_vcm` counts the split strategy `connections` times; here it is light
+                // sampling's, which has one sample.)
+                weight(
+                    mis(pick * pdf_pos) * (path.d_vcm / mis(counts.connections))
+                        + mis(pick * pdf_pos * pdf_dir) * path.d_vc,
+                )
+            }
+            None => 1.0,
+        }
+    };
+    s.radiance += path.beta * le * w;
+    if let Some(si) = ctx.strategies {
+        si.add_at_pixel(0, depth + 1, s.pixel, path.beta * le * w, w);
+    }
+}
+
+/// `s ≥ 2`: queues the connections of eye vertex `sp` of slot `s` (reached along `-wo` by
+/// `path`) to stored light vertices, in order of depth: the slot's own (`store`), or those of
+/// `connections` light subpaths of the pool, each chosen uniformly.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn connect_light_subpaths(
+    s: &mut Slot,
+    store: &[LightVertex],
+    slot: usize,
+    sp: &SurfacePoint,
+    wo: Vec3,
+    path: &Subpath,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    let settings = ctx.settings;
+    let counts = out.counts;
+    let pool = match &*out.stage {
+        Stage::PoolEye(pool) => Some(*pool),
+        _ => None,
+    };
+    match pool {
+        Some(pool) => {
+            let picks = SampleKey::pool(settings.seed, s.pixel, s.sample);
+            let n = settings.connections;
+            let paths = pool.index.len() as u64;
+            for c in 0..n {
+                let bits = picks.bits((path.depth - 1) * n + c);
+                let j = ((bits as u64 * paths) >> 32) as usize;
+                let light = pool.path(j);
+                connect_all(s, slot, sp, wo, path, light, counts, settings, out);
+            }
+        }
+        None => {
+            let light = &store[..s.vertices as usize];
+            connect_all(s, slot, sp, wo, path, light, counts, settings, out);
+        }
+    }
+}
+
+/// Shades the vertex the eye subpath of slot `s` reached ([`eye_vertex`]) and, where the
+/// subpath ends there, ends the sample: at once, or once its last connections are answered.
+#[inline]
+fn eye_step(
+    s: &mut Slot,
+    store: &mut [LightVertex],
+    slot: usize,
+    ray: &Ray,
+    hit: &Hit,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    if !eye_vertex(s, store, slot, ray, hit, ctx, out) {
+        end_eye(s, store, slot, ctx, out);
+    }
+}
+
+/// The eye subpath of slot `s` ended: the sample goes to the film and the slot takes the next
+/// one, or it waits for the answers of its connections in flight.
+#[inline]
+fn end_eye(
+    s: &mut Slot,
+    store: &mut [LightVertex],
+    slot: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    if s.pending > 0 {
+        s.phase = Phase::Draining;
+    } else {
+        finish_sample(s, out);
+        start_sample(s, store, slot, ctx, out);
+    }
+}
+
 /// Shades the vertex the eye subpath of slot `s` reached: emission (`s = 0`), the light sample
 /// (`s = 1`), the connections to the stored light vertices, and the next ray. Whether the eye
 /// subpath goes on.
@@ -972,30 +1184,12 @@ fn eye_vertex(
     // `s = 0`: an emitter hit.
     let le = sp.emitted(wo);
     if le != Vec3::ZERO {
-        let w = if depth == 1 {
-            1.0
-        } else {
-            match lights.area_light_of(hit.prim) {
-                Some((k, pick)) => {
-                    let (pdf_pos, pdf_dir) = lights.lights()[k].pdf_le(wo);
-                    // (`d_vcm` counts the split strategy `connections` times; here it is
-                    // light sampling's, which has one sample.)
-                    weight(
-                        mis(pick * pdf_pos) * (path.d_vcm / mis(out.counts.connections))
-                            + mis(pick * pdf_pos * pdf_dir) * path.d_vc,
-                    )
-                }
-                None => 1.0,
-            }
-        };
-        s.radiance += path.beta * le * w;
-        if let Some(si) = ctx.strategies {
-            si.add_at_pixel(0, depth + 1, s.pixel, path.beta * le * w, w);
-        }
+        emitter_hit(s, &path, le, hit.prim, wo, out.counts, ctx);
     }
     if depth >= settings.max_depth {
         return false;
     }
+    out.stats.generic_vertices += 1;
     let key = SampleKey::new(settings.seed, s.pixel, s.sample);
     let dims = EyeDims::vertex(depth);
     if !sp.scatter.bsdf.is_delta() {
@@ -1041,29 +1235,8 @@ fn eye_vertex(
                 }
             }
         }
-        // `s ≥ 2`: the stored light vertices, in order of depth: the slot's own, or those of
-        // `connections` light subpaths of the pool, each chosen uniformly.
-        let counts = out.counts;
-        let pool = match &*out.stage {
-            Stage::PoolEye(pool) => Some(*pool),
-            _ => None,
-        };
-        match pool {
-            Some(pool) => {
-                let picks = SampleKey::pool(settings.seed, s.pixel, s.sample);
-                let n = settings.connections;
-                let paths = pool.index.len() as u64;
-                for c in 0..n {
-                    let bits = picks.bits((depth - 1) * n + c);
-                    let j = ((bits as u64 * paths) >> 32) as usize;
-                    let light = pool.path(j);
-                    connect_all(s, slot, &sp, wo, &path, light, counts, settings, out);
-                }
-            }
-            None => {
-                let light = &store[..s.vertices as usize];
-                connect_all(s, slot, &sp, wo, &path, light, counts, settings, out);
-            }
+        if !two_way(ctx) {
+            connect_light_subpaths(s, store, slot, &sp, wo, &path, ctx, out);
         }
     }
     match scatter(

@@ -1,0 +1,423 @@
+//! The Lambertian lane kernel of the bidirectional wave: the eye vertices of a step, `N` at a
+//! time.
+//!
+//! [`shade_eye_vertices`] takes the closest hits of up to `N` slots in their eye phase and
+//! shades those on a Lambertian surface (textured or not, with or without shading normals) in
+//! lanes: arrival (the MIS state's distance and cosine terms), the emitter hit (`s = 0`, lane
+//! by lane: rare), light sampling (`s = 1`) with its weight against every other strategy, and
+//! the cosine-weighted next direction with its MIS recurrence. Vertices on other surfaces, and
+//! misses, go through the generic per-slot code ([`eye_step`]). The connections to stored
+//! light vertices (`s ≥ 2`, not in `twoway`) stay per slot: their count varies from slot to
+//! slot.
+//!
+//! Each lane performs the floating-point operations of the generic code in the same order
+//! (through [`crate::integrator::diffuse_lanes`] where the path tracer's kernel does the same
+//! work), so the image is the same bit for bit: `tests/wide_shading.rs` renders every
+//! bidirectional technique both ways.
+
+// `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use std::f32::consts::FRAC_1_PI;
+
+use super::{
+    connect_light_subpaths, emitter_hit, end_eye, eye_step, two_way, Connection, LightVertex, Out,
+    Slot, Subpath,
+};
+use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes};
+use crate::geometry::{Hit, Ray};
+use crate::integrator::context::RenderContext;
+use crate::integrator::diffuse_lanes::{
+    lambertian_eval, lambertian_pdf, sample_lambertian, sample_lights, shading_frame,
+    texture_albedo, ShadingLanes, SurfaceLanes,
+};
+use crate::integrator::path::{MaterialLanes, VertexKernel};
+use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx};
+use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
+use crate::tracer::RayBatch;
+
+/// `Mis(x) = x²` per lane.
+#[inline(always)]
+fn mis<const N: usize>(x: Fx<N>) -> Fx<N> {
+    x * x
+}
+
+/// `1 / (1 + others)` per lane, zero where not finite (`super::weight`).
+#[inline(always)]
+fn weight<const N: usize>(others: Fx<N>) -> Fx<N> {
+    let w = 1.0 / (1.0 + others);
+    Fx::select(w.is_finite(), w, Fx::splat(0.0))
+}
+
+/// `f32` lanes from their bit patterns.
+#[inline(always)]
+fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
+    array(|l| f32::from_bits(b[l]))
+}
+
+/// The eye subpaths of the lanes, as the kernel reads and writes them.
+#[derive(Clone, Copy)]
+struct EyeLanes<const N: usize> {
+    slot: [u32; N],
+    key: [u64; N],
+    depth: [u32; N],
+    beta: Vx<N>,
+    rr: Vx<N>,
+    d_vcm: Fx<N>,
+    d_vc: Fx<N>,
+}
+
+/// Shades the eye vertices that the closest-hit rays `rays.0[..rays.1]` of `batch` reached
+/// (each the ray in flight of a slot in its eye phase): those on Lambertian surfaces in lanes,
+/// the others through [`eye_step`]. Ends the subpaths that end, as `eye_step` does.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn shade_eye_vertices<const N: usize>(
+    slots: &mut [Slot],
+    vertices: &mut [LightVertex],
+    cap: usize,
+    ray_slot: &[u32],
+    rays: (&[u32; N], usize),
+    batch: &RayBatch,
+    ctx: &RenderContext,
+    tables: &MaterialLanes,
+    out: &mut Out,
+) {
+    let (js, count) = rays;
+    let scene = ctx.scene;
+    let mesh = &scene.scene.mesh;
+    let active = Mx::<N>::from_fn(|l| l < count);
+    let j: [u32; N] = array(|l| if l < count { js[l] } else { js[0] });
+    let slot: [u32; N] = array(|l| ray_slot[j[l] as usize]);
+    let hits: &[[u32; 4]] = bytemuck::cast_slice(&batch.hits);
+    let prim = gather_column(hits, &j, 0);
+    let mut lane = active & Mx::from_fn(|l| prim[l] != u32::MAX);
+    // Lanes that did not hit read triangle 0 (there is one where some lane hit) and are masked.
+    let t: [u32; N] = array(|l| if lane.get(l) { prim[l] } else { 0 });
+    let mut material = [0u32; N];
+    if lane.any() {
+        let materials: &[[u32; 1]] = bytemuck::cast_slice(&mesh.material);
+        material = gather_column(materials, &t, 0);
+        let kernel = gather_column(&tables.kernel, &material, 0);
+        lane = lane & Mx::from_fn(|l| kernel[l] != VertexKernel::Generic as u32);
+    }
+    for l in (active & !lane).bits() {
+        let (k, jl) = (slot[l] as usize, j[l] as usize);
+        eye_step(
+            &mut slots[k],
+            &mut vertices[k * cap..(k + 1) * cap],
+            k,
+            &batch.closest[jl],
+            &batch.hits[jl],
+            ctx,
+            out,
+        );
+    }
+    if !lane.any() {
+        return;
+    }
+
+    // The surface points (`ShadingScene::surface`).
+    let rays: &[[f32; 8]] = bytemuck::cast_slice(&batch.closest);
+    let b1 = Fx(bits_to_f32(gather_column(hits, &j, 2)));
+    let b2 = Fx(bits_to_f32(gather_column(hits, &j, 3)));
+    let d = gather3(rays, &j, 4);
+    let positions: &[[f32; 9]] = bytemuck::cast_slice(&mesh.positions);
+    let normals: &[[f32; 3]] = bytemuck::cast_slice(&scene.geometric_normals);
+    let tri = [
+        gather3(positions, &t, 0),
+        gather3(positions, &t, 3),
+        gather3(positions, &t, 6),
+    ];
+    let ng = gather3(normals, &t, 0);
+    let emission = gather3(&tables.emission, &material, 0);
+    let (p, p_error) = barycentric_point_lanes(&tri, b1, b2);
+    let wo = -d;
+    let cos_o = wo.dot(ng);
+
+    // The subpaths' state, and its update on arrival (`super::arrive`; an eye subpath's ray
+    // never comes from a light at infinity).
+    let settings = ctx.settings;
+    let mut eye = EyeLanes {
+        slot,
+        key: [0; N],
+        depth: [1; N],
+        beta: Vx::ZERO,
+        rr: Vx::ZERO,
+        d_vcm: Fx::splat(0.0),
+        d_vc: Fx::splat(0.0),
+    };
+    let mut from = Vx::<N>::ZERO;
+    for l in lane.bits() {
+        let s = &slots[slot[l] as usize];
+        debug_assert!(!s.path.from_infinity);
+        eye.key[l] = SampleKey::new(settings.seed, s.pixel, s.sample).0;
+        eye.depth[l] = s.path.depth;
+        eye.beta.set(l, s.path.beta);
+        eye.rr.set(l, s.path.rr);
+        eye.d_vcm.0[l] = s.path.d_vcm;
+        eye.d_vc.0[l] = s.path.d_vc;
+        from.set(l, s.path.from);
+    }
+    let zero = Fx::<N>::splat(0.0);
+    let cos = cos_o.abs();
+    let to = p - from;
+    eye.d_vcm = eye.d_vcm * mis(to.dot(to)) / mis(cos);
+    eye.d_vc = eye.d_vc / mis(cos);
+    let arrived = lane & cos.gt(zero) & eye.d_vcm.is_finite() & eye.d_vc.is_finite();
+
+    // `s = 0`: emitter hits (rare: lane by lane).
+    for l in (arrived & cos_o.gt(zero) & !emission.is_zero()).bits() {
+        let k = slot[l] as usize;
+        let path = lane_subpath(&eye, l, slots[k].path);
+        emitter_hit(
+            &mut slots[k],
+            &path,
+            emission.get(l),
+            prim[l],
+            wo.get(l),
+            out.counts,
+            ctx,
+        );
+    }
+    let on = arrived & Mx::from_fn(|l| eye.depth[l] < settings.max_depth);
+    out.stats.lane_vertices += on.bits().count() as u64;
+
+    let mut cont = Mx::<N>::NONE;
+    if on.any() {
+        // The albedo, and the shading frame: two copies of the kernel as in the path tracer's
+        // (`integrator::path`), without shading normals (half the dot products) and with them
+        // (a flat lane of such a group gets the geometric normal as both normals: its
+        // arithmetic is then the flat copy's, bit for bit).
+        let mut albedo = gather3(&tables.albedo, &material, 0);
+        for l in on.bits() {
+            if tables.kernel(material[l]) == VertexKernel::TexturedLambertian {
+                albedo.set(
+                    l,
+                    texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
+                );
+            }
+        }
+        let surface = SurfaceLanes {
+            p,
+            p_error,
+            ng,
+            wo,
+            albedo,
+        };
+        let smooth = if scene.smooth.is_empty() {
+            Mx::NONE
+        } else {
+            on & Mx::from_fn(|l| scene.smooth[t[l] as usize])
+        };
+        let hit_lanes = HitLanes { prim, b1, b2 };
+        cont = if smooth.any() {
+            let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
+            let n = [
+                gather3(vertex_normals, &t, 0),
+                gather3(vertex_normals, &t, 3),
+                gather3(vertex_normals, &t, 6),
+            ];
+            let frame = shading_frame(&n, b1, b2, ng);
+            let frame = ShadingLanes {
+                n: Vx::select(smooth, frame.n, ng),
+                ng: Vx::select(smooth, frame.ng, ng),
+            };
+            diffuse_eye::<N, true>(
+                &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
+            )
+        } else {
+            let frame = ShadingLanes { n: ng, ng };
+            diffuse_eye::<N, false>(
+                &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
+            )
+        };
+    }
+    for l in (lane & !cont).bits() {
+        let k = slot[l] as usize;
+        end_eye(
+            &mut slots[k],
+            &mut vertices[k * cap..(k + 1) * cap],
+            k,
+            ctx,
+            out,
+        );
+    }
+}
+
+/// What the lanes hit: triangle and barycentrics (for the generic connections' surface points).
+#[derive(Clone, Copy)]
+struct HitLanes<const N: usize> {
+    prim: [u32; N],
+    b1: Fx<N>,
+    b2: Fx<N>,
+}
+
+/// Lane `l`'s subpath as the scalar code holds it: the lanes' state over `base` (the slot's).
+#[inline(always)]
+fn lane_subpath<const N: usize>(eye: &EyeLanes<N>, l: usize, base: Subpath) -> Subpath {
+    Subpath {
+        beta: eye.beta.get(l),
+        rr: eye.rr.get(l),
+        d_vcm: eye.d_vcm.0[l],
+        d_vc: eye.d_vc.0[l],
+        depth: eye.depth[l],
+        ..base
+    }
+}
+
+/// Light sampling (`s = 1`), the connections to light vertices (`s ≥ 2`, per slot) and the next
+/// direction at the Lambertian eye vertices `on`, as `super::eye_vertex` and `super::scatter`
+/// compute them. Queues the connections and the next rays; returns the lanes that go on.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn diffuse_eye<const N: usize, const NORMALS: bool>(
+    eye: &mut EyeLanes<N>,
+    on: Mx<N>,
+    s: &SurfaceLanes<N>,
+    frame: &ShadingLanes<N>,
+    hit: HitLanes<N>,
+    slots: &mut [Slot],
+    vertices: &[LightVertex],
+    cap: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> Mx<N> {
+    let settings = ctx.settings;
+    let lights = &ctx.scene.lights;
+    let zero = Fx::<N>::splat(0.0);
+    let (so, go) = frame.cosines::<NORMALS>(s.wo);
+    // The cosine of a direction against the unnormalised-again geometric normal `ng` of the
+    // surface point (`SurfacePoint::ng`), as the MIS terms take it: the side tests' cosine
+    // where there are no shading normals.
+    let cos_ng = |w: Vx<N>, gi: Fx<N>| {
+        if NORMALS {
+            w.dot(s.ng).abs()
+        } else {
+            gi.abs()
+        }
+    };
+
+    let base: [u32; N] = array(|l| EyeDims::vertex(eye.depth[l]).light_choice());
+    let draw = |k: u32| uniform_lanes(&eye.key, base.map(|b| b.wrapping_add(k)));
+    let u_light = draw(VertexDims::LIGHT_CHOICE);
+    let u_l1 = draw(VertexDims::LIGHT_POINT);
+    let u_l2 = draw(VertexDims::LIGHT_POINT + 1);
+    let u_d1 = draw(VertexDims::BSDF_DIRECTION);
+    let u_d2 = draw(VertexDims::BSDF_DIRECTION + 1);
+
+    // The strategy that splits the path here (`super::split_term`).
+    let split = if two_way(ctx) {
+        Fx::select(Mx::from_fn(|l| eye.depth[l] > 1), zero, eye.d_vcm)
+    } else {
+        eye.d_vcm
+    };
+
+    // `s = 1`: a light sample, weighted against the strategies with more light vertices
+    // (`pdf_fwd`) and with more eye vertices (the light's emission densities).
+    let ls = sample_lights(on, s, frame.n, lights, u_light, [u_l1, u_l2]);
+    let (si, gi) = frame.cosines::<NORMALS>(ls.wi);
+    let (f, pdf_fwd) = lambertian_eval(s.albedo, (so, go), (si, gi));
+    let pdf_li = ls.pick * ls.pdf_solid_angle;
+    let pdf_rev = lambertian_pdf(si, so);
+    // `AreaLight::pdf_le(−wi)` (`−wi · n` is the light's cosine), lights at infinity lane by
+    // lane.
+    let mut pdf_pos = 1.0 / ls.area;
+    let mut pdf_dir = ls.cos_light.max(zero) * FRAC_1_PI;
+    let mut cos_light = ls.cos_light.abs();
+    for l in ls.infinite_ok.bits() {
+        let (a, b) = lights.lights()[ls.choice[l] as usize].pdf_le(-ls.wi.get(l));
+        pdf_pos.0[l] = a;
+        pdf_dir.0[l] = b;
+        cos_light.0[l] = 1.0;
+    }
+    let cos_here = cos_ng(ls.wi, gi);
+    let w_light = mis(pdf_fwd / pdf_li);
+    let w_eye = mis(pdf_pos * pdf_dir * cos_here / (ls.pdf_solid_angle * cos_light))
+        * (split + eye.d_vc * mis(pdf_rev));
+    let w = weight(w_light + w_eye);
+    let value = (eye.beta * f * ls.radiance).scale(w / pdf_li);
+    let nee = on & ls.ok & !f.is_zero() & pdf_li.gt(zero) & !value.is_zero();
+    for l in nee.bits() {
+        let k = eye.slot[l] as usize;
+        slots[k].pending += 1;
+        let tmax = if ls.infinite_ok.get(l) {
+            f32::INFINITY
+        } else {
+            1.0 - 1e-4
+        };
+        out.connect(
+            Ray::new(ls.shadow_o.get(l), ls.shadow_d.get(l), 0.0, tmax),
+            Connection {
+                value: value.get(l),
+                raster: glam::Vec2::ZERO,
+                slot: k as u32,
+                w: w.0[l],
+                s: 1,
+                t: super::strategy_count(eye.depth[l] + 1),
+            },
+        );
+    }
+
+    // `s ≥ 2`: the stored light vertices, per slot, through the generic surface point.
+    if !two_way(ctx) {
+        for l in on.bits() {
+            let k = eye.slot[l] as usize;
+            let h = Hit {
+                prim: hit.prim[l],
+                t: 0.0,
+                u: hit.b1.0[l],
+                v: hit.b2.0[l],
+            };
+            let sp = ctx.scene.surface(&h);
+            let path = lane_subpath(eye, l, slots[k].path);
+            let store = &vertices[k * cap..(k + 1) * cap];
+            connect_light_subpaths(&mut slots[k], store, k, &sp, s.wo.get(l), &path, ctx, out);
+        }
+    }
+
+    // The next direction (`super::scatter` in radiance mode).
+    let next = sample_lambertian::<N, NORMALS>(frame, s.albedo, (so, go), [u_d1, u_d2]);
+    let mut rr = eye.rr * next.weight;
+    let mut beta = eye.beta * next.weight;
+    let mut cont = on & next.ok;
+    if let Some(start) = settings.rr_depth {
+        let roulette = cont & Mx::from_fn(|l| eye.depth[l] >= start);
+        if roulette.any() {
+            let u_rr = draw(VertexDims::ROULETTE);
+            let q = rr.max_element().min(Fx::splat(0.95));
+            cont = cont & (!roulette | u_rr.lt(q));
+            rr = Vx::select(roulette, rr.div_scalar(q), rr);
+            beta = Vx::select(roulette, beta.div_scalar(q), beta);
+        }
+    }
+    cont = cont & !beta.is_zero() & beta.is_finite();
+    let cos_out = cos_ng(next.wi, next.gi);
+    // The density of sampling `wo` given the new direction (`SurfaceScatter::pdf`, whose local
+    // frame gives the new direction's cosine anew).
+    let z = if NORMALS {
+        next.wi.dot(frame.n)
+    } else {
+        next.gi
+    };
+    let pdf_rev = lambertian_pdf(z, so);
+    let d_vc = mis(cos_out / next.pdf) * (eye.d_vc * mis(pdf_rev) + split);
+    let d_vcm = mis(Fx::splat(out.counts.connections) / next.pdf);
+    let origin = offset_ray_origin_lanes(s.p, s.p_error, s.ng, next.wi);
+    for l in cont.bits() {
+        let k = eye.slot[l] as usize;
+        let path = &mut slots[k].path;
+        path.beta = beta.get(l);
+        path.rr = rr.get(l);
+        path.d_vcm = d_vcm.0[l];
+        path.d_vc = d_vc.0[l];
+        path.depth = eye.depth[l] + 1;
+        path.from = s.p.get(l);
+        path.from_n = frame.n.get(l);
+        out.trace(
+            Ray::new(origin.get(l), next.wi.get(l), 0.0, f32::INFINITY),
+            k,
+        );
+    }
+    cont
+}
