@@ -20,15 +20,19 @@
 
 use std::f32::consts::FRAC_1_PI;
 
+use glam::Vec3;
+
 use super::{
-    connect_light_subpaths, emitter_hit, end_eye, eye_step, two_way, Connection, LightVertex, Out,
-    Slot, Subpath,
+    connect_vertex, emitter_hit, end_eye, eye_step, two_way, Connection, LightVertex, Out, Slot,
+    Stage, Subpath,
 };
+use crate::bsdf::Bsdf;
+use crate::interaction::SurfacePoint;
 use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes};
 use crate::geometry::{Hit, Ray};
 use crate::integrator::context::RenderContext;
 use crate::integrator::diffuse_lanes::{
-    lambertian_eval, lambertian_pdf, sample_lambertian, sample_lights, shading_frame,
+    finite_or_zero, lambertian_eval, lambertian_pdf, sample_lambertian, sample_lights, shading_frame,
     texture_albedo, ShadingLanes, SurfaceLanes,
 };
 use crate::integrator::path::{MaterialLanes, VertexKernel};
@@ -359,21 +363,15 @@ fn diffuse_eye<const N: usize, const NORMALS: bool>(
         );
     }
 
-    // `s ≥ 2`: the stored light vertices, per slot, through the generic surface point.
+    // `s ≥ 2`: the stored light vertices, in lanes of (eye vertex, light vertex) pairs.
     if !two_way(ctx) {
-        for l in on.bits() {
-            let k = eye.slot[l] as usize;
-            let h = Hit {
-                prim: hit.prim[l],
-                t: 0.0,
-                u: hit.b1.0[l],
-                v: hit.b2.0[l],
-            };
-            let sp = ctx.scene.surface(&h);
-            let path = lane_subpath(eye, l, slots[k].path);
-            let store = &vertices[k * cap..(k + 1) * cap];
-            connect_light_subpaths(&mut slots[k], store, k, &sp, s.wo.get(l), &path, ctx, out);
-        }
+        let here = EyeVertexLanes {
+            surface: s,
+            frame,
+            cos_o: (so, go),
+            hit,
+        };
+        connect_lanes(eye, on, &here, slots, vertices, cap, ctx, out);
     }
 
     // The next direction (`super::scatter` in radiance mode).
@@ -420,4 +418,261 @@ fn diffuse_eye<const N: usize, const NORMALS: bool>(
         );
     }
     cont
+}
+
+/// The eye vertices of the lanes as the connections read them.
+#[derive(Clone, Copy)]
+struct EyeVertexLanes<'s, const N: usize> {
+    surface: &'s SurfaceLanes<N>,
+    frame: &'s ShadingLanes<N>,
+    /// The cosines of `wo` against the shading normal and the side tests' normal.
+    cos_o: (Fx<N>, Fx<N>),
+    hit: HitLanes<N>,
+}
+
+/// Up to `N` (eye lane, light vertex) pairs waiting for the connection kernel.
+struct Pairs<'v, const N: usize> {
+    lane: [usize; N],
+    vertex: [Option<&'v LightVertex>; N],
+    albedo: [Vec3; N],
+    len: usize,
+}
+
+/// `s ≥ 2` at the Lambertian eye vertices `on`: each joined to the stored light vertices the
+/// depth limit allows (the slot's own, or those of `connections` light subpaths picked from
+/// the pool, as `super::connect_light_subpaths` picks them). Pairs whose light vertex is
+/// Lambertian too are joined `N` at a time ([`connect_pairs`]); the others through the generic
+/// `super::connect_vertex`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn connect_lanes<const N: usize>(
+    eye: &EyeLanes<N>,
+    on: Mx<N>,
+    here: &EyeVertexLanes<N>,
+    slots: &mut [Slot],
+    vertices: &[LightVertex],
+    cap: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    let settings = ctx.settings;
+    let counts = out.counts;
+    let pool = match &*out.stage {
+        Stage::PoolEye(pool) => Some(*pool),
+        _ => None,
+    };
+    let mut pairs = Pairs::<N> {
+        lane: [0; N],
+        vertex: [None; N],
+        albedo: [Vec3::ZERO; N],
+        len: 0,
+    };
+    let mut generic: [Option<SurfacePoint>; N] = [None; N];
+    for l in on.bits() {
+        let k = eye.slot[l] as usize;
+        let depth = eye.depth[l];
+        let (paths, picks) = match pool {
+            Some(_) => (
+                settings.connections,
+                SampleKey::pool(settings.seed, slots[k].pixel, slots[k].sample),
+            ),
+            None => (1, SampleKey(0)),
+        };
+        for c in 0..paths {
+            let light: &[LightVertex] = match pool {
+                Some(pool) => {
+                    let bits = picks.bits((depth - 1) * paths + c);
+                    let j = ((bits as u64 * pool.index.len() as u64) >> 32) as usize;
+                    pool.path(j)
+                }
+                None => &vertices[k * cap..k * cap + slots[k].vertices as usize],
+            };
+            for v in light {
+                if depth + v.depth + 1 > settings.max_depth {
+                    break;
+                }
+                if let Bsdf::Lambertian(b) = v.sp.scatter.bsdf {
+                    let i = pairs.len;
+                    pairs.lane[i] = l;
+                    pairs.vertex[i] = Some(v);
+                    pairs.albedo[i] = b.albedo;
+                    pairs.len += 1;
+                    if pairs.len == N {
+                        connect_pairs(eye, here, &pairs, slots, counts, out);
+                        pairs.len = 0;
+                    }
+                } else {
+                    let h = &here.hit;
+                    let sp = generic[l].get_or_insert_with(|| {
+                        ctx.scene.surface(&Hit {
+                            prim: h.prim[l],
+                            t: 0.0,
+                            u: h.b1.0[l],
+                            v: h.b2.0[l],
+                        })
+                    });
+                    let path = lane_subpath(eye, l, slots[k].path);
+                    let wo = here.surface.wo.get(l);
+                    connect_vertex(&mut slots[k], k, sp, wo, &path, v, counts, out);
+                }
+            }
+        }
+    }
+    if pairs.len > 0 {
+        connect_pairs(eye, here, &pairs, slots, counts, out);
+    }
+}
+
+/// Joins the eye vertices of `pairs` to their Lambertian light vertices, `N` at a time, as
+/// `super::connect_vertices` does (both sides' `f·cos` and densities, the MIS weight against
+/// every strategy that samples more of the path from either side) and queues the shadow rays
+/// of those whose contribution is not zero, as `super::connect_vertex` does.
+#[inline(always)]
+fn connect_pairs<const N: usize>(
+    eye: &EyeLanes<N>,
+    here: &EyeVertexLanes<N>,
+    pairs: &Pairs<N>,
+    slots: &mut [Slot],
+    counts: super::Counts,
+    out: &mut Out,
+) {
+    let zero = Fx::<N>::splat(0.0);
+    let lanes = Mx::<N>::from_fn(|i| i < pairs.len);
+    // The pairs' two sides, lane by lane (unused lanes repeat the first pair, masked).
+    let (s, frame) = (here.surface, here.frame);
+    let mut e = PairSide::<N>::ZERO;
+    let mut v = PairSide::<N>::ZERO;
+    let mut e_beta = Vx::<N>::ZERO;
+    let (mut e_d_vcm, mut e_d_vc) = (zero, zero);
+    let (mut e_so, mut e_go) = (zero, zero);
+    let (mut v_beta, mut v_d_vcm, mut v_d_vc) = (Vx::<N>::ZERO, zero, zero);
+    for i in 0..N {
+        let j = if i < pairs.len { i } else { 0 };
+        let l = pairs.lane[j];
+        e.p.set(i, s.p.get(l));
+        e.p_error.set(i, s.p_error.get(l));
+        e.ng.set(i, s.ng.get(l));
+        e.n.set(i, frame.n.get(l));
+        e.ng_side.set(i, frame.ng.get(l));
+        e.albedo.set(i, s.albedo.get(l));
+        e.wo.set(i, s.wo.get(l));
+        e_so.0[i] = here.cos_o.0 .0[l];
+        e_go.0[i] = here.cos_o.1 .0[l];
+        e_beta.set(i, eye.beta.get(l));
+        e_d_vcm.0[i] = eye.d_vcm.0[l];
+        e_d_vc.0[i] = eye.d_vc.0[l];
+        let lv = pairs.vertex[j].expect("a queued pair has its light vertex");
+        v.p.set(i, lv.sp.p);
+        v.p_error.set(i, lv.sp.p_error);
+        v.ng.set(i, lv.sp.ng);
+        v.n.set(i, lv.sp.scatter.frame.n);
+        v.ng_side.set(i, lv.sp.scatter.ng);
+        v.albedo.set(i, pairs.albedo[j]);
+        v.wo.set(i, lv.wo);
+        v_beta.set(i, lv.beta);
+        v_d_vcm.0[i] = lv.d_vcm;
+        v_d_vc.0[i] = lv.d_vc;
+    }
+    let d = v.p - e.p;
+    let dist2 = d.dot(d);
+    let w = d.div_scalar(dist2.sqrt());
+    // The eye side in radiance mode, the light side in importance mode (with Veach's adjoint
+    // correction for shading normals).
+    let (e_si, e_gi) = (w.dot(e.n), w.dot(e.ng_side));
+    let (f_eye, pdf_eye) = lambertian_eval(e.albedo, (e_so, e_go), (e_si, e_gi));
+    let to_eye = -w;
+    let (v_so, v_go) = (v.wo.dot(v.n), v.wo.dot(v.ng_side));
+    let (v_si, v_gi) = (to_eye.dot(v.n), to_eye.dot(v.ng_side));
+    let (f_light, pdf_light) = lambertian_eval_importance(v.albedo, (v_so, v_go), (v_si, v_gi));
+    let pdf_eye_rev = lambertian_pdf(e_si, e_so);
+    let pdf_light_rev = lambertian_pdf(v_si, v_so);
+    // Each side's density of the other's vertex, per unit area.
+    let eye_reaches_light = pdf_eye * w.dot(v.ng).abs() / dist2;
+    let light_reaches_eye = pdf_light * w.dot(e.ng).abs() / dist2;
+    let w_light = mis(eye_reaches_light) * (v_d_vcm + v_d_vc * mis(pdf_light_rev));
+    let w_eye = mis(light_reaches_eye) * (e_d_vcm + e_d_vc * mis(pdf_eye_rev));
+    let n = Fx::<N>::splat(counts.connections);
+    let wgt = weight((w_light + w_eye) / mis(n));
+    let value = (e_beta * f_eye * f_light * v_beta).scale(wgt / dist2 / n);
+    let ok = lanes
+        & dist2.gt(zero)
+        & !f_eye.is_zero()
+        & !f_light.is_zero()
+        & !value.is_zero();
+    // `spawn_ray_to` from the eye vertex to the light vertex.
+    let o = offset_ray_origin_lanes(e.p, e.p_error, e.ng, d);
+    let target = offset_ray_origin_lanes(v.p, v.p_error, v.ng, o - v.p);
+    let dir = target - o;
+    let share = wgt / n;
+    for i in ok.bits() {
+        let l = pairs.lane[i];
+        let k = eye.slot[l] as usize;
+        let lv = pairs.vertex[i].expect("a queued pair has its light vertex");
+        slots[k].pending += 1;
+        out.connect(
+            Ray::new(o.get(i), dir.get(i), 0.0, 1.0 - 1e-4),
+            Connection {
+                value: value.get(i),
+                raster: glam::Vec2::ZERO,
+                slot: k as u32,
+                w: share.0[i],
+                s: super::strategy_count(lv.depth + 1),
+                t: super::strategy_count(eye.depth[l] + 1),
+            },
+        );
+    }
+}
+
+/// One side of the pairs of [`connect_pairs`]: the surface point (`SurfacePoint::p`,
+/// `p_error`, `ng`), its shading frame (`SurfaceScatter::frame.n`, `ng`), its albedo, and the
+/// unit direction back along its subpath.
+#[derive(Clone, Copy)]
+struct PairSide<const N: usize> {
+    p: Vx<N>,
+    p_error: Vx<N>,
+    ng: Vx<N>,
+    n: Vx<N>,
+    ng_side: Vx<N>,
+    albedo: Vx<N>,
+    wo: Vx<N>,
+}
+
+impl<const N: usize> PairSide<N> {
+    const ZERO: Self = PairSide {
+        p: Vx::ZERO,
+        p_error: Vx::ZERO,
+        ng: Vx::ZERO,
+        n: Vx::ZERO,
+        ng_side: Vx::ZERO,
+        albedo: Vx::ZERO,
+        wo: Vx::ZERO,
+    };
+}
+
+/// `SurfaceScatter::eval_cos_pdf` in importance mode for a Lambertian surface: `f·|cos θi|`
+/// times Veach's adjoint correction `|wo·ns| |wi·ng| / (|wo·ng| |wi·ns|)` (zero where that is
+/// not finite), and the density of `wi` given `wo`.
+#[inline(always)]
+fn lambertian_eval_importance<const N: usize>(
+    albedo: Vx<N>,
+    (so, go): (Fx<N>, Fx<N>),
+    (si, gi): (Fx<N>, Fx<N>),
+) -> (Vx<N>, Fx<N>) {
+    let zero = Fx::<N>::splat(0.0);
+    let same_side = (so * si).gt(zero);
+    let f = finite_or_zero(Vx::<N>::select(
+        same_side,
+        albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
+        Vx::<N>::ZERO,
+    ));
+    let den = go.abs() * si.abs();
+    let c = (so.abs() * gi.abs()) / den;
+    let c = Fx::select(den.gt(zero) & c.is_finite(), c, zero);
+    let both_sides_ok = (go * so).gt(zero) & (gi * si).gt(zero);
+    let f = Vx::<N>::select(
+        both_sides_ok,
+        finite_or_zero(f.scale(si.abs()).scale(c)),
+        Vx::<N>::ZERO,
+    );
+    (f, lambertian_pdf(so, si))
 }

@@ -1276,21 +1276,38 @@ fn connect_all(
         if path.depth + v.depth + 1 > settings.max_depth {
             break;
         }
-        if let Some((value, w)) = connect_vertices(sp, wo, path, v, counts) {
-            s.pending += 1;
-            out.connect(
-                spawn_ray_to(sp.p, sp.p_error, sp.ng, v.sp.p, v.sp.p_error, v.sp.ng),
-                Connection {
-                    value,
-                    raster: Vec2::ZERO,
-                    slot: slot as u32,
-                    // Each of the `n` connections of a vertex carries 1/n of the strategy.
-                    w: w / counts.connections,
-                    s: strategy_count(v.depth + 1),
-                    t: strategy_count(path.depth + 1),
-                },
-            );
-        }
+        connect_vertex(s, slot, sp, wo, path, v, counts, out);
+    }
+}
+
+/// Queues the connection of eye vertex `sp` of slot `s` (reached along `-wo` by `path`) to
+/// light vertex `v`, unless its contribution is zero.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn connect_vertex(
+    s: &mut Slot,
+    slot: usize,
+    sp: &SurfacePoint,
+    wo: Vec3,
+    path: &Subpath,
+    v: &LightVertex,
+    counts: Counts,
+    out: &mut Out,
+) {
+    if let Some((value, w)) = connect_vertices(sp, wo, path, v, counts) {
+        s.pending += 1;
+        out.connect(
+            spawn_ray_to(sp.p, sp.p_error, sp.ng, v.sp.p, v.sp.p_error, v.sp.ng),
+            Connection {
+                value,
+                raster: Vec2::ZERO,
+                slot: slot as u32,
+                // Each of the `n` connections of a vertex carries 1/n of the strategy.
+                w: w / counts.connections,
+                s: strategy_count(v.depth + 1),
+                t: strategy_count(path.depth + 1),
+            },
+        );
     }
 }
 
