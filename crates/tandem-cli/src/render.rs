@@ -185,8 +185,7 @@ fn default_out(scene: &Path) -> PathBuf {
 
 /// How paths were shaded, in words: `lanes` paths per group with the instruction set of the hot
 /// loops, and which kernels shaded the vertices (from a render's totals, when there is one).
-/// For the bidirectional techniques a group holds eye vertices, and light vertices count among
-/// the generic ones.
+/// For the bidirectional techniques a group holds light or eye vertices.
 pub fn shading_note(
     lanes: usize,
     lane_kernels: bool,
@@ -197,7 +196,7 @@ pub fn shading_note(
     let isa = tandem::isa::active().name();
     let unit = match integrator {
         IntegratorKind::Path | IntegratorKind::Auto => "paths",
-        _ => "eye vertices",
+        _ => "vertices",
     };
     let head = format!("{lanes} {unit} per group ({isa})");
     if !lane_kernels {

@@ -23,20 +23,22 @@ use std::f32::consts::FRAC_1_PI;
 use glam::Vec3;
 
 use super::{
-    connect_vertex, emitter_hit, end_eye, eye_step, two_way, Connection, LightVertex, Out, Slot,
-    Stage, Subpath,
+    connect_vertex, emitter_hit, end_eye, eye_step, light_done, light_step, start_sample,
+    strategy_count, two_way, Connection, LightVertex, Out, Slot, Stage, Subpath, SPLAT,
 };
 use crate::bsdf::Bsdf;
-use crate::interaction::SurfacePoint;
 use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes};
 use crate::geometry::{Hit, Ray};
 use crate::integrator::context::RenderContext;
 use crate::integrator::diffuse_lanes::{
-    finite_or_zero, lambertian_eval, lambertian_pdf, sample_lambertian, sample_lights, shading_frame,
-    texture_albedo, ShadingLanes, SurfaceLanes,
+    finite_or_zero, lambertian_eval, lambertian_pdf, sample_lambertian, sample_lights,
+    shading_frame, texture_albedo, ShadingLanes, SurfaceLanes,
 };
+use crate::integrator::light_tracing::ray_to_lens;
 use crate::integrator::path::{MaterialLanes, VertexKernel};
+use crate::interaction::SurfacePoint;
 use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx};
+use crate::rng::LightDims;
 use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
 use crate::tracer::RayBatch;
 
@@ -61,7 +63,7 @@ fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
 
 /// The eye subpaths of the lanes, as the kernel reads and writes them.
 #[derive(Clone, Copy)]
-struct EyeLanes<const N: usize> {
+struct PathLanes<const N: usize> {
     slot: [u32; N],
     key: [u64; N],
     depth: [u32; N],
@@ -76,7 +78,7 @@ struct EyeLanes<const N: usize> {
 /// the others through [`eye_step`]. Ends the subpaths that end, as `eye_step` does.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(super) fn shade_eye_vertices<const N: usize>(
+pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
     slots: &mut [Slot],
     vertices: &mut [LightVertex],
     cap: usize,
@@ -103,11 +105,18 @@ pub(super) fn shade_eye_vertices<const N: usize>(
         let materials: &[[u32; 1]] = bytemuck::cast_slice(&mesh.material);
         material = gather_column(materials, &t, 0);
         let kernel = gather_column(&tables.kernel, &material, 0);
-        lane = lane & Mx::from_fn(|l| kernel[l] != VertexKernel::Generic as u32);
+        // (The first hit of a light subpath from a light at infinity takes the light's
+        // density there: the generic code.)
+        lane = lane
+            & Mx::from_fn(|l| {
+                kernel[l] != VertexKernel::Generic as u32
+                    && !slots[slot[l] as usize].path.from_infinity
+            });
     }
     for l in (active & !lane).bits() {
         let (k, jl) = (slot[l] as usize, j[l] as usize);
-        eye_step(
+        let step = if LIGHT { light_step } else { eye_step };
+        step(
             &mut slots[k],
             &mut vertices[k * cap..(k + 1) * cap],
             k,
@@ -139,10 +148,10 @@ pub(super) fn shade_eye_vertices<const N: usize>(
     let wo = -d;
     let cos_o = wo.dot(ng);
 
-    // The subpaths' state, and its update on arrival (`super::arrive`; an eye subpath's ray
-    // never comes from a light at infinity).
+    // The subpaths' state, and its update on arrival (`super::arrive`; no lane's ray comes
+    // from a light at infinity).
     let settings = ctx.settings;
-    let mut eye = EyeLanes {
+    let mut eye = PathLanes {
         slot,
         key: [0; N],
         depth: [1; N],
@@ -154,8 +163,12 @@ pub(super) fn shade_eye_vertices<const N: usize>(
     let mut from = Vx::<N>::ZERO;
     for l in lane.bits() {
         let s = &slots[slot[l] as usize];
-        debug_assert!(!s.path.from_infinity);
-        eye.key[l] = SampleKey::new(settings.seed, s.pixel, s.sample).0;
+        let key = if LIGHT {
+            SampleKey::light(settings.seed, s.pixel, s.sample)
+        } else {
+            SampleKey::new(settings.seed, s.pixel, s.sample)
+        };
+        eye.key[l] = key.0;
         eye.depth[l] = s.path.depth;
         eye.beta.set(l, s.path.beta);
         eye.rr.set(l, s.path.rr);
@@ -170,8 +183,9 @@ pub(super) fn shade_eye_vertices<const N: usize>(
     eye.d_vc = eye.d_vc / mis(cos);
     let arrived = lane & cos.gt(zero) & eye.d_vcm.is_finite() & eye.d_vc.is_finite();
 
-    // `s = 0`: emitter hits (rare: lane by lane).
-    for l in (arrived & cos_o.gt(zero) & !emission.is_zero()).bits() {
+    // `s = 0`: emitter hits found by eye subpaths (rare: lane by lane).
+    let emitters = if LIGHT { Mx::NONE } else { arrived };
+    for l in (emitters & cos_o.gt(zero) & !emission.is_zero()).bits() {
         let k = slot[l] as usize;
         let path = lane_subpath(&eye, l, slots[k].path);
         emitter_hit(
@@ -184,7 +198,13 @@ pub(super) fn shade_eye_vertices<const N: usize>(
             ctx,
         );
     }
-    let on = arrived & Mx::from_fn(|l| eye.depth[l] < settings.max_depth);
+    // An eye vertex at the depth limit only sees emission; a light vertex there can still be
+    // stored and joined to the lens (which `diffuse_light` checks).
+    let on = if LIGHT {
+        arrived
+    } else {
+        arrived & Mx::from_fn(|l| eye.depth[l] < settings.max_depth)
+    };
     out.stats.lane_vertices += on.bits().count() as u64;
 
     let mut cont = Mx::<N>::NONE;
@@ -227,25 +247,36 @@ pub(super) fn shade_eye_vertices<const N: usize>(
                 n: Vx::select(smooth, frame.n, ng),
                 ng: Vx::select(smooth, frame.ng, ng),
             };
-            diffuse_eye::<N, true>(
-                &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
-            )
+            if LIGHT {
+                diffuse_light::<N, true>(
+                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
+                )
+            } else {
+                diffuse_eye::<N, true>(
+                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
+                )
+            }
         } else {
             let frame = ShadingLanes { n: ng, ng };
-            diffuse_eye::<N, false>(
-                &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
-            )
+            if LIGHT {
+                diffuse_light::<N, false>(
+                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
+                )
+            } else {
+                diffuse_eye::<N, false>(
+                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
+                )
+            }
         };
     }
     for l in (lane & !cont).bits() {
         let k = slot[l] as usize;
-        end_eye(
-            &mut slots[k],
-            &mut vertices[k * cap..(k + 1) * cap],
-            k,
-            ctx,
-            out,
-        );
+        let (s, store) = (&mut slots[k], &mut vertices[k * cap..(k + 1) * cap]);
+        if !LIGHT {
+            end_eye(s, store, k, ctx, out);
+        } else if light_done(s, store, k, ctx, out) {
+            start_sample(s, store, k, ctx, out);
+        }
     }
 }
 
@@ -259,7 +290,7 @@ struct HitLanes<const N: usize> {
 
 /// Lane `l`'s subpath as the scalar code holds it: the lanes' state over `base` (the slot's).
 #[inline(always)]
-fn lane_subpath<const N: usize>(eye: &EyeLanes<N>, l: usize, base: Subpath) -> Subpath {
+fn lane_subpath<const N: usize>(eye: &PathLanes<N>, l: usize, base: Subpath) -> Subpath {
     Subpath {
         beta: eye.beta.get(l),
         rr: eye.rr.get(l),
@@ -276,7 +307,7 @@ fn lane_subpath<const N: usize>(eye: &EyeLanes<N>, l: usize, base: Subpath) -> S
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn diffuse_eye<const N: usize, const NORMALS: bool>(
-    eye: &mut EyeLanes<N>,
+    eye: &mut PathLanes<N>,
     on: Mx<N>,
     s: &SurfaceLanes<N>,
     frame: &ShadingLanes<N>,
@@ -446,7 +477,7 @@ struct Pairs<'v, const N: usize> {
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn connect_lanes<const N: usize>(
-    eye: &EyeLanes<N>,
+    eye: &PathLanes<N>,
     on: Mx<N>,
     here: &EyeVertexLanes<N>,
     slots: &mut [Slot],
@@ -529,7 +560,7 @@ fn connect_lanes<const N: usize>(
 /// of those whose contribution is not zero, as `super::connect_vertex` does.
 #[inline(always)]
 fn connect_pairs<const N: usize>(
-    eye: &EyeLanes<N>,
+    eye: &PathLanes<N>,
     here: &EyeVertexLanes<N>,
     pairs: &Pairs<N>,
     slots: &mut [Slot],
@@ -594,11 +625,7 @@ fn connect_pairs<const N: usize>(
     let n = Fx::<N>::splat(counts.connections);
     let wgt = weight((w_light + w_eye) / mis(n));
     let value = (e_beta * f_eye * f_light * v_beta).scale(wgt / dist2 / n);
-    let ok = lanes
-        & dist2.gt(zero)
-        & !f_eye.is_zero()
-        & !f_light.is_zero()
-        & !value.is_zero();
+    let ok = lanes & dist2.gt(zero) & !f_eye.is_zero() & !f_light.is_zero() & !value.is_zero();
     // `spawn_ray_to` from the eye vertex to the light vertex.
     let o = offset_ray_origin_lanes(e.p, e.p_error, e.ng, d);
     let target = offset_ray_origin_lanes(v.p, v.p_error, v.ng, o - v.p);
@@ -665,9 +692,7 @@ fn lambertian_eval_importance<const N: usize>(
         albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
         Vx::<N>::ZERO,
     ));
-    let den = go.abs() * si.abs();
-    let c = (so.abs() * gi.abs()) / den;
-    let c = Fx::select(den.gt(zero) & c.is_finite(), c, zero);
+    let c = adjoint_correction((so, go), (si, gi));
     let both_sides_ok = (go * so).gt(zero) & (gi * si).gt(zero);
     let f = Vx::<N>::select(
         both_sides_ok,
@@ -675,4 +700,186 @@ fn lambertian_eval_importance<const N: usize>(
         Vx::<N>::ZERO,
     );
     (f, lambertian_pdf(so, si))
+}
+
+/// The Lambertian light vertices `on` (of light subpaths, in importance mode), as
+/// `super::light_vertex` shades them: stored for the eye subpaths (through the generic surface
+/// point, which the store keeps), joined to the lens (`t = 1`, `super::connect_to_lens`), and
+/// the next direction with its MIS recurrence (`super::scatter`), with Veach's adjoint
+/// correction for shading normals. Returns the lanes that go on.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn diffuse_light<const N: usize, const NORMALS: bool>(
+    path: &mut PathLanes<N>,
+    on: Mx<N>,
+    s: &SurfaceLanes<N>,
+    frame: &ShadingLanes<N>,
+    hit: HitLanes<N>,
+    slots: &mut [Slot],
+    vertices: &mut [LightVertex],
+    cap: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> Mx<N> {
+    let settings = ctx.settings;
+    let zero = Fx::<N>::splat(0.0);
+    let (so, go) = frame.cosines::<NORMALS>(s.wo);
+    let cos_ng = |w: Vx<N>, gi: Fx<N>| {
+        if NORMALS {
+            w.dot(s.ng).abs()
+        } else {
+            gi.abs()
+        }
+    };
+    let base: [u32; N] = array(|l| LightDims::vertex(path.depth[l]).light_choice());
+    let draw = |k: u32| uniform_lanes(&path.key, base.map(|b| b.wrapping_add(k)));
+    let split = if two_way(ctx) {
+        Fx::select(Mx::from_fn(|l| path.depth[l] > 1), zero, path.d_vcm)
+    } else {
+        path.d_vcm
+    };
+
+    // The vertex store (bdpt, and the pool's light subpaths of cbdpt; twoway stores none).
+    if cap > 0 {
+        for l in on.bits() {
+            let k = path.slot[l] as usize;
+            let stored = slots[k].vertices as usize;
+            if stored < cap {
+                let h = Hit {
+                    prim: hit.prim[l],
+                    t: 0.0,
+                    u: hit.b1.0[l],
+                    v: hit.b2.0[l],
+                };
+                vertices[k * cap + stored] = LightVertex {
+                    sp: ctx.scene.surface(&h),
+                    wo: s.wo.get(l),
+                    beta: path.beta.get(l),
+                    d_vcm: path.d_vcm.0[l],
+                    d_vc: path.d_vc.0[l],
+                    depth: path.depth[l],
+                };
+                slots[k].vertices += 1;
+            }
+        }
+    }
+
+    // `t = 1`: the lens, one more segment; weighted against the strategies with more eye
+    // vertices. The lens point lane by lane (`Camera::sample_incident`).
+    let lens_lanes = on & Mx::from_fn(|l| path.depth[l] < settings.max_depth);
+    if lens_lanes.any() {
+        let u1 = draw(VertexDims::LIGHT_POINT);
+        let u2 = draw(VertexDims::LIGHT_POINT + 1);
+        let mut seen = Mx::<N>::NONE;
+        let mut wi = Vx::<N>::ZERO;
+        let mut lens = Vx::<N>::ZERO;
+        let (mut distance, mut pdf_direction, mut importance, mut pdf_sa) =
+            (zero, zero, zero, zero);
+        let mut raster = [glam::Vec2::ZERO; N];
+        for l in lens_lanes.bits() {
+            let u = glam::Vec2::new(u1.0[l], u2.0[l]);
+            if let Some(cs) = ctx.camera.sample_incident(s.p.get(l), u) {
+                seen.set(l, true);
+                wi.set(l, cs.wi);
+                lens.set(l, cs.lens);
+                distance.0[l] = cs.distance;
+                pdf_direction.0[l] = cs.pdf_direction;
+                importance.0[l] = cs.importance;
+                pdf_sa.0[l] = cs.pdf_solid_angle;
+                raster[l] = cs.raster;
+            }
+        }
+        let (si, gi) = frame.cosines::<NORMALS>(wi);
+        let (f, _) = lambertian_eval_importance(s.albedo, (so, go), (si, gi));
+        // The density with which the camera's ray would have reached this vertex, per unit
+        // area, and the density of sampling `wo` from the lens direction.
+        let camera_pdf_a = pdf_direction * cos_ng(wi, gi) / (distance * distance);
+        let pdf_rev = lambertian_pdf(si, so);
+        let lens_count = Fx::<N>::splat(out.counts.lens);
+        let w = weight(mis(camera_pdf_a) * (split + path.d_vc * mis(pdf_rev)) / mis(lens_count));
+        let value = (path.beta * f).scale(importance / pdf_sa * w);
+        let splat = seen & !f.is_zero() & pdf_sa.gt(zero) & !value.is_zero();
+        for l in splat.bits() {
+            out.connect(
+                ray_to_lens(s.p.get(l), s.p_error.get(l), s.ng.get(l), lens.get(l)),
+                Connection {
+                    value: value.get(l),
+                    raster: raster[l],
+                    slot: SPLAT,
+                    w: w.0[l],
+                    s: strategy_count(path.depth[l] + 1),
+                    t: 1,
+                },
+            );
+        }
+    }
+
+    // A further vertex joins at least the lens: one more segment after the next.
+    let on = on & Mx::from_fn(|l| path.depth[l] + 1 < settings.max_depth);
+    if !on.any() {
+        return on;
+    }
+    let next = sample_lambertian::<N, NORMALS>(
+        frame,
+        s.albedo,
+        (so, go),
+        [
+            draw(VertexDims::BSDF_DIRECTION),
+            draw(VertexDims::BSDF_DIRECTION + 1),
+        ],
+    );
+    // `SurfaceScatter::sample` in importance mode: the weight times the adjoint correction.
+    let c = adjoint_correction((so, go), (next.local_z, next.gi));
+    let w = next.weight.scale(c);
+    let mut rr = path.rr * w;
+    let mut beta = path.beta * w;
+    let mut cont = on & next.ok & w.is_finite();
+    if let Some(start) = settings.rr_depth {
+        let roulette = cont & Mx::from_fn(|l| path.depth[l] >= start);
+        if roulette.any() {
+            let u_rr = draw(VertexDims::ROULETTE);
+            let q = rr.max_element().min(Fx::splat(0.95));
+            cont = cont & (!roulette | u_rr.lt(q));
+            rr = Vx::select(roulette, rr.div_scalar(q), rr);
+            beta = Vx::select(roulette, beta.div_scalar(q), beta);
+        }
+    }
+    cont = cont & !beta.is_zero() & beta.is_finite();
+    let cos_out = cos_ng(next.wi, next.gi);
+    let z = if NORMALS {
+        next.wi.dot(frame.n)
+    } else {
+        next.gi
+    };
+    let pdf_rev = lambertian_pdf(z, so);
+    let d_vc = mis(cos_out / next.pdf) * (path.d_vc * mis(pdf_rev) + split);
+    let d_vcm = mis(Fx::splat(out.counts.connections) / next.pdf);
+    let origin = offset_ray_origin_lanes(s.p, s.p_error, s.ng, next.wi);
+    for l in cont.bits() {
+        let k = path.slot[l] as usize;
+        let sub = &mut slots[k].path;
+        sub.beta = beta.get(l);
+        sub.rr = rr.get(l);
+        sub.d_vcm = d_vcm.0[l];
+        sub.d_vc = d_vc.0[l];
+        sub.depth = path.depth[l] + 1;
+        sub.from = s.p.get(l);
+        sub.from_n = frame.n.get(l);
+        out.trace(
+            Ray::new(origin.get(l), next.wi.get(l), 0.0, f32::INFINITY),
+            k,
+        );
+    }
+    cont
+}
+
+/// Veach's adjoint correction `|wo·ns| |wi·ng| / (|wo·ng| |wi·ns|)` from the cosines of `wo`
+/// (`so` shading, `go` geometric) and `wi` (`si`, `gi`), zero where not finite
+/// (`SurfaceScatter::adjoint_correction` in importance mode).
+#[inline(always)]
+fn adjoint_correction<const N: usize>((so, go): (Fx<N>, Fx<N>), (si, gi): (Fx<N>, Fx<N>)) -> Fx<N> {
+    let zero = Fx::<N>::splat(0.0);
+    let den = go.abs() * si.abs();
+    let c = (so.abs() * gi.abs()) / den;
+    Fx::select(den.gt(zero) & c.is_finite(), c, zero)
 }

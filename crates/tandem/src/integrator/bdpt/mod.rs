@@ -562,8 +562,8 @@ impl BdptWave {
             finished: 0,
         };
         let cap = self.capacity;
-        let mut lane_rays = [0u32; N];
-        let mut queued = 0;
+        let (mut light_rays, mut eye_rays) = ([0u32; N], [0u32; N]);
+        let (mut light_queued, mut eye_queued) = (0, 0);
         for (c, &occluded) in self.connections.iter().zip(&batch.occluded) {
             if c.slot == SPLAT {
                 if occluded == 0 {
@@ -596,44 +596,70 @@ impl BdptWave {
             let ray = &batch.closest[j];
             let hit = &batch.hits[j];
             match s.phase {
-                Phase::Light => {
-                    if !light_vertex(s, store, slot, ray, hit, ctx, &mut out)
-                        && light_done(s, store, slot, ctx, &mut out)
-                    {
-                        start_sample(s, store, slot, ctx, &mut out);
-                    }
-                }
-                // The lane kernel takes the eye vertices `N` at a time (it sends every vertex
-                // it does not shade to `eye_step`).
-                Phase::Eye if shading.lane_kernels => {
-                    lane_rays[queued] = j as u32;
-                    queued += 1;
-                    if queued == N {
-                        lanes::shade_eye_vertices(
+                // The lane kernels take the vertices `N` at a time, light and eye vertices
+                // apart (they send every vertex they do not shade to `light_step` or
+                // `eye_step`).
+                Phase::Light if shading.lane_kernels => {
+                    light_rays[light_queued] = j as u32;
+                    light_queued += 1;
+                    if light_queued == N {
+                        lanes::shade_vertices::<N, true>(
                             &mut self.slots,
                             &mut self.vertices,
                             cap,
                             &self.ray_slot,
-                            (&lane_rays, N),
+                            (&light_rays, N),
                             &batch,
                             ctx,
                             shading.materials,
                             &mut out,
                         );
-                        queued = 0;
+                        light_queued = 0;
+                    }
+                }
+                Phase::Light => light_step(s, store, slot, ray, hit, ctx, &mut out),
+                Phase::Eye if shading.lane_kernels => {
+                    eye_rays[eye_queued] = j as u32;
+                    eye_queued += 1;
+                    if eye_queued == N {
+                        lanes::shade_vertices::<N, false>(
+                            &mut self.slots,
+                            &mut self.vertices,
+                            cap,
+                            &self.ray_slot,
+                            (&eye_rays, N),
+                            &batch,
+                            ctx,
+                            shading.materials,
+                            &mut out,
+                        );
+                        eye_queued = 0;
                     }
                 }
                 Phase::Eye => eye_step(s, store, slot, ray, hit, ctx, &mut out),
                 Phase::Empty | Phase::Draining => debug_assert!(false, "a ray of an idle slot"),
             }
         }
-        if queued > 0 {
-            lanes::shade_eye_vertices(
+        if light_queued > 0 {
+            lanes::shade_vertices::<N, true>(
                 &mut self.slots,
                 &mut self.vertices,
                 cap,
                 &self.ray_slot,
-                (&lane_rays, queued),
+                (&light_rays, light_queued),
+                &batch,
+                ctx,
+                shading.materials,
+                &mut out,
+            );
+        }
+        if eye_queued > 0 {
+            lanes::shade_vertices::<N, false>(
+                &mut self.slots,
+                &mut self.vertices,
+                cap,
+                &self.ray_slot,
+                (&eye_rays, eye_queued),
                 &batch,
                 ctx,
                 shading.materials,
@@ -1133,6 +1159,24 @@ fn eye_step(
 ) {
     if !eye_vertex(s, store, slot, ray, hit, ctx, out) {
         end_eye(s, store, slot, ctx, out);
+    }
+}
+
+/// Shades the vertex the light subpath of slot `s` reached ([`light_vertex`]) and, where the
+/// subpath ends there, goes on to its eye subpath (or, for a pool's light subpath, to the next
+/// work item).
+#[inline]
+fn light_step(
+    s: &mut Slot,
+    store: &mut [LightVertex],
+    slot: usize,
+    ray: &Ray,
+    hit: &Hit,
+    ctx: &RenderContext,
+    out: &mut Out,
+) {
+    if !light_vertex(s, store, slot, ray, hit, ctx, out) && light_done(s, store, slot, ctx, out) {
+        start_sample(s, store, slot, ctx, out);
     }
 }
 
