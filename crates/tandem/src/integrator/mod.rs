@@ -8,7 +8,10 @@
 //! - [`light_tracing`]: light paths from the emitters, every vertex joined to the camera.
 //! - [`bdpt`]: bidirectional path tracing, every (s, t) strategy, Veach's power heuristic in
 //!   Georgiev's recursive form; two-way path tracing and combinatorial BDPT (a pool of light
-//!   subpaths per sample index shared by every pixel) on the same wave.
+//!   subpaths per sample index shared by every pixel) on the same wave, its Lambertian
+//!   vertices and connections shaded in lanes.
+//! - `diffuse_lanes` (private): the Lambertian vertex `N` lanes at a time (light sample, BSDF
+//!   value and densities, cosine-weighted direction), shared by both waves' lane kernels.
 //!
 //! - [`path_log`]: the record of one path tracer sample, vertex by vertex, for a person
 //!   (`tandem render --debug-pixel`).

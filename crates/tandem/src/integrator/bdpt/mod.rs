@@ -49,6 +49,14 @@
 //! film as a splat (`t = 1`) or to the slot's pixel sum; a slot whose eye subpath ended waits
 //! for its last answers before its sample goes to the film and the slot takes the next one.
 //!
+//! With the lane kernels on ([`Shading::lane_kernels`], the default) each step's hits on
+//! Lambertian surfaces are shaded `N` at a time, light vertices and eye vertices apart
+//! (`bdpt::lanes`): arrival, light sampling, the lens connection, the connections between
+//! Lambertian vertices (in lanes of vertex pairs) and the next direction, with the same
+//! floating-point operations as the generic per-slot code, so the image is the same bit for
+//! bit. Other vertices (mirror, glass, gloss), misses, and the first hit of a light subpath from
+//! a light at infinity take the generic code.
+//!
 //! # Combinatorial BDPT
 //!
 //! The same wave runs the two stages of `cbdpt` ([`Stage`]; the driver sequences them per
