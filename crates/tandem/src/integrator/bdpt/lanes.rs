@@ -1,19 +1,28 @@
-//! The Lambertian lane kernel of the bidirectional wave: the eye vertices of a step, `N` at a
-//! time.
+//! The Lambertian lane kernels of the bidirectional wave: a step's light vertices and eye
+//! vertices, `N` at a time, and their connections in lanes of vertex pairs.
 //!
-//! [`shade_eye_vertices`] takes the closest hits of up to `N` slots in their eye phase and
-//! shades those on a Lambertian surface (textured or not, with or without shading normals) in
-//! lanes: arrival (the MIS state's distance and cosine terms), the emitter hit (`s = 0`, lane
-//! by lane: rare), light sampling (`s = 1`) with its weight against every other strategy, and
-//! the cosine-weighted next direction with its MIS recurrence. Vertices on other surfaces, and
-//! misses, go through the generic per-slot code ([`eye_step`]). The connections to stored
-//! light vertices (`s ≥ 2`, not in `twoway`) stay per slot: their count varies from slot to
-//! slot.
+//! [`shade_vertices`] takes the closest hits of up to `N` slots in the same phase (light or
+//! eye) and shades those on a Lambertian surface (textured or not, with or without shading
+//! normals) in lanes:
 //!
-//! Each lane performs the floating-point operations of the generic code in the same order
-//! (through [`crate::integrator::diffuse_lanes`] where the path tracer's kernel does the same
-//! work), so the image is the same bit for bit: `tests/wide_shading.rs` renders every
-//! bidirectional technique both ways.
+//! - **arrival**: the MIS state's distance and cosine terms (`super::arrive`);
+//! - **eye vertices** (`diffuse_eye`): the emitter hit (`s = 0`, lane by lane: rare), light
+//!   sampling (`s = 1`) with its weight against every other strategy, the connections to stored
+//!   light vertices (`s ≥ 2`, not in `twoway`; `connect_lanes`), and the cosine-weighted next
+//!   direction in radiance mode with its MIS recurrence;
+//! - **light vertices** (`diffuse_light`): the store (through the generic surface point, which
+//!   the store keeps), the lens connection (`t = 1`), and the next direction in importance mode
+//!   with Veach's adjoint correction;
+//! - **connections** (`connect_pairs`): a vertex's connection count varies from slot to slot,
+//!   so (eye lane, light vertex) pairs are queued and joined `N` pairs at a time where the
+//!   light vertex is Lambertian too, through the generic `super::connect_vertex` otherwise.
+//!
+//! Vertices on other surfaces, misses, and a light subpath's first hit from a light at infinity
+//! go through the generic per-slot code ([`eye_step`], [`light_step`]). Each lane performs the
+//! floating-point operations of the generic code in the same order (through
+//! [`crate::integrator::diffuse_lanes`] where the path tracer's kernel does the same work), so
+//! the image is the same bit for bit: `tests/wide_shading.rs` renders every bidirectional
+//! technique both ways.
 
 // `!(x > 0.0)` is meant: it is also true for NaN, which must take the rejecting branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -61,7 +70,7 @@ fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
     array(|l| f32::from_bits(b[l]))
 }
 
-/// The eye subpaths of the lanes, as the kernel reads and writes them.
+/// The lanes' subpaths (light or eye), as the kernels read and write them.
 #[derive(Clone, Copy)]
 struct PathLanes<const N: usize> {
     slot: [u32; N],
@@ -73,9 +82,10 @@ struct PathLanes<const N: usize> {
     d_vc: Fx<N>,
 }
 
-/// Shades the eye vertices that the closest-hit rays `rays.0[..rays.1]` of `batch` reached
-/// (each the ray in flight of a slot in its eye phase): those on Lambertian surfaces in lanes,
-/// the others through [`eye_step`]. Ends the subpaths that end, as `eye_step` does.
+/// Shades the vertices that the closest-hit rays `rays.0[..rays.1]` of `batch` reached (each
+/// the ray in flight of a slot in its light phase for `LIGHT`, else its eye phase): those on
+/// Lambertian surfaces in lanes, the others through [`light_step`] or [`eye_step`]. Ends the
+/// subpaths that end, as those do.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
