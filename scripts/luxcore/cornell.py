@@ -478,12 +478,7 @@ def cmd_bench(args):
             f"spp={spp}: median {statistics.median(rates) / 1e6:.3f} M samples/s",
             file=sys.stderr,
         )
-    res["uptime_after"] = os.popen("uptime").read().strip()
-    print(json.dumps(res, indent=1))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(res, f, indent=1)
-            f.write("\n")
+    mc.finish_bench(res, args.out)
 
 
 def main():

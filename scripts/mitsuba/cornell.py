@@ -477,10 +477,16 @@ def cmd_bench(args):
             "samples_per_second_first_call_median": w * h * spp / statistics.median(firsts),
             "samples_per_cpu_second_median": w * h * spp / statistics.median(cpus),
         }
+    finish_bench(res, args.out)
+
+
+def finish_bench(res, out):
+    """Records the load after a bench in `res`, prints it as JSON and also writes it to `out`
+    (when given)."""
     res["uptime_after"] = os.popen("uptime").read().strip()
     print(json.dumps(res, indent=1))
-    if args.out:
-        with open(args.out, "w") as f:
+    if out:
+        with open(out, "w") as f:
             json.dump(res, f, indent=1)
             f.write("\n")
 

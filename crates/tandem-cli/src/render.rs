@@ -750,8 +750,24 @@ fn print_summary(
             "threads"
         }
     );
+    use tandem::scene::IntegratorKind;
     match stats.integrator {
-        tandem::scene::IntegratorKind::Path | tandem::scene::IntegratorKind::Auto => println!(
+        IntegratorKind::Path | IntegratorKind::Auto => {}
+        IntegratorKind::LightTracing => println!(
+            "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
+            t.splats, t.splats_outside, t.nonfinite_splats
+        ),
+        IntegratorKind::Bidirectional | IntegratorKind::TwoWay | IntegratorKind::Combinatorial => {
+            println!(
+                "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite)",
+                t.shadow_rays as f64 / t.samples.max(1) as f64,
+                t.splats, t.splats_outside, t.nonfinite_splats
+            )
+        }
+    }
+    // (Light tracing has no lane kernel.)
+    if stats.integrator != IntegratorKind::LightTracing {
+        println!(
             "  shading: {}",
             shading_note(
                 stats.lanes,
@@ -759,29 +775,7 @@ fn print_summary(
                 Some(&stats.totals),
                 stats.integrator
             )
-        ),
-        tandem::scene::IntegratorKind::LightTracing => println!(
-            "  light paths: {} splats on the film ({} outside it, {} not finite), shaded a path at a time",
-            t.splats, t.splats_outside, t.nonfinite_splats
-        ),
-        tandem::scene::IntegratorKind::Bidirectional
-        | tandem::scene::IntegratorKind::TwoWay
-        | tandem::scene::IntegratorKind::Combinatorial => {
-            println!(
-                "  bidirectional: {:.1} connection rays per sample, {} splats on the film ({} outside it, {} not finite)",
-                t.shadow_rays as f64 / t.samples.max(1) as f64,
-                t.splats, t.splats_outside, t.nonfinite_splats
-            );
-            println!(
-                "  shading: {}",
-                shading_note(
-                    stats.lanes,
-                    stats.wide_shading,
-                    Some(&stats.totals),
-                    stats.integrator
-                )
-            );
-        }
+        );
     }
     let pixels = scene.settings.width as u64 * scene.settings.height as u64;
     println!("  {}", stop_sentence(stop, stats, pixels));

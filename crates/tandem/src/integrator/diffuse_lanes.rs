@@ -17,11 +17,12 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::FRAC_1_PI;
 
+use super::path::{MaterialLanes, VertexKernel};
 use crate::bsdf::clamp_unit;
 use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes};
 use crate::geometry::Hit;
 use crate::interaction::ShadingScene;
-use crate::lanes::{Fx, Mx, Vx};
+use crate::lanes::{gather3, Fx, Mx, Vx};
 use crate::light::{LightContext, LightSet};
 use crate::sampling::{cosine_hemisphere, Frame};
 
@@ -44,6 +45,64 @@ pub(super) fn texture_albedo(
         .materials
         .texture_colour(scene.scene, &h, material)
         .map_or(Vec3::ZERO, clamp_unit)
+}
+
+/// The Lambertian albedo of the lanes `on` (their materials `material`, whose kernels are
+/// `kernel`): the material's own, or its texture's at barycentrics `(b1, b2)` of triangle
+/// `prim` where it is textured (lane by lane).
+#[inline(always)]
+pub(super) fn albedo_lanes<const N: usize>(
+    scene: &ShadingScene,
+    tables: &MaterialLanes,
+    on: Mx<N>,
+    (material, kernel): (&[u32; N], &[u32; N]),
+    prim: &[u32; N],
+    (b1, b2): (Fx<N>, Fx<N>),
+) -> Vx<N> {
+    let mut albedo = gather3(&tables.albedo, material, 0);
+    let textured = on & Mx::from_fn(|l| kernel[l] == VertexKernel::TexturedLambertian as u32);
+    for l in textured.bits() {
+        albedo.set(
+            l,
+            texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
+        );
+    }
+    albedo
+}
+
+/// The shading frames of the lanes `on` (on triangles `t`, at barycentrics `(b1, b2)`, unit
+/// geometric normals `ng`) where one of them lies on a smooth triangle
+/// (`ShadingScene::smooth`), else `None`: the kernels then take their copy without shading
+/// normals (half the dot products, the frame `ShadingLanes { n: ng, ng }` of
+/// `SurfaceScatter::geometric`). In a group with shading normals the flat lanes get the
+/// geometric normal as both normals: their arithmetic is then the flat copy's, bit for bit, so a
+/// lane's result never depends on the other lanes of its group.
+#[inline(always)]
+pub(super) fn smooth_frames<const N: usize>(
+    scene: &ShadingScene,
+    on: Mx<N>,
+    t: &[u32; N],
+    (b1, b2): (Fx<N>, Fx<N>),
+    ng: Vx<N>,
+) -> Option<ShadingLanes<N>> {
+    if scene.smooth.is_empty() {
+        return None;
+    }
+    let smooth = on & Mx::from_fn(|l| scene.smooth[t[l] as usize]);
+    if !smooth.any() {
+        return None;
+    }
+    let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&scene.scene.mesh.normals);
+    let n = [
+        gather3(vertex_normals, t, 0),
+        gather3(vertex_normals, t, 3),
+        gather3(vertex_normals, t, 6),
+    ];
+    let frame = shading_frame(&n, b1, b2, ng);
+    Some(ShadingLanes {
+        n: Vx::select(smooth, frame.n, ng),
+        ng: Vx::select(smooth, frame.ng, ng),
+    })
 }
 
 /// The lanes' surface points, as the Lambertian kernels read them (passed by value: a reference
@@ -96,7 +155,7 @@ fn normalize_or<const N: usize>(v: Vx<N>, fallback: Vx<N>) -> Vx<N> {
 /// The shading frames of `ShadingScene::surface` and `SurfaceScatter::new` per lane, from the
 /// vertex normals `n` at barycentrics `(b1, b2)` and the unit geometric normal `ng`.
 #[inline(always)]
-pub(super) fn shading_frame<const N: usize>(
+fn shading_frame<const N: usize>(
     n: &[Vx<N>; 3],
     b1: Fx<N>,
     b2: Fx<N>,
@@ -244,16 +303,16 @@ pub(super) fn sample_lights<const N: usize>(
 
 /// Lanes where `v` is finite keep it; the others become zero (`bsdf::finite_or_zero`).
 #[inline(always)]
-pub(super) fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
+fn finite_or_zero<const N: usize>(v: Vx<N>) -> Vx<N> {
     Vx::<N>::select(v.is_finite(), v, Vx::<N>::ZERO)
 }
 
-/// `SurfaceScatter::eval_cos_pdf` for a Lambertian surface of `albedo`: `f·|cos θi|` and the
-/// density per unit solid angle of sampling `wi` given `wo`, from the cosines of `wo` (`so`
-/// against the shading normal, `go` against the side tests' geometric normal) and of `wi`
-/// (`si`, `gi`).
+/// `SurfaceScatter::eval_cos_pdf` for a Lambertian surface of `albedo`: `f·|cos θi|` (times
+/// Veach's adjoint correction in importance mode, `IMPORTANCE`) and the density per unit solid
+/// angle of sampling `wi` given `wo`, from the cosines of `wo` (`so` against the shading normal,
+/// `go` against the side tests' geometric normal) and of `wi` (`si`, `gi`).
 #[inline(always)]
-pub(super) fn lambertian_eval<const N: usize>(
+pub(super) fn lambertian_eval<const N: usize, const IMPORTANCE: bool>(
     albedo: Vx<N>,
     (so, go): (Fx<N>, Fx<N>),
     (si, gi): (Fx<N>, Fx<N>),
@@ -265,13 +324,30 @@ pub(super) fn lambertian_eval<const N: usize>(
         albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
         Vx::<N>::ZERO,
     ));
+    let f_cos = f.scale(si.abs());
+    // (Radiance mode multiplies by 1, which changes no bit: left out.)
+    let f_cos = if IMPORTANCE {
+        f_cos.scale(adjoint_correction((so, go), (si, gi)))
+    } else {
+        f_cos
+    };
     let both_sides_ok = (go * so).gt(zero) & (gi * si).gt(zero);
-    let f = Vx::<N>::select(
-        both_sides_ok,
-        finite_or_zero(f.scale(si.abs())),
-        Vx::<N>::ZERO,
-    );
+    let f = Vx::<N>::select(both_sides_ok, finite_or_zero(f_cos), Vx::<N>::ZERO);
     (f, lambertian_pdf(so, si))
+}
+
+/// Veach's adjoint correction `|wo·ns| |wi·ng| / (|wo·ng| |wi·ns|)` from the cosines of `wo`
+/// (`so` shading, `go` geometric) and `wi` (`si`, `gi`), zero where not finite
+/// (`SurfaceScatter::adjoint_correction` in importance mode).
+#[inline(always)]
+pub(super) fn adjoint_correction<const N: usize>(
+    (so, go): (Fx<N>, Fx<N>),
+    (si, gi): (Fx<N>, Fx<N>),
+) -> Fx<N> {
+    let zero = Fx::<N>::splat(0.0);
+    let den = go.abs() * si.abs();
+    let c = (so.abs() * gi.abs()) / den;
+    Fx::select(den.gt(zero) & c.is_finite(), c, zero)
 }
 
 /// `SurfaceScatter::pdf` for a Lambertian surface: the density of sampling the direction whose

@@ -52,7 +52,7 @@ use glam::Vec3;
 
 use super::context::RenderContext;
 use super::diffuse_lanes::{
-    lambertian_eval, sample_lambertian, sample_lights, shading_frame, texture_albedo, ShadingLanes,
+    albedo_lanes, lambertian_eval, sample_lambertian, sample_lights, smooth_frames, ShadingLanes,
     SurfaceLanes,
 };
 use super::driver::{record_sample, SampleSource, WorkerStats};
@@ -595,21 +595,14 @@ fn shade_hits<const N: usize, R: Recorder>(
     let generic = hit & !lambertian;
     let mut cont = Mx::<N>::NONE;
     if lambertian.any() {
-        let textured =
-            lambertian & Mx::from_fn(|l| kernel[l] == VertexKernel::TexturedLambertian as u32);
-        let mut albedo = gather3(&tables.albedo, &material, 0);
-        for l in textured.bits() {
-            albedo.set(
-                l,
-                texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
-            );
-        }
-        // Two copies of the kernel: without shading normals the side tests and the frame
-        // use the geometric normal alone (half the dot products). A group with a lane on a
-        // smooth triangle (`ShadingScene::smooth`) takes the copy with shading normals, whose
-        // flat lanes get the geometric normal as both normals: their arithmetic is then the
-        // flat copy's, bit for bit, so a lane's result never depends on the other lanes of its
-        // group, and flat vertices stay on the cheap copy in scenes with a few smooth objects.
+        let albedo = albedo_lanes(
+            scene,
+            tables,
+            lambertian,
+            (&material, &kernel),
+            &prim,
+            (b1, b2),
+        );
         let surface = SurfaceLanes {
             p,
             p_error,
@@ -617,28 +610,16 @@ fn shade_hits<const N: usize, R: Recorder>(
             wo,
             albedo,
         };
-        let smooth = if scene.smooth.is_empty() {
-            Mx::NONE
-        } else {
-            lambertian & Mx::from_fn(|l| scene.smooth[t[l] as usize])
-        };
-        cont = if smooth.any() {
-            let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
-            let n = [
-                gather3(vertex_normals, &t, 0),
-                gather3(vertex_normals, &t, 3),
-                gather3(vertex_normals, &t, 6),
-            ];
-            let frame = shading_frame(&n, b1, b2, ng);
-            let frame = ShadingLanes {
-                n: Vx::select(smooth, frame.n, ng),
-                ng: Vx::select(smooth, frame.ng, ng),
-            };
-            lambertian_lanes::<N, true, R>(g, lambertian, surface, frame, ctx, out, rec)
-        } else {
-            // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
-            let frame = ShadingLanes { n: ng, ng };
-            lambertian_lanes::<N, false, R>(g, lambertian, surface, frame, ctx, out, rec)
+        // Two copies of the kernel, without shading normals and with them (`smooth_frames`).
+        cont = match smooth_frames(scene, lambertian, &t, (b1, b2), ng) {
+            Some(frame) => {
+                lambertian_lanes::<N, true, R>(g, lambertian, surface, frame, ctx, out, rec)
+            }
+            None => {
+                // `SurfaceScatter::geometric`: the geometric normal is the shading normal.
+                let frame = ShadingLanes { n: ng, ng };
+                lambertian_lanes::<N, false, R>(g, lambertian, surface, frame, ctx, out, rec)
+            }
         };
         stats.lane_vertices += lambertian.bits().count() as u64;
     }
@@ -741,7 +722,7 @@ fn lambertian_lanes<const N: usize, const NORMALS: bool, R: Recorder>(
     let ls = sample_lights(on, &s, frame.n, lights, u_light, [u_l1, u_l2]);
     let (wi, le, pdf_light) = (ls.wi, ls.radiance, ls.pdf);
     let (si, gi) = cosines(wi);
-    let (f, pdf_bsdf) = lambertian_eval(albedo, (so, go), (si, gi));
+    let (f, pdf_bsdf) = lambertian_eval::<N, false>(albedo, (so, go), (si, gi));
     let weight = power_heuristic_lanes(pdf_light, pdf_bsdf);
     let contribution = (g.throughput * f * le).scale(weight / pdf_light);
     let infinite_ok = ls.infinite_ok;

@@ -32,23 +32,23 @@ use std::f32::consts::FRAC_1_PI;
 use glam::Vec3;
 
 use super::{
-    connect_vertex, emitter_hit, end_eye, eye_step, light_done, light_step, start_sample,
-    strategy_count, two_way, Connection, LightVertex, Out, Slot, Stage, Subpath, SPLAT,
+    connect_vertex, emitter_hit, end_eye, eye_pool, eye_step, joined_light_subpaths, light_done,
+    light_step, start_sample, strategy_count, two_way, Connection, LightVertex, Out, Slot, Subpath,
+    SPLAT,
 };
 use crate::bsdf::Bsdf;
 use crate::geometry::spawn::{barycentric_point_lanes, offset_ray_origin_lanes};
 use crate::geometry::{Hit, Ray};
 use crate::integrator::context::RenderContext;
 use crate::integrator::diffuse_lanes::{
-    finite_or_zero, lambertian_eval, lambertian_pdf, sample_lambertian, sample_lights,
-    shading_frame, texture_albedo, ShadingLanes, SurfaceLanes,
+    adjoint_correction, albedo_lanes, lambertian_eval, lambertian_pdf, sample_lambertian,
+    sample_lights, smooth_frames, DiffuseSample, ShadingLanes, SurfaceLanes,
 };
 use crate::integrator::light_tracing::ray_to_lens;
 use crate::integrator::path::{MaterialLanes, VertexKernel};
 use crate::interaction::SurfacePoint;
 use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx};
-use crate::rng::LightDims;
-use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
+use crate::rng::{uniform_lanes, EyeDims, LightDims, SampleKey, VertexDims};
 use crate::tracer::RayBatch;
 
 /// `Mis(x) = x²` per lane.
@@ -75,11 +75,34 @@ fn bits_to_f32<const N: usize>(b: [u32; N]) -> [f32; N] {
 struct PathLanes<const N: usize> {
     slot: [u32; N],
     key: [u64; N],
+    /// The first random dimension of each lane's vertex block (`EyeDims::vertex` or
+    /// `LightDims::vertex` of its depth).
+    dims: [u32; N],
     depth: [u32; N],
     beta: Vx<N>,
     rr: Vx<N>,
     d_vcm: Fx<N>,
     d_vc: Fx<N>,
+}
+
+impl<const N: usize> PathLanes<N> {
+    /// The lanes' numbers of dimension `k` of their vertex blocks (`VertexDims`).
+    #[inline(always)]
+    fn draw(&self, k: u32) -> Fx<N> {
+        uniform_lanes(&self.key, self.dims.map(|b| b.wrapping_add(k)))
+    }
+
+    /// The `dVCM` term of the strategy that splits the path at the lanes' vertices
+    /// (`super::split_term`).
+    #[inline(always)]
+    fn split(&self, ctx: &RenderContext) -> Fx<N> {
+        if two_way(ctx) {
+            let later = Mx::from_fn(|l| self.depth[l] > 1);
+            Fx::select(later, Fx::splat(0.0), self.d_vcm)
+        } else {
+            self.d_vcm
+        }
+    }
 }
 
 /// Shades the vertices that the closest-hit rays `rays.0[..rays.1]` of `batch` reached (each
@@ -110,11 +133,11 @@ pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
     let mut lane = active & Mx::from_fn(|l| prim[l] != u32::MAX);
     // Lanes that did not hit read triangle 0 (there is one where some lane hit) and are masked.
     let t: [u32; N] = array(|l| if lane.get(l) { prim[l] } else { 0 });
-    let mut material = [0u32; N];
+    let (mut material, mut kernel) = ([0u32; N], [0u32; N]);
     if lane.any() {
         let materials: &[[u32; 1]] = bytemuck::cast_slice(&mesh.material);
         material = gather_column(materials, &t, 0);
-        let kernel = gather_column(&tables.kernel, &material, 0);
+        kernel = gather_column(&tables.kernel, &material, 0);
         // (The first hit of a light subpath from a light at infinity takes the light's
         // density there: the generic code.)
         lane = lane
@@ -164,6 +187,7 @@ pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
     let mut eye = PathLanes {
         slot,
         key: [0; N],
+        dims: [0; N],
         depth: [1; N],
         beta: Vx::ZERO,
         rr: Vx::ZERO,
@@ -173,12 +197,19 @@ pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
     let mut from = Vx::<N>::ZERO;
     for l in lane.bits() {
         let s = &slots[slot[l] as usize];
-        let key = if LIGHT {
-            SampleKey::light(settings.seed, s.pixel, s.sample)
+        let (key, dims) = if LIGHT {
+            (
+                SampleKey::light(settings.seed, s.pixel, s.sample),
+                LightDims::vertex(s.path.depth),
+            )
         } else {
-            SampleKey::new(settings.seed, s.pixel, s.sample)
+            (
+                SampleKey::new(settings.seed, s.pixel, s.sample),
+                EyeDims::vertex(s.path.depth),
+            )
         };
         eye.key[l] = key.0;
+        eye.dims[l] = dims.light_choice();
         eye.depth[l] = s.path.depth;
         eye.beta.set(l, s.path.beta);
         eye.rr.set(l, s.path.rr);
@@ -219,19 +250,9 @@ pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
 
     let mut cont = Mx::<N>::NONE;
     if on.any() {
-        // The albedo, and the shading frame: two copies of the kernel as in the path tracer's
-        // (`integrator::path`), without shading normals (half the dot products) and with them
-        // (a flat lane of such a group gets the geometric normal as both normals: its
-        // arithmetic is then the flat copy's, bit for bit).
-        let mut albedo = gather3(&tables.albedo, &material, 0);
-        for l in on.bits() {
-            if tables.kernel(material[l]) == VertexKernel::TexturedLambertian {
-                albedo.set(
-                    l,
-                    texture_albedo(scene, prim[l], material[l], b1.0[l], b2.0[l]),
-                );
-            }
-        }
+        // Two copies of the kernels, as the path tracer's: without shading normals and with
+        // them (`smooth_frames`).
+        let albedo = albedo_lanes(scene, tables, on, (&material, &kernel), &prim, (b1, b2));
         let surface = SurfaceLanes {
             p,
             p_error,
@@ -239,44 +260,20 @@ pub(super) fn shade_vertices<const N: usize, const LIGHT: bool>(
             wo,
             albedo,
         };
-        let smooth = if scene.smooth.is_empty() {
-            Mx::NONE
-        } else {
-            on & Mx::from_fn(|l| scene.smooth[t[l] as usize])
-        };
         let hit_lanes = HitLanes { prim, b1, b2 };
-        cont = if smooth.any() {
-            let vertex_normals: &[[f32; 9]] = bytemuck::cast_slice(&mesh.normals);
-            let n = [
-                gather3(vertex_normals, &t, 0),
-                gather3(vertex_normals, &t, 3),
-                gather3(vertex_normals, &t, 6),
-            ];
-            let frame = shading_frame(&n, b1, b2, ng);
-            let frame = ShadingLanes {
-                n: Vx::select(smooth, frame.n, ng),
-                ng: Vx::select(smooth, frame.ng, ng),
-            };
-            if LIGHT {
-                diffuse_light::<N, true>(
-                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
-                )
-            } else {
-                diffuse_eye::<N, true>(
-                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
-                )
+        let mut lanes = VertexLanes {
+            path: &eye,
+            on,
+            surface: &surface,
+            frame: ShadingLanes { n: ng, ng },
+            hit: hit_lanes,
+        };
+        cont = match smooth_frames(scene, on, &t, (b1, b2), ng) {
+            Some(frame) => {
+                lanes.frame = frame;
+                diffuse::<N, true, LIGHT>(lanes, slots, vertices, cap, ctx, out)
             }
-        } else {
-            let frame = ShadingLanes { n: ng, ng };
-            if LIGHT {
-                diffuse_light::<N, false>(
-                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
-                )
-            } else {
-                diffuse_eye::<N, false>(
-                    &mut eye, on, &surface, &frame, hit_lanes, slots, vertices, cap, ctx, out,
-                )
-            }
+            None => diffuse::<N, false, LIGHT>(lanes, slots, vertices, cap, ctx, out),
         };
     }
     for l in (lane & !cont).bits() {
@@ -311,58 +308,75 @@ fn lane_subpath<const N: usize>(eye: &PathLanes<N>, l: usize, base: Subpath) -> 
     }
 }
 
-/// Light sampling (`s = 1`), the connections to light vertices (`s ≥ 2`, per slot) and the next
-/// direction at the Lambertian eye vertices `on`, as `super::eye_vertex` and `super::scatter`
-/// compute them. Queues the connections and the next rays; returns the lanes that go on.
-#[allow(clippy::too_many_arguments)]
+/// The vertices a kernel shades: their subpaths, the lanes that are on, their surface points,
+/// shading frames and hits.
+struct VertexLanes<'a, const N: usize> {
+    path: &'a PathLanes<N>,
+    on: Mx<N>,
+    surface: &'a SurfaceLanes<N>,
+    frame: ShadingLanes<N>,
+    hit: HitLanes<N>,
+}
+
+/// The kernel of the light (`LIGHT`) or eye vertices, with shading normals or without
+/// (`NORMALS`). Returns the lanes that go on.
+#[inline(always)]
+fn diffuse<const N: usize, const NORMALS: bool, const LIGHT: bool>(
+    v: VertexLanes<N>,
+    slots: &mut [Slot],
+    vertices: &mut [LightVertex],
+    cap: usize,
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> Mx<N> {
+    if LIGHT {
+        diffuse_light::<N, NORMALS>(&v, slots, vertices, cap, ctx, out)
+    } else {
+        diffuse_eye::<N, NORMALS>(&v, slots, vertices, cap, ctx, out)
+    }
+}
+
+/// The cosine of unit direction `w` against the geometric normal of the surface points as the
+/// MIS terms take it (`SurfacePoint::ng`, not normalised again), given `gi`, its cosine against
+/// the side tests' normal: that cosine itself where there are no shading normals.
+#[inline(always)]
+fn cos_ng<const N: usize, const NORMALS: bool>(s: &SurfaceLanes<N>, w: Vx<N>, gi: Fx<N>) -> Fx<N> {
+    if NORMALS {
+        w.dot(s.ng).abs()
+    } else {
+        gi.abs()
+    }
+}
+
+/// Light sampling (`s = 1`), the connections to light vertices (`s ≥ 2`) and the next direction
+/// at the Lambertian eye vertices of `v`, as `super::eye_vertex` and `super::scatter` compute
+/// them. Queues the connections and the next rays; returns the lanes that go on.
 #[inline(always)]
 fn diffuse_eye<const N: usize, const NORMALS: bool>(
-    eye: &mut PathLanes<N>,
-    on: Mx<N>,
-    s: &SurfaceLanes<N>,
-    frame: &ShadingLanes<N>,
-    hit: HitLanes<N>,
+    v: &VertexLanes<N>,
     slots: &mut [Slot],
     vertices: &[LightVertex],
     cap: usize,
     ctx: &RenderContext,
     out: &mut Out,
 ) -> Mx<N> {
-    let settings = ctx.settings;
     let lights = &ctx.scene.lights;
     let zero = Fx::<N>::splat(0.0);
-    let (so, go) = frame.cosines::<NORMALS>(s.wo);
-    // The cosine of a direction against the unnormalised-again geometric normal `ng` of the
-    // surface point (`SurfacePoint::ng`), as the MIS terms take it: the side tests' cosine
-    // where there are no shading normals.
-    let cos_ng = |w: Vx<N>, gi: Fx<N>| {
-        if NORMALS {
-            w.dot(s.ng).abs()
-        } else {
-            gi.abs()
-        }
-    };
-
-    let base: [u32; N] = array(|l| EyeDims::vertex(eye.depth[l]).light_choice());
-    let draw = |k: u32| uniform_lanes(&eye.key, base.map(|b| b.wrapping_add(k)));
-    let u_light = draw(VertexDims::LIGHT_CHOICE);
-    let u_l1 = draw(VertexDims::LIGHT_POINT);
-    let u_l2 = draw(VertexDims::LIGHT_POINT + 1);
-    let u_d1 = draw(VertexDims::BSDF_DIRECTION);
-    let u_d2 = draw(VertexDims::BSDF_DIRECTION + 1);
-
-    // The strategy that splits the path here (`super::split_term`).
-    let split = if two_way(ctx) {
-        Fx::select(Mx::from_fn(|l| eye.depth[l] > 1), zero, eye.d_vcm)
-    } else {
-        eye.d_vcm
-    };
+    let (eye, on, s, frame) = (v.path, v.on, v.surface, &v.frame);
+    let cos_o = frame.cosines::<NORMALS>(s.wo);
+    let so = cos_o.0;
+    let split = eye.split(ctx);
 
     // `s = 1`: a light sample, weighted against the strategies with more light vertices
     // (`pdf_fwd`) and with more eye vertices (the light's emission densities).
-    let ls = sample_lights(on, s, frame.n, lights, u_light, [u_l1, u_l2]);
+    let u_light = eye.draw(VertexDims::LIGHT_CHOICE);
+    let u_point = [
+        eye.draw(VertexDims::LIGHT_POINT),
+        eye.draw(VertexDims::LIGHT_POINT + 1),
+    ];
+    let ls = sample_lights(on, s, frame.n, lights, u_light, u_point);
     let (si, gi) = frame.cosines::<NORMALS>(ls.wi);
-    let (f, pdf_fwd) = lambertian_eval(s.albedo, (so, go), (si, gi));
+    let (f, pdf_fwd) = lambertian_eval::<N, false>(s.albedo, cos_o, (si, gi));
     let pdf_li = ls.pick * ls.pdf_solid_angle;
     let pdf_rev = lambertian_pdf(si, so);
     // `AreaLight::pdf_le(−wi)` (`−wi · n` is the light's cosine), lights at infinity lane by
@@ -376,7 +390,7 @@ fn diffuse_eye<const N: usize, const NORMALS: bool>(
         pdf_dir.0[l] = b;
         cos_light.0[l] = 1.0;
     }
-    let cos_here = cos_ng(ls.wi, gi);
+    let cos_here = cos_ng::<N, NORMALS>(s, ls.wi, gi);
     let w_light = mis(pdf_fwd / pdf_li);
     let w_eye = mis(pdf_pos * pdf_dir * cos_here / (ls.pdf_solid_angle * cos_light))
         * (split + eye.d_vc * mis(pdf_rev));
@@ -399,31 +413,49 @@ fn diffuse_eye<const N: usize, const NORMALS: bool>(
                 slot: k as u32,
                 w: w.0[l],
                 s: 1,
-                t: super::strategy_count(eye.depth[l] + 1),
+                t: strategy_count(eye.depth[l] + 1),
             },
         );
     }
 
     // `s ≥ 2`: the stored light vertices, in lanes of (eye vertex, light vertex) pairs.
     if !two_way(ctx) {
-        let here = EyeVertexLanes {
-            surface: s,
-            frame,
-            cos_o: (so, go),
-            hit,
-        };
-        connect_lanes(eye, on, &here, slots, vertices, cap, ctx, out);
+        connect_lanes(v, cos_o, slots, vertices, cap, ctx, out);
     }
 
     // The next direction (`super::scatter` in radiance mode).
-    let next = sample_lambertian::<N, NORMALS>(frame, s.albedo, (so, go), [u_d1, u_d2]);
-    let mut rr = eye.rr * next.weight;
-    let mut beta = eye.beta * next.weight;
-    let mut cont = on & next.ok;
-    if let Some(start) = settings.rr_depth {
-        let roulette = cont & Mx::from_fn(|l| eye.depth[l] >= start);
+    let u_dir = [
+        eye.draw(VertexDims::BSDF_DIRECTION),
+        eye.draw(VertexDims::BSDF_DIRECTION + 1),
+    ];
+    let next = sample_lambertian::<N, NORMALS>(frame, s.albedo, cos_o, u_dir);
+    scatter::<N, NORMALS>(v, cos_o, &next, next.weight, on & next.ok, slots, ctx, out)
+}
+
+/// The rest of `super::scatter` at the lanes `cont` of `v`, which sampled `next` (from `wo`,
+/// whose cosines are `cos_o`) with weight `w` (`f·|cos| / pdf`, with the adjoint correction in
+/// importance mode): Russian roulette, the MIS recurrence (`dVC` from the reverse density,
+/// `dVCM` for the next vertex), the subpaths' new state and their next rays. Returns the lanes
+/// that go on.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn scatter<const N: usize, const NORMALS: bool>(
+    v: &VertexLanes<N>,
+    (so, _): (Fx<N>, Fx<N>),
+    next: &DiffuseSample<N>,
+    w: Vx<N>,
+    mut cont: Mx<N>,
+    slots: &mut [Slot],
+    ctx: &RenderContext,
+    out: &mut Out,
+) -> Mx<N> {
+    let (path, s, frame) = (v.path, v.surface, &v.frame);
+    let mut rr = path.rr * w;
+    let mut beta = path.beta * w;
+    if let Some(start) = ctx.settings.rr_depth {
+        let roulette = cont & Mx::from_fn(|l| path.depth[l] >= start);
         if roulette.any() {
-            let u_rr = draw(VertexDims::ROULETTE);
+            let u_rr = path.draw(VertexDims::ROULETTE);
             let q = rr.max_element().min(Fx::splat(0.95));
             cont = cont & (!roulette | u_rr.lt(q));
             rr = Vx::select(roulette, rr.div_scalar(q), rr);
@@ -431,7 +463,7 @@ fn diffuse_eye<const N: usize, const NORMALS: bool>(
         }
     }
     cont = cont & !beta.is_zero() & beta.is_finite();
-    let cos_out = cos_ng(next.wi, next.gi);
+    let cos_out = cos_ng::<N, NORMALS>(s, next.wi, next.gi);
     // The density of sampling `wo` given the new direction (`SurfaceScatter::pdf`, whose local
     // frame gives the new direction's cosine anew).
     let z = if NORMALS {
@@ -440,35 +472,25 @@ fn diffuse_eye<const N: usize, const NORMALS: bool>(
         next.gi
     };
     let pdf_rev = lambertian_pdf(z, so);
-    let d_vc = mis(cos_out / next.pdf) * (eye.d_vc * mis(pdf_rev) + split);
+    let d_vc = mis(cos_out / next.pdf) * (path.d_vc * mis(pdf_rev) + path.split(ctx));
     let d_vcm = mis(Fx::splat(out.counts.connections) / next.pdf);
     let origin = offset_ray_origin_lanes(s.p, s.p_error, s.ng, next.wi);
     for l in cont.bits() {
-        let k = eye.slot[l] as usize;
-        let path = &mut slots[k].path;
-        path.beta = beta.get(l);
-        path.rr = rr.get(l);
-        path.d_vcm = d_vcm.0[l];
-        path.d_vc = d_vc.0[l];
-        path.depth = eye.depth[l] + 1;
-        path.from = s.p.get(l);
-        path.from_n = frame.n.get(l);
+        let k = path.slot[l] as usize;
+        let sub = &mut slots[k].path;
+        sub.beta = beta.get(l);
+        sub.rr = rr.get(l);
+        sub.d_vcm = d_vcm.0[l];
+        sub.d_vc = d_vc.0[l];
+        sub.depth = path.depth[l] + 1;
+        sub.from = s.p.get(l);
+        sub.from_n = frame.n.get(l);
         out.trace(
             Ray::new(origin.get(l), next.wi.get(l), 0.0, f32::INFINITY),
             k,
         );
     }
     cont
-}
-
-/// The eye vertices of the lanes as the connections read them.
-#[derive(Clone, Copy)]
-struct EyeVertexLanes<'s, const N: usize> {
-    surface: &'s SurfaceLanes<N>,
-    frame: &'s ShadingLanes<N>,
-    /// The cosines of `wo` against the shading normal and the side tests' normal.
-    cos_o: (Fx<N>, Fx<N>),
-    hit: HitLanes<N>,
 }
 
 /// Up to `N` (eye lane, light vertex) pairs waiting for the connection kernel.
@@ -484,12 +506,10 @@ struct Pairs<'v, const N: usize> {
 /// the pool, as `super::connect_light_subpaths` picks them). Pairs whose light vertex is
 /// Lambertian too are joined `N` at a time ([`connect_pairs`]); the others through the generic
 /// `super::connect_vertex`.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn connect_lanes<const N: usize>(
-    eye: &PathLanes<N>,
-    on: Mx<N>,
-    here: &EyeVertexLanes<N>,
+    v: &VertexLanes<N>,
+    cos_o: (Fx<N>, Fx<N>),
     slots: &mut [Slot],
     vertices: &[LightVertex],
     cap: usize,
@@ -498,10 +518,8 @@ fn connect_lanes<const N: usize>(
 ) {
     let settings = ctx.settings;
     let counts = out.counts;
-    let pool = match &*out.stage {
-        Stage::PoolEye(pool) => Some(*pool),
-        _ => None,
-    };
+    let pool = eye_pool(out.stage);
+    let eye = v.path;
     let mut pairs = Pairs::<N> {
         lane: [0; N],
         vertex: [None; N],
@@ -509,41 +527,28 @@ fn connect_lanes<const N: usize>(
         len: 0,
     };
     let mut generic: [Option<SurfacePoint>; N] = [None; N];
-    for l in on.bits() {
+    for l in v.on.bits() {
         let k = eye.slot[l] as usize;
         let depth = eye.depth[l];
-        let (paths, picks) = match pool {
-            Some(_) => (
-                settings.connections,
-                SampleKey::pool(settings.seed, slots[k].pixel, slots[k].sample),
-            ),
-            None => (1, SampleKey(0)),
-        };
-        for c in 0..paths {
-            let light: &[LightVertex] = match pool {
-                Some(pool) => {
-                    let bits = picks.bits((depth - 1) * paths + c);
-                    let j = ((bits as u64 * pool.index.len() as u64) >> 32) as usize;
-                    pool.path(j)
-                }
-                None => &vertices[k * cap..k * cap + slots[k].vertices as usize],
-            };
-            for v in light {
-                if depth + v.depth + 1 > settings.max_depth {
+        let item = (slots[k].pixel, slots[k].sample);
+        let store = &vertices[k * cap..k * cap + slots[k].vertices as usize];
+        for light in joined_light_subpaths(pool, store, item, depth, settings) {
+            for lv in light {
+                if depth + lv.depth + 1 > settings.max_depth {
                     break;
                 }
-                if let Bsdf::Lambertian(b) = v.sp.scatter.bsdf {
+                if let Bsdf::Lambertian(b) = lv.sp.scatter.bsdf {
                     let i = pairs.len;
                     pairs.lane[i] = l;
-                    pairs.vertex[i] = Some(v);
+                    pairs.vertex[i] = Some(lv);
                     pairs.albedo[i] = b.albedo;
                     pairs.len += 1;
                     if pairs.len == N {
-                        connect_pairs(eye, here, &pairs, slots, counts, out);
+                        connect_pairs(v, cos_o, &pairs, slots, counts, out);
                         pairs.len = 0;
                     }
                 } else {
-                    let h = &here.hit;
+                    let h = &v.hit;
                     let sp = generic[l].get_or_insert_with(|| {
                         ctx.scene.surface(&Hit {
                             prim: h.prim[l],
@@ -553,14 +558,14 @@ fn connect_lanes<const N: usize>(
                         })
                     });
                     let path = lane_subpath(eye, l, slots[k].path);
-                    let wo = here.surface.wo.get(l);
-                    connect_vertex(&mut slots[k], k, sp, wo, &path, v, counts, out);
+                    let wo = v.surface.wo.get(l);
+                    connect_vertex(&mut slots[k], k, sp, wo, &path, lv, counts, out);
                 }
             }
         }
     }
     if pairs.len > 0 {
-        connect_pairs(eye, here, &pairs, slots, counts, out);
+        connect_pairs(v, cos_o, &pairs, slots, counts, out);
     }
 }
 
@@ -570,8 +575,8 @@ fn connect_lanes<const N: usize>(
 /// of those whose contribution is not zero, as `super::connect_vertex` does.
 #[inline(always)]
 fn connect_pairs<const N: usize>(
-    eye: &PathLanes<N>,
-    here: &EyeVertexLanes<N>,
+    here: &VertexLanes<N>,
+    (so, go): (Fx<N>, Fx<N>),
     pairs: &Pairs<N>,
     slots: &mut [Slot],
     counts: super::Counts,
@@ -580,7 +585,7 @@ fn connect_pairs<const N: usize>(
     let zero = Fx::<N>::splat(0.0);
     let lanes = Mx::<N>::from_fn(|i| i < pairs.len);
     // The pairs' two sides, lane by lane (unused lanes repeat the first pair, masked).
-    let (s, frame) = (here.surface, here.frame);
+    let (eye, s, frame) = (here.path, here.surface, &here.frame);
     let mut e = PairSide::<N>::ZERO;
     let mut v = PairSide::<N>::ZERO;
     let mut e_beta = Vx::<N>::ZERO;
@@ -597,8 +602,8 @@ fn connect_pairs<const N: usize>(
         e.ng_side.set(i, frame.ng.get(l));
         e.albedo.set(i, s.albedo.get(l));
         e.wo.set(i, s.wo.get(l));
-        e_so.0[i] = here.cos_o.0 .0[l];
-        e_go.0[i] = here.cos_o.1 .0[l];
+        e_so.0[i] = so.0[l];
+        e_go.0[i] = go.0[l];
         e_beta.set(i, eye.beta.get(l));
         e_d_vcm.0[i] = eye.d_vcm.0[l];
         e_d_vc.0[i] = eye.d_vc.0[l];
@@ -620,11 +625,11 @@ fn connect_pairs<const N: usize>(
     // The eye side in radiance mode, the light side in importance mode (with Veach's adjoint
     // correction for shading normals).
     let (e_si, e_gi) = (w.dot(e.n), w.dot(e.ng_side));
-    let (f_eye, pdf_eye) = lambertian_eval(e.albedo, (e_so, e_go), (e_si, e_gi));
+    let (f_eye, pdf_eye) = lambertian_eval::<N, false>(e.albedo, (e_so, e_go), (e_si, e_gi));
     let to_eye = -w;
     let (v_so, v_go) = (v.wo.dot(v.n), v.wo.dot(v.ng_side));
     let (v_si, v_gi) = (to_eye.dot(v.n), to_eye.dot(v.ng_side));
-    let (f_light, pdf_light) = lambertian_eval_importance(v.albedo, (v_so, v_go), (v_si, v_gi));
+    let (f_light, pdf_light) = lambertian_eval::<N, true>(v.albedo, (v_so, v_go), (v_si, v_gi));
     let pdf_eye_rev = lambertian_pdf(e_si, e_so);
     let pdf_light_rev = lambertian_pdf(v_si, v_so);
     // Each side's density of the other's vertex, per unit area.
@@ -653,8 +658,8 @@ fn connect_pairs<const N: usize>(
                 raster: glam::Vec2::ZERO,
                 slot: k as u32,
                 w: share.0[i],
-                s: super::strategy_count(lv.depth + 1),
-                t: super::strategy_count(eye.depth[l] + 1),
+                s: strategy_count(lv.depth + 1),
+                t: strategy_count(eye.depth[l] + 1),
             },
         );
     }
@@ -686,45 +691,14 @@ impl<const N: usize> PairSide<N> {
     };
 }
 
-/// `SurfaceScatter::eval_cos_pdf` in importance mode for a Lambertian surface: `f·|cos θi|`
-/// times Veach's adjoint correction `|wo·ns| |wi·ng| / (|wo·ng| |wi·ns|)` (zero where that is
-/// not finite), and the density of `wi` given `wo`.
-#[inline(always)]
-fn lambertian_eval_importance<const N: usize>(
-    albedo: Vx<N>,
-    (so, go): (Fx<N>, Fx<N>),
-    (si, gi): (Fx<N>, Fx<N>),
-) -> (Vx<N>, Fx<N>) {
-    let zero = Fx::<N>::splat(0.0);
-    let same_side = (so * si).gt(zero);
-    let f = finite_or_zero(Vx::<N>::select(
-        same_side,
-        albedo.scale(Fx::<N>::splat(FRAC_1_PI)),
-        Vx::<N>::ZERO,
-    ));
-    let c = adjoint_correction((so, go), (si, gi));
-    let both_sides_ok = (go * so).gt(zero) & (gi * si).gt(zero);
-    let f = Vx::<N>::select(
-        both_sides_ok,
-        finite_or_zero(f.scale(si.abs()).scale(c)),
-        Vx::<N>::ZERO,
-    );
-    (f, lambertian_pdf(so, si))
-}
-
-/// The Lambertian light vertices `on` (of light subpaths, in importance mode), as
+/// The Lambertian light vertices of `v` (of light subpaths, in importance mode), as
 /// `super::light_vertex` shades them: stored for the eye subpaths (through the generic surface
 /// point, which the store keeps), joined to the lens (`t = 1`, `super::connect_to_lens`), and
 /// the next direction with its MIS recurrence (`super::scatter`), with Veach's adjoint
 /// correction for shading normals. Returns the lanes that go on.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn diffuse_light<const N: usize, const NORMALS: bool>(
-    path: &mut PathLanes<N>,
-    on: Mx<N>,
-    s: &SurfaceLanes<N>,
-    frame: &ShadingLanes<N>,
-    hit: HitLanes<N>,
+    v: &VertexLanes<N>,
     slots: &mut [Slot],
     vertices: &mut [LightVertex],
     cap: usize,
@@ -733,21 +707,9 @@ fn diffuse_light<const N: usize, const NORMALS: bool>(
 ) -> Mx<N> {
     let settings = ctx.settings;
     let zero = Fx::<N>::splat(0.0);
-    let (so, go) = frame.cosines::<NORMALS>(s.wo);
-    let cos_ng = |w: Vx<N>, gi: Fx<N>| {
-        if NORMALS {
-            w.dot(s.ng).abs()
-        } else {
-            gi.abs()
-        }
-    };
-    let base: [u32; N] = array(|l| LightDims::vertex(path.depth[l]).light_choice());
-    let draw = |k: u32| uniform_lanes(&path.key, base.map(|b| b.wrapping_add(k)));
-    let split = if two_way(ctx) {
-        Fx::select(Mx::from_fn(|l| path.depth[l] > 1), zero, path.d_vcm)
-    } else {
-        path.d_vcm
-    };
+    let (path, on, s, frame, hit) = (v.path, v.on, v.surface, &v.frame, &v.hit);
+    let cos_o = frame.cosines::<NORMALS>(s.wo);
+    let so = cos_o.0;
 
     // The vertex store (bdpt, and the pool's light subpaths of cbdpt; twoway stores none).
     if cap > 0 {
@@ -778,8 +740,8 @@ fn diffuse_light<const N: usize, const NORMALS: bool>(
     // vertices. The lens point lane by lane (`Camera::sample_incident`).
     let lens_lanes = on & Mx::from_fn(|l| path.depth[l] < settings.max_depth);
     if lens_lanes.any() {
-        let u1 = draw(VertexDims::LIGHT_POINT);
-        let u2 = draw(VertexDims::LIGHT_POINT + 1);
+        let u1 = path.draw(VertexDims::LIGHT_POINT);
+        let u2 = path.draw(VertexDims::LIGHT_POINT + 1);
         let mut seen = Mx::<N>::NONE;
         let mut wi = Vx::<N>::ZERO;
         let mut lens = Vx::<N>::ZERO;
@@ -800,13 +762,15 @@ fn diffuse_light<const N: usize, const NORMALS: bool>(
             }
         }
         let (si, gi) = frame.cosines::<NORMALS>(wi);
-        let (f, _) = lambertian_eval_importance(s.albedo, (so, go), (si, gi));
+        let (f, _) = lambertian_eval::<N, true>(s.albedo, cos_o, (si, gi));
         // The density with which the camera's ray would have reached this vertex, per unit
         // area, and the density of sampling `wo` from the lens direction.
-        let camera_pdf_a = pdf_direction * cos_ng(wi, gi) / (distance * distance);
+        let camera_pdf_a = pdf_direction * cos_ng::<N, NORMALS>(s, wi, gi) / (distance * distance);
         let pdf_rev = lambertian_pdf(si, so);
         let lens_count = Fx::<N>::splat(out.counts.lens);
-        let w = weight(mis(camera_pdf_a) * (split + path.d_vc * mis(pdf_rev)) / mis(lens_count));
+        let w = weight(
+            mis(camera_pdf_a) * (path.split(ctx) + path.d_vc * mis(pdf_rev)) / mis(lens_count),
+        );
         let value = (path.beta * f).scale(importance / pdf_sa * w);
         let splat = seen & !f.is_zero() & pdf_sa.gt(zero) & !value.is_zero();
         for l in splat.bits() {
@@ -829,67 +793,23 @@ fn diffuse_light<const N: usize, const NORMALS: bool>(
     if !on.any() {
         return on;
     }
-    let next = sample_lambertian::<N, NORMALS>(
-        frame,
-        s.albedo,
-        (so, go),
-        [
-            draw(VertexDims::BSDF_DIRECTION),
-            draw(VertexDims::BSDF_DIRECTION + 1),
-        ],
-    );
+    let u_dir = [
+        path.draw(VertexDims::BSDF_DIRECTION),
+        path.draw(VertexDims::BSDF_DIRECTION + 1),
+    ];
+    let next = sample_lambertian::<N, NORMALS>(frame, s.albedo, cos_o, u_dir);
     // `SurfaceScatter::sample` in importance mode: the weight times the adjoint correction.
-    let c = adjoint_correction((so, go), (next.local_z, next.gi));
-    let w = next.weight.scale(c);
-    let mut rr = path.rr * w;
-    let mut beta = path.beta * w;
-    let mut cont = on & next.ok & w.is_finite();
-    if let Some(start) = settings.rr_depth {
-        let roulette = cont & Mx::from_fn(|l| path.depth[l] >= start);
-        if roulette.any() {
-            let u_rr = draw(VertexDims::ROULETTE);
-            let q = rr.max_element().min(Fx::splat(0.95));
-            cont = cont & (!roulette | u_rr.lt(q));
-            rr = Vx::select(roulette, rr.div_scalar(q), rr);
-            beta = Vx::select(roulette, beta.div_scalar(q), beta);
-        }
-    }
-    cont = cont & !beta.is_zero() & beta.is_finite();
-    let cos_out = cos_ng(next.wi, next.gi);
-    let z = if NORMALS {
-        next.wi.dot(frame.n)
-    } else {
-        next.gi
-    };
-    let pdf_rev = lambertian_pdf(z, so);
-    let d_vc = mis(cos_out / next.pdf) * (path.d_vc * mis(pdf_rev) + split);
-    let d_vcm = mis(Fx::splat(out.counts.connections) / next.pdf);
-    let origin = offset_ray_origin_lanes(s.p, s.p_error, s.ng, next.wi);
-    for l in cont.bits() {
-        let k = path.slot[l] as usize;
-        let sub = &mut slots[k].path;
-        sub.beta = beta.get(l);
-        sub.rr = rr.get(l);
-        sub.d_vcm = d_vcm.0[l];
-        sub.d_vc = d_vc.0[l];
-        sub.depth = path.depth[l] + 1;
-        sub.from = s.p.get(l);
-        sub.from_n = frame.n.get(l);
-        out.trace(
-            Ray::new(origin.get(l), next.wi.get(l), 0.0, f32::INFINITY),
-            k,
-        );
-    }
-    cont
-}
-
-/// Veach's adjoint correction `|wo·ns| |wi·ng| / (|wo·ng| |wi·ns|)` from the cosines of `wo`
-/// (`so` shading, `go` geometric) and `wi` (`si`, `gi`), zero where not finite
-/// (`SurfaceScatter::adjoint_correction` in importance mode).
-#[inline(always)]
-fn adjoint_correction<const N: usize>((so, go): (Fx<N>, Fx<N>), (si, gi): (Fx<N>, Fx<N>)) -> Fx<N> {
-    let zero = Fx::<N>::splat(0.0);
-    let den = go.abs() * si.abs();
-    let c = (so.abs() * gi.abs()) / den;
-    Fx::select(den.gt(zero) & c.is_finite(), c, zero)
+    let w = next
+        .weight
+        .scale(adjoint_correction(cos_o, (next.local_z, next.gi)));
+    scatter::<N, NORMALS>(
+        v,
+        cos_o,
+        &next,
+        w,
+        on & next.ok & w.is_finite(),
+        slots,
+        ctx,
+        out,
+    )
 }

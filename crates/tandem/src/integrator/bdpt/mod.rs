@@ -1129,28 +1129,49 @@ fn connect_light_subpaths(
     out: &mut Out,
 ) {
     let settings = ctx.settings;
-    let counts = out.counts;
-    let pool = match &*out.stage {
+    let pool = eye_pool(out.stage);
+    let store = &store[..s.vertices as usize];
+    let item = (s.pixel, s.sample);
+    for light in joined_light_subpaths(pool, store, item, path.depth, settings) {
+        connect_all(s, slot, sp, wo, path, light, out.counts, settings, out);
+    }
+}
+
+/// The pool whose light subpaths the eye vertices of `stage` join (only in
+/// [`Stage::PoolEye`]).
+#[inline]
+fn eye_pool<'p>(stage: &Stage<'p>) -> Option<&'p PoolView<'p>> {
+    match stage {
         Stage::PoolEye(pool) => Some(*pool),
         _ => None,
-    };
-    match pool {
-        Some(pool) => {
-            let picks = SampleKey::pool(settings.seed, s.pixel, s.sample);
-            let n = settings.connections;
-            let paths = pool.index.len() as u64;
-            for c in 0..n {
-                let bits = picks.bits((path.depth - 1) * n + c);
-                let j = ((bits as u64 * paths) >> 32) as usize;
-                let light = pool.path(j);
-                connect_all(s, slot, sp, wo, path, light, counts, settings, out);
-            }
-        }
-        None => {
-            let light = &store[..s.vertices as usize];
-            connect_all(s, slot, sp, wo, path, light, counts, settings, out);
-        }
     }
+}
+
+/// The light subpaths the eye vertex at `depth` of work item `(pixel, sample)` joins: the
+/// slot's own stored vertices `store` (bdpt), or, with a `pool`, `connections` light subpaths
+/// of it, each picked uniformly with the work item's own stream (`SampleKey::pool`).
+#[inline]
+fn joined_light_subpaths<'v>(
+    pool: Option<&'v PoolView<'v>>,
+    store: &'v [LightVertex],
+    (pixel, sample): (u32, u32),
+    depth: u32,
+    settings: &crate::scene::RenderSettings,
+) -> impl Iterator<Item = &'v [LightVertex]> + 'v {
+    let n = if pool.is_some() {
+        settings.connections
+    } else {
+        1
+    };
+    let picks = pool.map(|_| SampleKey::pool(settings.seed, pixel, sample));
+    (0..n).map(move |c| match (pool, picks) {
+        (Some(pool), Some(picks)) => {
+            let bits = picks.bits((depth - 1) * n + c);
+            let j = ((bits as u64 * pool.index.len() as u64) >> 32) as usize;
+            pool.path(j)
+        }
+        _ => store,
+    })
 }
 
 /// Shades the vertex the eye subpath of slot `s` reached ([`eye_vertex`]) and, where the
