@@ -112,7 +112,17 @@ struct Fixed {
     /// Exponent field (in place, `E << 23`) from which a component is clamped: `bias + 72`.
     /// Infinities and NaN (`E = 255`) are always at or above it.
     limit_bits: u32,
+    /// The fast path's range of magnitudes (bits without the sign): a component whose
+    /// exponent field `E` lies in `[bias, bias + FAST_SHIFTS)` is `M · 2^(E - bias)`, an integer
+    /// below 2⁶³ (`M < 2²⁴`, shift at most 39) with nothing to round; `fast_lo = bias << 23`.
+    fast_lo: u32,
+    /// `2^(FRACTION_BITS - exponent)`: an f32 in the fast range (or zero) times this, in f64,
+    /// is exactly its fixed-point value (24 significant bits times a power of two).
+    scale: f64,
 }
+
+/// Exponent fields above the bias that [`Fixed`]'s fast path takes: `2²⁴ · 2³⁹ = 2⁶³`.
+const FAST_SHIFTS: u32 = 40;
 
 impl Fixed {
     fn new(exponent: i32) -> Fixed {
@@ -120,6 +130,8 @@ impl Fixed {
         Fixed {
             bias,
             limit_bits: ((bias + MAX_SHIFT + 1) as u32) << 23,
+            fast_lo: (bias as u32) << 23,
+            scale: pow2(FRACTION_BITS - exponent),
         }
     }
 
@@ -128,6 +140,21 @@ impl Fixed {
     fn rgb(self, l: Vec3) -> ([i128; 3], bool) {
         const EXP: u32 = 0x7f80_0000;
         let b = [l.x.to_bits(), l.y.to_bits(), l.z.to_bits()];
+        // The common case, radiance within 2³⁹ resolutions of the film's range (or zero): one
+        // f64 product and conversion per component instead of 128-bit shifts and negation.
+        let fast = |b: u32| {
+            let a = b & 0x7fff_ffff;
+            a == 0 || a.wrapping_sub(self.fast_lo) < FAST_SHIFTS << 23
+        };
+        if fast(b[0]) & fast(b[1]) & fast(b[2]) {
+            let fixed = |v: f32| {
+                let f = v as f64 * self.scale;
+                // SAFETY: `f` is an integer of magnitude below 2⁶³ (the fast range above),
+                // which an i64 holds exactly.
+                unsafe { f.to_int_unchecked::<i64>() as i128 }
+            };
+            return ([fixed(l.x), fixed(l.y), fixed(l.z)], false);
+        }
         if (b[0] & EXP).max(b[1] & EXP).max(b[2] & EXP) >= self.limit_bits {
             return self.rgb_clamped(b);
         }
@@ -1082,6 +1109,51 @@ mod tests {
             .wrapping_mul(6_364_136_223_846_793_005)
             .wrapping_add(1_442_695_040_888_963_407);
         *x >> 16
+    }
+
+    #[test]
+    fn fast_and_slow_conversions_agree_component_by_component() {
+        // Components drawn near the fast path's edges (exponent fields bias - 2 … bias + 41,
+        // zeros, subnormals) and mixed in one colour, so that every combination of fast and
+        // slow components goes through `rgb`; each must be the exact reference.
+        let mut x = 11u64;
+        for e in [MIN_EXPONENT, -40, 0, 7, MAX_EXPONENT] {
+            let fixed = Fixed::new(e);
+            let limit = pow2(41 + e);
+            let mut fast = 0;
+            for _ in 0..100_000 {
+                let c = [0, 1, 2].map(|_| {
+                    let r = lcg(&mut x);
+                    let field = (fixed.bias - 2 + (r % 44) as i32).clamp(0, 254) as u32;
+                    let bits = match r % 11 {
+                        0 => 0,
+                        1 => (r >> 8) as u32 & 0x7f_ffff,
+                        _ => (field << 23) | ((r >> 8) as u32 & 0x7f_ffff),
+                    };
+                    f32::from_bits(bits | (((r >> 40) as u32 & 1) << 31))
+                });
+                if c.iter().any(|v| (v.abs() as f64) >= limit) {
+                    continue;
+                }
+                let all_fast = c.iter().all(|v| {
+                    let a = v.to_bits() & 0x7fff_ffff;
+                    a == 0 || a.wrapping_sub(fixed.fast_lo) < FAST_SHIFTS << 23
+                });
+                fast += all_fast as u32;
+                let (got, clamped) = fixed.rgb(Vec3::from_array(c));
+                assert!(!clamped);
+                assert_eq!(got, c.map(|v| reference(v, e)), "{c:?} at e = {e}");
+                assert_eq!(
+                    got,
+                    c.map(|v| fixed.unclamped(v.to_bits())),
+                    "{c:?} at e = {e}"
+                );
+            }
+            assert!(
+                fast > 10_000 && fast < 90_000,
+                "{fast} fast colours at e = {e}"
+            );
+        }
     }
 
     #[test]

@@ -31,9 +31,7 @@ impl SampleKey {
     /// ```
     #[inline]
     pub fn new(seed: u64, pixel: u32, sample: u32) -> Self {
-        let a = splitmix64(seed.wrapping_mul(GOLDEN) ^ 0x5851_F42D_4C95_7F2D);
-        let b = splitmix64(a ^ (((pixel as u64) << 32) | sample as u64));
-        SampleKey(b)
+        SampleSeed::new(seed).key(pixel, sample)
     }
 
     /// 32 random bits for dimension `dim`.
@@ -62,6 +60,30 @@ impl SampleKey {
     #[inline]
     pub fn light(seed: u64, pixel: u32, sample: u32) -> Self {
         SampleKey::new(seed ^ LIGHT_STREAM, pixel, sample)
+    }
+}
+
+/// The part of every [`SampleKey`] of a render that depends on its seed alone, mixed once:
+/// `SampleSeed::new(seed).key(pixel, sample) == SampleKey::new(seed, pixel, sample)`, for loops
+/// that start many samples under one seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SampleSeed(u64);
+
+impl SampleSeed {
+    /// The mixed seed `seed`.
+    #[inline]
+    pub fn new(seed: u64) -> Self {
+        SampleSeed(splitmix64(
+            seed.wrapping_mul(GOLDEN) ^ 0x5851_F42D_4C95_7F2D,
+        ))
+    }
+
+    /// The key of sample `sample` of pixel `pixel`.
+    #[inline]
+    pub fn key(self, pixel: u32, sample: u32) -> SampleKey {
+        SampleKey(splitmix64(
+            self.0 ^ (((pixel as u64) << 32) | sample as u64),
+        ))
     }
 }
 

@@ -114,25 +114,30 @@ impl WatertightRay {
     /// Precomputes the shear for `ray`.
     #[inline]
     pub fn new(ray: &Ray) -> Self {
-        let d = ray.d();
-        let ad = d.abs();
-        let kz = if ad.x > ad.y {
-            if ad.x > ad.z {
+        // On the direction as an array, with the permutation from tables: indexing a `Vec3`
+        // by a run-time axis is a `match` with a panic arm, three of them per ray in the
+        // tracer's setup (`cachegrind`).
+        let d = ray.dir;
+        let ad = d.map(f32::abs);
+        let kz = if ad[0] > ad[1] {
+            if ad[0] > ad[2] {
                 0
             } else {
                 2
             }
-        } else if ad.y > ad.z {
+        } else if ad[1] > ad[2] {
             1
         } else {
             2
         };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        if d[kz] < 0.0 {
+        // `kx = (kz + 1) % 3`, `ky = (kx + 1) % 3`, swapped where the ray goes down `kz`.
+        const NEXT: [usize; 3] = [1, 2, 0];
+        let (mut kx, mut ky) = (NEXT[kz], NEXT[NEXT[kz]]);
+        let dz = d[kz];
+        if dz < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
         }
-        let sz = 1.0 / d[kz];
+        let sz = 1.0 / dz;
         WatertightRay {
             k: [kx, ky, kz],
             s: Vec3::new(d[kx] * sz, d[ky] * sz, sz),

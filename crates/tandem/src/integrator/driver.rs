@@ -225,8 +225,10 @@ impl RenderStats {
 }
 
 /// A finished sample of pixel `pixel`: its radiance goes to the film when finite and is counted
-/// as non-finite otherwise; either way the sample is done.
-#[inline]
+/// as non-finite otherwise; either way the sample is done. (Always inlined: out of line, a
+/// wave's finishing loop called it per lane and it stalled on the radiance the lane had just
+/// stored.)
+#[inline(always)]
 pub(super) fn record_sample(
     film: &mut FilmWriter,
     source: &mut SampleSource,

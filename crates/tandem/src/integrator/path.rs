@@ -67,7 +67,7 @@ use crate::interaction::ShadingScene;
 use crate::isa::{self, Isa};
 use crate::lanes::{array, gather3, gather_column, Fx, Mx, Vx, MAX_GATHER_ELEMENTS};
 use crate::light::LightContext;
-use crate::rng::{uniform_lanes, EyeDims, SampleKey, VertexDims};
+use crate::rng::{uniform_lanes, EyeDims, SampleKey, SampleSeed, VertexDims};
 use crate::sampling::{power_heuristic, power_heuristic_lanes};
 use crate::tracer::RayBatch;
 
@@ -487,6 +487,15 @@ fn shade_hits<const N: usize, R: Recorder>(
         for l in (ending & has_ray).bits() {
             let unweighted = g.depth[l] == 1 || g.prev_delta.get(l);
             let mut r = g.radiance.get(l);
+            if unweighted && !R::ON {
+                // No MIS weight (`w = 1`, so `throughput · le · w` is `throughput · le`, bit
+                // for bit): the lights' densities are not needed.
+                for le in lights.escaped_radiance(d.get(l)) {
+                    r += g.throughput.get(l) * le;
+                }
+                g.radiance.set(l, r);
+                continue;
+            }
             let from = LightContext {
                 p: g.prev_p.get(l),
                 p_error: Vec3::ZERO,
@@ -985,6 +994,7 @@ fn start_lanes<const N: usize>(
     let mut fresh = Mx::<N>::NONE;
     let (mut px, mut py) = ([0u32; N], [0u32; N]);
     let (width, seed) = (ctx.settings.width, ctx.settings.seed);
+    let seeded = SampleSeed::new(seed);
     for l in free.bits() {
         match source.next_sample() {
             Some((pixel, sample)) => {
@@ -994,7 +1004,7 @@ fn start_lanes<const N: usize>(
                 g.sample[l] = sample;
                 // Lane by lane: a few lanes start per step, and the 64-bit products do not
                 // vectorise well.
-                g.key[l] = SampleKey::new(seed, pixel, sample).0;
+                g.key[l] = seeded.key(pixel, sample).0;
                 (px[l], py[l]) = (pixel % width, pixel / width);
             }
             None => g.live[l] = false,

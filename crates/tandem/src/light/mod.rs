@@ -518,6 +518,15 @@ impl LightSet {
         })
     }
 
+    /// The radiances of [`LightSet::escaped`] alone, in the same order, for a ray whose
+    /// contribution takes no MIS weight (a camera ray, or one after a delta lobe).
+    #[inline]
+    pub fn escaped_radiance(&self, dir: Vec3) -> impl Iterator<Item = Vec3> + '_ {
+        self.infinite
+            .iter()
+            .map(move |&k| self.lights[k as usize].radiance_along(dir))
+    }
+
     /// Indices into [`LightSet::lights`] of the lights at infinity.
     #[inline]
     pub fn infinite_indices(&self) -> &[u32] {
