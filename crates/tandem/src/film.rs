@@ -113,8 +113,9 @@ struct Fixed {
     /// Infinities and NaN (`E = 255`) are always at or above it.
     limit_bits: u32,
     /// The fast path's range of magnitudes (bits without the sign): a component whose
-    /// exponent field `E` lies in `[bias, bias + FAST_SHIFTS)` is `M · 2^(E - bias)`, an integer
-    /// below 2⁶³ (`M < 2²⁴`, shift at most 39) with nothing to round; `fast_lo = bias << 23`.
+    /// exponent field `E` lies in `[bias, bias + FAST_SHIFTS)` is `M · 2^(max(E, 1) - bias)`, an
+    /// integer below 2⁶³ (`M < 2²⁴`, shift at most 39) with nothing to round (subnormals only
+    /// where `bias` is 0: shift 1); `fast_lo = bias << 23`.
     fast_lo: u32,
     /// `2^(FRACTION_BITS - exponent)`: an f32 in the fast range (or zero) times this, in f64,
     /// is exactly its fixed-point value (24 significant bits times a power of two).
