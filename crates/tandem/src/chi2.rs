@@ -2,14 +2,14 @@
 //! lights, environment maps), after Mitsuba's `ChiSquareTest` and pbrt's sampling tests.
 //!
 //! The test draws `samples` directions from the routine, histograms them on the sphere in a
-//! [`Chart`] (cells in `(cos θ, φ)`, or log-polar cells around a lobe axis for sharp lobes),
+//! [`Chart`](crate::chi2::Chart) (cells in `(cos θ, φ)`, or log-polar cells around a lobe axis for sharp lobes),
 //! integrates the routine's own density over each cell numerically (adaptive Gauss–Legendre)
 //! to get the expected counts, pools the cells that expect fewer than 5 samples, and runs
 //! Pearson's chi-square. It fails when the p-value is below the Šidák-corrected significance
 //! `1 − (1 − α)^(1/n_tests)`, and also on: samples that are not finite unit vectors, pdfs or
 //! weights that are negative or not finite, per-sample consistency errors reported by the
 //! routine (e.g. `sample`'s pdf differing from `pdf`), a density integrating to more than
-//! [`Chi2Config::max_integral`], and samples in cells whose integrated density is zero.
+//! [`Chi2Config::max_integral`](crate::chi2::Chi2Config::max_integral), and samples in cells whose integrated density is zero.
 //! On failure both histograms are written as a TSV file (one row per cell: chart coordinates,
 //! observed, expected) under `$TANDEM_CHI2_DIR` or the system temp dir, for plotting.
 //!

@@ -8,7 +8,7 @@
 
 use glam::Vec3;
 
-/// The `ε` of [`relative_mse`].
+/// The `ε` of [`ImageError::relative_mse`].
 pub const RELATIVE_MSE_EPSILON: f64 = 1e-2;
 
 /// Errors of an image against a reference of the same size.

@@ -10,7 +10,7 @@
 //! [`Renderer`] validates its settings as the command line does (a sample count of zero is an
 //! error, not a black image), prepares the scene ([`ShadingScene`]), builds the CPU BVH
 //! ([`Bvh`]) unless another [`Tracer`] is given, and runs the driver
-//! ([`integrator::render`](crate::integrator::render)). Those parts stay public for programs
+//! ([`integrator::render`]). Those parts stay public for programs
 //! that need them; this module only puts them together.
 
 use std::path::Path;

@@ -1,6 +1,6 @@
 //! Locating the project's shared test data (`../shared/data` beside the repository).
 //!
-//! Tests that need it call [`shared_data`]; when the data is absent they skip with a message
+//! Tests that need it call [`shared_data`](crate::testdata::shared_data); when the data is absent they skip with a message
 //! naming the missing path, unless `TANDEM_REQUIRE_DATA=1` is set (as `.ci/run` does), in
 //! which case the absence is a failure. So that the skip shows in the test summary, such tests
 //! also carry `#[cfg_attr(tandem_no_shared_data, ignore = "...")]`: the build script

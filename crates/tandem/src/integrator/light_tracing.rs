@@ -4,7 +4,7 @@
 //! `y₀ y₁ … y_k` is sampled from an emitter chosen by power ([`LightSet::sample_emission`]) and
 //! continued by importance-mode BSDF sampling ([`TransportMode::Importance`], which applies
 //! Veach's adjoint correction for shading normals). Each vertex `y_i` whose BSDF is not a pure
-//! delta is joined to the lens ([`FilmRays::sample_incident`]), and the contribution
+//! delta is joined to the lens ([`FilmRays::sample_incident`](crate::scene::FilmRays::sample_incident)), and the contribution
 //! `β_i · f(y_{i−1} → y_i → lens) |cos| · W_e / p_σ(lens)` is splatted where that ray lands on
 //! the film, if the connecting shadow ray is unoccluded. `y₀` itself is joined to the lens too
 //! (emitters seen directly), with its emitted radiance in place of the BSDF. Path length counts

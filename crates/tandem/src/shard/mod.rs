@@ -13,7 +13,7 @@
 //!
 //! A [`ShardFile`] holds the sums, the shard's place, the render's identity ([`render_id`]: a
 //! hash of the scene file, the scene as loaded, the settings and `N`) and statistics; its binary
-//! form ([`format`]) has a magic, a version, a length and an XXH64 checksum ([`hash`]), so a
+//! form ([`format`](mod@format)) has a magic, a version, a length and an XXH64 checksum ([`hash`]), so a
 //! truncated or damaged file is an error that names it. [`check_set`] checks that shards
 //! belong to one render before they are added.
 

@@ -59,9 +59,9 @@
 //!
 //! # Combinatorial BDPT
 //!
-//! The same wave runs the two stages of `cbdpt` ([`Stage`]; the driver sequences them per
-//! sample index): [`Stage::PoolLight`] traces the light subpaths of a sample index's pool
-//! (joined to the lens, stored in the worker's buffer), [`Stage::PoolEye`] the eye subpaths,
+//! The same wave runs the two stages of `cbdpt` (`Stage`; the driver sequences them per
+//! sample index): `Stage::PoolLight` traces the light subpaths of a sample index's pool
+//! (joined to the lens, stored in the worker's buffer), `Stage::PoolEye` the eye subpaths,
 //! joining each non-delta eye vertex to the vertices of `connections` light subpaths picked
 //! uniformly from the pool. The MIS weights count the strategies' samples per eye sample
 //! (`Counts`: `connections` for the vertex connections, pool size over pixel count for the
