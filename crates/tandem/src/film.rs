@@ -141,13 +141,9 @@ impl Fixed {
     fn rgb(self, l: Vec3) -> ([i128; 3], bool) {
         const EXP: u32 = 0x7f80_0000;
         let b = [l.x.to_bits(), l.y.to_bits(), l.z.to_bits()];
-        // The common case, radiance within 2³⁹ resolutions of the film's range (or zero): one
-        // f64 product and conversion per component instead of 128-bit shifts and negation.
-        let fast = |b: u32| {
-            let a = b & 0x7fff_ffff;
-            a == 0 || a.wrapping_sub(self.fast_lo) < FAST_SHIFTS << 23
-        };
-        if fast(b[0]) & fast(b[1]) & fast(b[2]) {
+        // The common case (`in_fast_range`): one f64 product and conversion per component
+        // instead of 128-bit shifts and negation.
+        if self.in_fast_range(b[0]) & self.in_fast_range(b[1]) & self.in_fast_range(b[2]) {
             let fixed = |v: f32| {
                 let f = v as f64 * self.scale;
                 // SAFETY: `f` is an integer of magnitude below 2⁶³ (the fast range above),
@@ -166,6 +162,14 @@ impl Fixed {
             [self.unclamped(r), self.unclamped(g), self.unclamped(bl)],
             false,
         )
+    }
+
+    /// Whether the component of bits `b` is zero or in the fast path's range (`fast_lo`): an
+    /// integer number of resolutions, nothing to round, below 2⁶³ of them.
+    #[inline(always)]
+    fn in_fast_range(self, b: u32) -> bool {
+        let a = b & 0x7fff_ffff;
+        a == 0 || a.wrapping_sub(self.fast_lo) < FAST_SHIFTS << 23
     }
 
     /// One component whose exponent is below the clamping limit, exactly (rounded half away
@@ -1136,10 +1140,7 @@ mod tests {
                 if c.iter().any(|v| (v.abs() as f64) >= limit) {
                     continue;
                 }
-                let all_fast = c.iter().all(|v| {
-                    let a = v.to_bits() & 0x7fff_ffff;
-                    a == 0 || a.wrapping_sub(fixed.fast_lo) < FAST_SHIFTS << 23
-                });
+                let all_fast = c.iter().all(|v| fixed.in_fast_range(v.to_bits()));
                 fast += all_fast as u32;
                 let (got, clamped) = fixed.rgb(Vec3::from_array(c));
                 assert!(!clamped);

@@ -225,9 +225,8 @@ impl RenderStats {
 }
 
 /// A finished sample of pixel `pixel`: its radiance goes to the film when finite and is counted
-/// as non-finite otherwise; either way the sample is done. (Always inlined: out of line, a
-/// wave's finishing loop called it per lane and it stalled on the radiance the lane had just
-/// stored.)
+/// as non-finite otherwise; either way the sample is done. (Always inlined: left out of line,
+/// it was a call per finishing lane of a wave.)
 #[inline(always)]
 pub(super) fn record_sample(
     film: &mut FilmWriter,

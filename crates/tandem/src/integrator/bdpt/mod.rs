@@ -597,6 +597,23 @@ impl BdptWave {
                 start_sample(s, store, slot, ctx, &mut out);
             }
         }
+        // The lane kernel of the light (`true`) or eye (`false`) vertices on the first `n` rays
+        // queued in `rays`.
+        macro_rules! shade_queued {
+            ($light:literal, $rays:expr, $n:expr) => {
+                lanes::shade_vertices::<N, $light>(
+                    &mut self.slots,
+                    &mut self.vertices,
+                    cap,
+                    &self.ray_slot,
+                    (&$rays, $n),
+                    &batch,
+                    ctx,
+                    shading.materials,
+                    &mut out,
+                )
+            };
+        }
         for (j, &slot) in self.ray_slot.iter().enumerate() {
             let slot = slot as usize;
             let s = &mut self.slots[slot];
@@ -611,17 +628,7 @@ impl BdptWave {
                     light_rays[light_queued] = j as u32;
                     light_queued += 1;
                     if light_queued == N {
-                        lanes::shade_vertices::<N, true>(
-                            &mut self.slots,
-                            &mut self.vertices,
-                            cap,
-                            &self.ray_slot,
-                            (&light_rays, N),
-                            &batch,
-                            ctx,
-                            shading.materials,
-                            &mut out,
-                        );
+                        shade_queued!(true, light_rays, N);
                         light_queued = 0;
                     }
                 }
@@ -630,17 +637,7 @@ impl BdptWave {
                     eye_rays[eye_queued] = j as u32;
                     eye_queued += 1;
                     if eye_queued == N {
-                        lanes::shade_vertices::<N, false>(
-                            &mut self.slots,
-                            &mut self.vertices,
-                            cap,
-                            &self.ray_slot,
-                            (&eye_rays, N),
-                            &batch,
-                            ctx,
-                            shading.materials,
-                            &mut out,
-                        );
+                        shade_queued!(false, eye_rays, N);
                         eye_queued = 0;
                     }
                 }
@@ -649,30 +646,10 @@ impl BdptWave {
             }
         }
         if light_queued > 0 {
-            lanes::shade_vertices::<N, true>(
-                &mut self.slots,
-                &mut self.vertices,
-                cap,
-                &self.ray_slot,
-                (&light_rays, light_queued),
-                &batch,
-                ctx,
-                shading.materials,
-                &mut out,
-            );
+            shade_queued!(true, light_rays, light_queued);
         }
         if eye_queued > 0 {
-            lanes::shade_vertices::<N, false>(
-                &mut self.slots,
-                &mut self.vertices,
-                cap,
-                &self.ray_slot,
-                (&eye_rays, eye_queued),
-                &batch,
-                ctx,
-                shading.materials,
-                &mut out,
-            );
+            shade_queued!(false, eye_rays, eye_queued);
         }
         out.commit();
         self.end_batch();
